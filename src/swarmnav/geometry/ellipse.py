@@ -84,7 +84,8 @@ def potential_grad(
 
     With ``rho = ||q||`` and ``D = sqrt((x t)^2 + (y s)^2)`` in the ellipse's frame,
     ``phi = rho - s t rho / D`` and
-    ``grad phi = q / rho - s t (q / (rho D) - rho (x t^2, y s^2) / D^3)``.
+    ``grad phi = q / rho - s t (q / (rho D) - rho (x t^2, y s^2) / D^3)``; the second term is
+    tangential and grows like ``1 / rho`` near the centre.
     Finite everywhere: within ``CENTRE_CUTOFF * min(s, t)`` of the centre the gradient is scaled
     by ``rho / cutoff``, so it is exactly 0 at the centre.
     """
@@ -94,21 +95,23 @@ def potential_grad(
     gamma = np.asarray(gamma, dtype=float)
     lx, ly = q[..., 0], q[..., 1]
     rho = np.hypot(lx, ly)
-    d = np.hypot(lx * t, ly * s)
+    # Work with the unit direction (ux, uy) and D/rho, which are bounded: the 1/rho of the
+    # tangential term is then explicit and never overflows.
     safe_rho = np.where(rho > 0, rho, 1.0)
-    safe_d = np.where(d > 0, d, 1.0)
+    ux = np.where(rho > 0, lx / safe_rho, 1.0)
+    uy = np.where(rho > 0, ly / safe_rho, 0.0)
+    dh = np.hypot(ux * t, uy * s)  # D / rho
     st = s * t
-    ph = rho - st * rho / safe_d
+    ph = rho - st / dh
     u = np.exp(-gamma * ph * ph)
-    inv_rd = 1.0 / (safe_rho * safe_d)
-    rd3 = rho / safe_d**3
-    gx = lx / safe_rho - st * (lx * inv_rd - rd3 * lx * t * t)
-    gy = ly / safe_rho - st * (ly * inv_rd - rd3 * ly * s * s)
-    scale = -2.0 * gamma * ph * u
+    ax = ux / dh - ux * t * t / dh**3
+    ay = uy / dh - uy * s * s / dh**3
     cutoff = CENTRE_CUTOFF * np.minimum(s, t)
-    scale = scale * np.clip(rho / cutoff, 0.0, 1.0)
-    gx = scale * gx
-    gy = scale * gy
+    f = np.clip(rho / cutoff, 0.0, 1.0)  # the linear scale-down near the centre
+    inv = 1.0 / np.maximum(rho, cutoff)  # 1 / rho, frozen inside the cutoff
+    scale = -2.0 * gamma * ph * u
+    gx = scale * f * (ux - st * ax * inv)
+    gy = scale * f * (uy - st * ay * inv)
     c, sn = np.cos(theta), np.sin(theta)
     return np.stack((c * gx - sn * gy, sn * gx + c * gy), axis=-1)
 

@@ -1,0 +1,149 @@
+"""The ``swarmnav`` command line.
+
+Bad input never gives a traceback: the message is one line, ``error: FILE: FIELD: PROBLEM``,
+on standard error, and the exit status is 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from swarmnav.experiments.scenario import ScenarioError, bundled_names, load_scenario
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Hierarchical navigation of robotic swarms: groups as ellipses (Santos & Chaimowicz).",
+)
+err = Console(stderr=True)
+out = Console()
+
+
+def fail(message: str) -> None:
+    """Print ``error: message`` on one line and exit with status 2."""
+    print(f"error: {message}", file=sys.stderr)
+    raise typer.Exit(2)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+        disable=not err.is_terminal,
+    )
+
+
+def run_one(spec: str, out_dir: Path, seed: int | None, steps: int | None, render: bool) -> dict:
+    from swarmnav.experiments.runner import run_scenario, write_results
+    from swarmnav.sim.placement import PlacementError
+
+    try:
+        scenario, _ = load_scenario(spec)
+        scenario = scenario.with_overrides(seed=seed, max_steps=steps)
+    except ScenarioError as exc:
+        fail(str(exc))
+    with _progress() as bar:
+        task = bar.add_task(scenario.name, total=scenario.simulation.max_steps)
+        try:
+            result = run_scenario(
+                scenario, progress=lambda k, n: bar.update(task, completed=k, total=n)
+            )
+        except PlacementError as exc:
+            fail(f"{spec}: groups.robots.distribution: {exc}")
+    write_results(result, out_dir, render=render)
+    return result.metrics
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/run"),
+    seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
+    steps: Annotated[int | None, typer.Option(help="Override the maximum steps.")] = None,
+    no_render: Annotated[bool, typer.Option("--no-render", help="Skip the GIF.")] = False,
+) -> None:
+    """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures."""
+    if seed is not None and seed < 0:
+        fail("--seed: must be >= 0")
+    if steps is not None and steps < 1:
+        fail("--steps: must be >= 1")
+    m = run_one(scenario, out_dir, seed, steps, render=not no_render)
+    state = "completed" if m["completed"] else "did not complete"
+    at = f" at step {m['completion_step']}" if m["completed"] else f" in {m['steps']} steps"
+    out.print(
+        f"{m['scenario']}: {m['n_robots']} robots {state}{at}; cohesion {m['cohesion']:.3f}, "
+        f"contacts {m['contacts']}, min pair distance {m['min_pair_distance']}"
+    )
+    out.print(f"results in {out_dir}/")
+
+
+@app.command()
+def scenarios() -> None:
+    """List the bundled scenarios, a line each."""
+    import yaml
+
+    from swarmnav.experiments.scenario import bundled_path
+
+    for name in bundled_names():
+        data = yaml.safe_load(bundled_path(name).read_text())
+        desc = " ".join(str(data.get("description", "")).split())
+        print(f"{name:24s} {desc}")
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": False})
+def bench(
+    ctx: typer.Context,
+    robots: Annotated[
+        str, typer.Option(help="Robot counts: --robots 1000 10000, or 1000,10000.")
+    ] = "1000,10000",
+    groups: Annotated[int, typer.Option(help="Number of groups.", min=1)] = 1,
+    steps: Annotated[int, typer.Option(help="Timed steps per size.", min=1)] = 50,
+    engine: Annotated[str, typer.Option(help="numba or reference.")] = "numba",
+) -> None:
+    """Measure simulator throughput; print one JSON object per line."""
+    from swarmnav.experiments.bench import run_bench
+
+    try:
+        sizes = [int(x) for x in robots.split(",") if x] + [int(x) for x in ctx.args]
+    except ValueError:
+        fail(f"--robots: expected integers, got {' '.join([robots, *ctx.args])}")
+    if not sizes or min(sizes) < 1:
+        fail("--robots: give at least one positive count")
+    if engine not in ("numba", "reference"):
+        fail(f"--engine: unknown engine {engine!r} (numba or reference)")
+    for line in run_bench(sizes, groups, steps, engine):
+        print(json.dumps(line), flush=True)
+
+
+@app.command()
+def demo(
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results"),
+) -> None:
+    """Run the bundled paper experiments on their defaults and say where the results are."""
+    for name in ("aggregation", "arc"):
+        m = run_one(name, out_dir / name, None, None, render=True)
+        out.print(
+            f"{name}: completed={m['completed']} step={m['completion_step']} "
+            f"cohesion={m['cohesion']:.3f} contacts={m['contacts']}"
+        )
+    out.print(f"results in {out_dir}/ (snapshots.png, animation.gif, metrics.json per run)")
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

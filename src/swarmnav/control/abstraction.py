@@ -1,0 +1,104 @@
+"""Controllers of the abstraction's parameters (paper §3.1: "simple, e.g. linear, controllers").
+
+Each group's five parameters ``(x, y, theta, s, t)`` are a second-order system driven towards a
+target by a PD law, ``a = kp * e - kd * rate``, with the error in theta taken the shortest way
+modulo pi (an ellipse is unchanged by a half turn), then limited: the centre's acceleration and
+speed by norm, theta's and the shape's rates per component. Integration is semi-implicit Euler.
+All functions are vectorised over groups: arrays ``(G, 5)`` in and out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmnav.geometry.ellipse import wrap_angle_pi
+
+FloatArray = NDArray[np.float64]
+
+#: Smallest semi-axis the controller lets a shape reach.
+MIN_SEMI_AXIS = 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class AbstractionGains:
+    """PD gains and limits of one group's abstraction controller (SI units, radians)."""
+
+    kp: float = 1.0
+    kd: float = 2.0
+    max_speed: float = 0.3
+    max_accel: float = 0.5
+    max_angular_speed: float = 0.3
+    max_shape_rate: float = 0.3
+
+
+def config_error(params: FloatArray, targets: FloatArray) -> FloatArray:
+    """``targets - params``, with the theta component wrapped to [-pi/2, pi/2)."""
+    e = np.asarray(targets, dtype=float) - np.asarray(params, dtype=float)
+    e[..., 2] = wrap_angle_pi(e[..., 2])
+    return e
+
+
+def pd_accel(
+    params: FloatArray, rates: FloatArray, targets: FloatArray, kp: FloatArray, kd: FloatArray
+) -> FloatArray:
+    """The unlimited PD acceleration ``kp e - kd rate`` per group (``kp``, ``kd``: ``(G,)``)."""
+    e = config_error(params, targets)
+    return kp[:, None] * e - kd[:, None] * rates
+
+
+def _clip_norm(v: FloatArray, limit: FloatArray) -> FloatArray:
+    n = np.hypot(v[:, 0], v[:, 1])
+    scale = np.where(n > limit, limit / np.where(n > 0, n, 1.0), 1.0)
+    return v * scale[:, None]
+
+
+def integrate_abstraction(
+    params: FloatArray,
+    rates: FloatArray,
+    accel: FloatArray,
+    dt: float,
+    max_speed: FloatArray,
+    max_accel: FloatArray,
+    max_angular_speed: FloatArray,
+    max_shape_rate: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """One semi-implicit Euler step of the abstraction with its limits; returns new arrays."""
+    a = np.array(accel, dtype=float)
+    a[:, :2] = _clip_norm(a[:, :2], max_accel)
+    v = rates + a * dt
+    v[:, :2] = _clip_norm(v[:, :2], max_speed)
+    v[:, 2] = np.clip(v[:, 2], -max_angular_speed, max_angular_speed)
+    v[:, 3:] = np.clip(v[:, 3:], -max_shape_rate[:, None], max_shape_rate[:, None])
+    p = params + v * dt
+    # A semi-axis cannot go through zero: stop the rate where it would.
+    low = p[:, 3:] < MIN_SEMI_AXIS
+    p[:, 3:] = np.where(low, MIN_SEMI_AXIS, p[:, 3:])
+    v[:, 3:] = np.where(low, 0.0, v[:, 3:])
+    return p, v
+
+
+def within_tolerance(
+    params: FloatArray,
+    rates: FloatArray,
+    targets: FloatArray,
+    position_tol: float,
+    angle_tol: float,
+    shape_tol: float,
+    speed_tol: float | None = None,
+) -> NDArray[np.bool_]:
+    """True for groups whose configuration is within the tolerances of their target.
+
+    With ``speed_tol`` the centre must also have slowed below it (a group has *arrived*).
+    """
+    e = config_error(params, targets)
+    ok = (
+        (np.hypot(e[:, 0], e[:, 1]) <= position_tol)
+        & (np.abs(e[:, 2]) <= angle_tol)
+        & (np.abs(e[:, 3:]).max(axis=1) <= shape_tol)
+    )
+    if speed_tol is not None:
+        ok &= np.hypot(rates[:, 0], rates[:, 1]) <= speed_tol
+    return ok

@@ -1,0 +1,1 @@
+"""Scenarios, runs and their results: the layer on top of sim, control and geometry."""

@@ -1,0 +1,199 @@
+"""Build a simulation from a scenario, run it to completion, write its results.
+
+Outputs of ``run_to_dir`` in the output folder: ``metrics.json``, ``trajectory.npz``,
+``scenario.yaml`` (fully resolved: running it again gives the same run), ``snapshots.png`` and
+``animation.gif`` (each written atomically).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmnav.control.abstraction import AbstractionGains
+from swarmnav.experiments.scenario import Scenario
+from swarmnav.io import atomic_save, atomic_write_json, atomic_write_text
+from swarmnav.sim.placement import place_robots
+from swarmnav.sim.simulator import (
+    GroupSpec,
+    Recorder,
+    RobotGains,
+    SimConfig,
+    Simulator,
+    SwarmState,
+    assign_groups,
+)
+
+
+@dataclass
+class RunResult:
+    """What a run produced: its metrics, its recording and the simulator at the end."""
+
+    metrics: dict[str, Any]
+    recording: dict[str, np.ndarray]
+    sim: Simulator
+    scenario: Scenario
+    series: dict[str, list[float]] = field(default_factory=dict)
+
+
+def group_specs(scenario: Scenario) -> list[GroupSpec]:
+    specs = []
+    for g in scenario.groups:
+        c = g.controller
+        specs.append(
+            GroupSpec(
+                name=g.name,
+                ellipse=np.asarray(g.ellipse, dtype=float),
+                waypoints=np.asarray(g.path(), dtype=float),
+                robot_gains=RobotGains(**g.gains.model_dump()),
+                abstraction_gains=AbstractionGains(
+                    kp=c.kp,
+                    kd=c.kd,
+                    max_speed=c.max_speed,
+                    max_accel=c.max_accel,
+                    max_angular_speed=c.max_angular_speed,
+                    max_shape_rate=c.max_shape_rate,
+                ),
+                hold=c.hold,
+                position_tol=c.position_tol,
+                angle_tol=c.angle_tol,
+                shape_tol=c.shape_tol,
+                pass_factor=c.pass_factor,
+            )
+        )
+    return specs
+
+
+def initial_state(scenario: Scenario) -> tuple[SwarmState, int]:
+    """Place every group's robots (seeded), then assign groups by containment (METHOD.md §3).
+
+    Returns the state and the number of robots that started inside no ellipse.
+    """
+    rng = np.random.default_rng(scenario.simulation.seed)
+    placed: list[np.ndarray] = []
+    radii: list[np.ndarray] = []
+    for g in scenario.groups:
+        d = g.robots.distribution
+        e = np.asarray(g.ellipse, dtype=float)
+        pts = place_robots(
+            rng,
+            g.robots.count,
+            g.robots.radius,
+            d.kind,
+            centre=d.centre if d.centre is not None else (e[0], e[1]),
+            std=d.std,
+            region=d.region,
+            inside=e if d.inside_ellipse else None,
+            clearance=d.clearance,
+            existing=np.vstack(placed) if placed else None,
+        )
+        placed.append(pts)
+        radii.append(np.full(len(pts), g.robots.radius))
+    positions = np.vstack(placed)
+    ellipses = np.array([g.ellipse for g in scenario.groups], dtype=float)
+    group, outside = assign_groups(positions, ellipses)
+    state = SwarmState(
+        positions=positions,
+        velocities=np.zeros_like(positions),
+        group=group,
+        radius=np.concatenate(radii),
+        params=ellipses.copy(),
+        rates=np.zeros_like(ellipses),
+    )
+    return state, outside
+
+
+def build_simulator(scenario: Scenario) -> tuple[Simulator, int]:
+    state, outside = initial_state(scenario)
+    s = scenario.simulation
+    config = SimConfig(dt=s.dt, max_speed=s.max_speed, max_accel=s.max_accel, engine=s.engine)
+    return Simulator(state, group_specs(scenario), config), outside
+
+
+def is_complete(sim: Simulator, scenario: Scenario) -> bool:
+    c = scenario.completion
+    if not sim.arrived.all():
+        return False
+    v = sim.state.velocities
+    mean_speed = float(np.hypot(v[:, 0], v[:, 1]).mean()) if len(v) else 0.0
+    return mean_speed < c.speed and sim.cohesion() >= c.cohesion
+
+
+def run_scenario(
+    scenario: Scenario,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunResult:
+    """Run until completion (if ``stop_on_completion``) or ``max_steps``."""
+    sim, outside = build_simulator(scenario)
+    cfg = scenario.simulation
+    rec = Recorder(cfg.record_stride)
+    rec.maybe_record(sim, force=True)
+    series: dict[str, list[float]] = {"time": [], "cohesion": [], "mean_speed": []}
+    completion_step: int | None = None
+    t0 = time.perf_counter()
+    for _ in range(cfg.max_steps):
+        sim.step()
+        rec.maybe_record(sim)
+        if sim.step_count % cfg.record_stride == 0:
+            v = sim.state.velocities
+            series["time"].append(sim.step_count * cfg.dt)
+            series["cohesion"].append(sim.cohesion())
+            series["mean_speed"].append(float(np.hypot(v[:, 0], v[:, 1]).mean()))
+        if completion_step is None and is_complete(sim, scenario):
+            completion_step = sim.step_count
+            if cfg.stop_on_completion:
+                break
+        if progress is not None and sim.step_count % 20 == 0:
+            progress(sim.step_count, cfg.max_steps)
+    wall = time.perf_counter() - t0
+    rec.maybe_record(sim, force=True)
+    radii = np.unique(sim.state.radius)
+    min_d = min(sim.min_pair_distance, sim.final_min_pair_distance())
+    metrics: dict[str, Any] = {
+        "scenario": scenario.name,
+        "scenario_hash": scenario.content_hash(),
+        "n_robots": sim.state.n_robots,
+        "n_groups": sim.state.n_groups,
+        "steps": sim.step_count,
+        "completed": completion_step is not None,
+        "completion_step": completion_step,
+        "min_pair_distance": None if math.isinf(min_d) else min_d,
+        "robot_radius": float(radii[0]) if len(radii) == 1 else [float(r) for r in radii],
+        "contacts": sim.contacts,
+        "unresolved_overlaps": sim.unresolved_overlaps,
+        "cohesion": sim.cohesion(),
+        "robots_outside_initial_ellipses": outside,
+        "wall_time_s": wall,
+        "robot_steps_per_s": sim.state.n_robots * sim.step_count / wall if wall > 0 else None,
+        "seed": cfg.seed,
+        "dt": cfg.dt,
+        "engine": cfg.engine,
+    }
+    if progress is not None:
+        progress(sim.step_count, sim.step_count)
+    return RunResult(metrics, rec.arrays(sim), sim, scenario, series)
+
+
+def write_results(result: RunResult, out: Path, render: bool = True) -> list[Path]:
+    """Write a run's files into ``out``; returns the paths written."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / "metrics.json", out / "trajectory.npz", out / "scenario.yaml"]
+    atomic_write_json(written[0], result.metrics)
+    rec = dict(result.recording)
+    for k, v in result.series.items():
+        rec[f"series_{k}"] = np.asarray(v)
+    atomic_save(written[1], lambda p: np.savez_compressed(p, **rec))
+    atomic_write_text(written[2], result.scenario.to_yaml())
+    from swarmnav.viz.figures import save_animation, save_snapshots
+
+    title = result.scenario.name
+    written.append(save_snapshots(result.recording, result.scenario, out / "snapshots.png", title))
+    if render:
+        written.append(save_animation(result.recording, result.scenario, out / "animation.gif"))
+    return written

@@ -1,0 +1,303 @@
+"""Scenario files: a YAML schema (pydantic 2) with precise, one-line errors.
+
+A scenario names the world, the groups (their robots, initial ellipse, target or waypoints and
+gains), the simulation settings and the completion criterion. Unknown keys are errors. Bundled
+scenarios live in ``swarmnav/experiments/scenarios/`` and are usable by name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+
+class ScenarioError(Exception):
+    """A scenario that cannot be used. ``str()`` is ``FILE: FIELD: PROBLEM`` on one line."""
+
+    def __init__(self, file: str, field: str, problem: str) -> None:
+        self.file, self.field, self.problem = file, field, problem
+        super().__init__(f"{file}: {field}: {problem}")
+
+
+def _config_from_mapping(v: Any) -> Any:
+    if isinstance(v, dict):
+        keys = ("x", "y", "theta", "s", "t")
+        extra = set(v) - set(keys)
+        if extra:
+            raise ValueError(f"unknown keys {sorted(extra)}; expected {list(keys)}")
+        missing = [k for k in keys if k not in v]
+        if missing:
+            raise ValueError(f"missing keys {missing}")
+        return [v[k] for k in keys]
+    return v
+
+
+def _check_config(v: list[float]) -> list[float]:
+    if not all(math.isfinite(x) for x in v):
+        raise ValueError("all five parameters must be finite")
+    if v[3] <= 0 or v[4] <= 0:
+        raise ValueError(f"semi-axes s and t must be > 0, got s={v[3]}, t={v[4]}")
+    return v
+
+
+#: An ellipse configuration ``[x, y, theta, s, t]`` (or a mapping with those keys).
+Config5 = Annotated[
+    list[float],
+    BeforeValidator(_config_from_mapping),
+    Field(min_length=5, max_length=5),
+]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class World(Strict):
+    xmin: float = -10.0
+    xmax: float = 10.0
+    ymin: float = -10.0
+    ymax: float = 10.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> World:
+        if not (self.xmin < self.xmax and self.ymin < self.ymax):
+            raise ValueError("world bounds need xmin < xmax and ymin < ymax")
+        return self
+
+
+class Distribution(Strict):
+    """Where a group's robots start."""
+
+    kind: Literal["normal", "uniform", "grid"] = "normal"
+    centre: tuple[float, float] | None = None  # default: the group's initial ellipse centre
+    std: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] = (1.0, 1.0)
+    region: tuple[float, float, float, float] | None = None  # xmin, ymin, xmax, ymax
+    inside_ellipse: bool = True  # reject positions outside the group's initial ellipse
+    clearance: Annotated[float, Field(ge=0)] = 0.1  # extra gap between robots at the start
+
+    @model_validator(mode="after")
+    def _region(self) -> Distribution:
+        if self.kind == "uniform" and self.region is None:
+            raise ValueError("a uniform distribution needs a region [xmin, ymin, xmax, ymax]")
+        if self.region is not None:
+            x0, y0, x1, y1 = self.region
+            if not (x0 < x1 and y0 < y1):
+                raise ValueError("region needs xmin < xmax and ymin < ymax")
+        return self
+
+
+class Robots(Strict):
+    count: Annotated[int, Field(ge=1, le=10_000_000)]
+    radius: Annotated[float, Field(gt=0)] = 0.2
+    distribution: Distribution = Distribution()
+
+
+class Gains(Strict):
+    """Eq. 4's gains for the group's robots."""
+
+    k1: Annotated[float, Field(ge=0)] = 3.0  # aggregation (height of the wall of U)
+    k2: Annotated[float, Field(ge=0)] = 1.0  # damping
+    gamma: Annotated[float, Field(gt=0)] = 4.0  # 1 / (wall thickness)^2
+    delta: Annotated[float, Field(gt=0)] = 0.6  # repulsion range (centre to centre)
+    k_rep: Annotated[float, Field(ge=0)] = 0.005  # repulsion gain
+
+
+class Controller(Strict):
+    """The abstraction's second-order controller and how waypoints are passed."""
+
+    kp: Annotated[float, Field(gt=0)] = 1.0
+    kd: Annotated[float, Field(ge=0)] = 2.0
+    max_speed: Annotated[float, Field(gt=0)] = 0.3
+    max_accel: Annotated[float, Field(gt=0)] = 0.5
+    max_angular_speed: Annotated[float, Field(gt=0)] = 0.3
+    max_shape_rate: Annotated[float, Field(gt=0)] = 0.3
+    position_tol: Annotated[float, Field(gt=0)] = 0.1
+    angle_tol: Annotated[float, Field(gt=0)] = 0.05
+    shape_tol: Annotated[float, Field(gt=0)] = 0.05
+    pass_factor: Annotated[float, Field(ge=1)] = 5.0
+    hold: Annotated[float, Field(ge=0)] = 0.0  # seconds at each waypoint
+
+
+class Group(Strict):
+    name: str
+    robots: Robots
+    ellipse: Config5
+    target: Config5 | None = None
+    waypoints: list[Config5] | None = None
+    gains: Gains = Gains()
+    controller: Controller = Controller()
+
+    @field_validator("ellipse", "target")
+    @classmethod
+    def _valid_config(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is None else _check_config(v)
+
+    @field_validator("waypoints")
+    @classmethod
+    def _valid_waypoints(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is None:
+            return v
+        if not v:
+            raise ValueError("waypoints must not be empty")
+        return [_check_config(w) for w in v]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Group:
+        if self.target is not None and self.waypoints is not None:
+            raise ValueError("give either target or waypoints, not both")
+        if self.gains.delta <= 2 * self.robots.radius:
+            raise ValueError(
+                f"gains.delta ({self.gains.delta}) must exceed the robots' diameter "
+                f"({2 * self.robots.radius})"
+            )
+        return self
+
+    def path(self) -> list[list[float]]:
+        """Waypoints to follow; a target is a single waypoint, neither means: stay."""
+        if self.waypoints is not None:
+            return self.waypoints
+        if self.target is not None:
+            return [self.target]
+        return [self.ellipse]
+
+
+class Simulation(Strict):
+    dt: Annotated[float, Field(gt=0, le=1)] = 0.05
+    max_steps: Annotated[int, Field(ge=1)] = 5000
+    record_stride: Annotated[int, Field(ge=1)] = 10
+    seed: Annotated[int, Field(ge=0)] = 0
+    max_speed: Annotated[float, Field(ge=0)] = 1.0  # robots' speed limit (0: none)
+    max_accel: Annotated[float, Field(ge=0)] = 10.0  # robots' acceleration limit (0: none)
+    engine: Literal["numba", "reference"] = "numba"
+    stop_on_completion: bool = True
+
+
+class Completion(Strict):
+    """``settled``: every group has arrived at its last waypoint, at least ``cohesion`` of the
+    robots are inside their ellipse and the robots' mean speed is below ``speed``."""
+
+    kind: Literal["settled"] = "settled"
+    cohesion: Annotated[float, Field(ge=0, le=1)] = 0.95
+    speed: Annotated[float, Field(gt=0)] = 0.05
+
+
+class Scenario(Strict):
+    name: str
+    description: str = ""
+    world: World = World()
+    groups: Annotated[list[Group], Field(min_length=1)]
+    simulation: Simulation = Simulation()
+    completion: Completion = Completion()
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> Scenario:
+        names = [g.name for g in self.groups]
+        if len(set(names)) != len(names):
+            raise ValueError(f"group names must be unique, got {names}")
+        return self
+
+    def with_overrides(self, **simulation: Any) -> Scenario:
+        """A copy with some ``simulation`` fields replaced (validated again)."""
+        data = self.model_dump(mode="json")
+        data["simulation"].update({k: v for k, v in simulation.items() if v is not None})
+        return Scenario.model_validate(data)
+
+    def to_yaml(self) -> str:
+        """The fully resolved scenario: every default written out."""
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+    def content_hash(self) -> str:
+        """A stable hash of the resolved content (for result stores)."""
+        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# -- loading -------------------------------------------------------------------------------------
+
+
+def _field_path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            # pydantic names union members and validators in the location: not the user's words.
+            if part in ("function-after", "function-before") or str(part).startswith("list["):
+                continue
+            out += ("." if out else "") + str(part)
+    return out or "(root)"
+
+
+def _problem(err: dict[str, Any]) -> str:
+    msg = str(err.get("msg", "invalid"))
+    for prefix in ("Value error, ", "Assertion failed, "):
+        if msg.startswith(prefix):
+            msg = msg[len(prefix) :]
+    if err.get("type") == "extra_forbidden":
+        msg = "unknown key"
+    return msg.replace("\n", " ")
+
+
+def bundled_names() -> list[str]:
+    """Names of the bundled scenarios."""
+    folder = resources.files("swarmnav.experiments") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def bundled_path(name: str) -> Path:
+    return Path(str(resources.files("swarmnav.experiments") / "scenarios" / f"{name}.yaml"))
+
+
+def parse_scenario(data: Any, file: str) -> Scenario:
+    """Validate parsed YAML; raise ``ScenarioError`` naming the first bad field."""
+    if data is None:
+        raise ScenarioError(file, "(root)", "file is empty")
+    if not isinstance(data, dict):
+        raise ScenarioError(file, "(root)", f"expected a mapping, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ScenarioError(file, _field_path(tuple(err["loc"])), _problem(err)) from None
+
+
+def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
+    """Load a scenario from a file, or a bundled one by name. Returns it and its path."""
+    path = Path(spec)
+    if not path.exists() and str(spec) in bundled_names():
+        path = bundled_path(str(spec))
+    name = str(spec)
+    if not path.exists():
+        known = ", ".join(bundled_names())
+        raise ScenarioError(name, "(file)", f"no such file or bundled scenario (bundled: {known})")
+    if path.is_dir():
+        raise ScenarioError(name, "(file)", "is a directory, not a scenario file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(name, "(file)", f"cannot be read: {exc}") from None
+    if not text.strip():
+        raise ScenarioError(name, "(root)", "file is empty")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "(yaml)"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(name, where, f"YAML syntax error: {problem}") from None
+    return parse_scenario(data, name), path

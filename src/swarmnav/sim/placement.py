@@ -1,0 +1,143 @@
+"""Initial positions of robots: normal, uniform or grid, without overlap, inside an ellipse.
+
+Random placements draw candidates from a seeded ``numpy.random.Generator`` and accept them in
+order when they keep a clearance from every robot accepted before (a grid hash makes each test
+O(1)), so the same seed always gives the same positions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmnav.geometry.ellipse import contains
+
+FloatArray = NDArray[np.float64]
+
+
+class PlacementError(ValueError):
+    """The requested robots do not fit in the region."""
+
+
+def _accept_non_overlapping(
+    candidates: FloatArray, spacing: float, count: int, existing: FloatArray
+) -> FloatArray:
+    cell = spacing
+    buckets: dict[tuple[int, int], list[int]] = {}
+    pts: list[tuple[float, float]] = []
+
+    def free(x: float, y: float) -> bool:
+        cx, cy = math.floor(x / cell), math.floor(y / cell)
+        for ox in (-1, 0, 1):
+            for oy in (-1, 0, 1):
+                for k in buckets.get((cx + ox, cy + oy), ()):
+                    px, py = pts[k]
+                    if (px - x) ** 2 + (py - y) ** 2 < spacing * spacing:
+                        return False
+        return True
+
+    def add(x: float, y: float) -> None:
+        buckets.setdefault((math.floor(x / cell), math.floor(y / cell)), []).append(len(pts))
+        pts.append((x, y))
+
+    for x, y in existing:
+        add(float(x), float(y))
+    n0 = len(pts)
+    for x, y in candidates:
+        if len(pts) - n0 >= count:
+            break
+        if free(float(x), float(y)):
+            add(float(x), float(y))
+    return np.asarray(pts[n0:], dtype=float).reshape(-1, 2)
+
+
+def place_robots(
+    rng: np.random.Generator,
+    count: int,
+    radius: float,
+    kind: str,
+    *,
+    centre: tuple[float, float] = (0.0, 0.0),
+    std: tuple[float, float] = (1.0, 1.0),
+    region: tuple[float, float, float, float] | None = None,
+    inside: FloatArray | None = None,
+    clearance: float = 0.05,
+    existing: FloatArray | None = None,
+    max_batches: int = 200,
+) -> FloatArray:
+    """``count`` robot centres, at least ``2 radius + clearance`` apart (and from ``existing``).
+
+    ``kind``: ``"normal"`` (``centre``, ``std``), ``"uniform"`` (``region`` =
+    ``(xmin, ymin, xmax, ymax)``) or ``"grid"`` (a hexagonal lattice filling ``region`` or,
+    without one, centred on ``centre``). ``inside``: an ellipse ``[x, y, theta, s, t]`` that
+    every robot must be inside (rejection; robots touching its boundary are rejected too).
+    """
+    if count < 0:
+        raise PlacementError("count must be >= 0")
+    existing = np.zeros((0, 2)) if existing is None else np.asarray(existing, dtype=float)
+    spacing = 2.0 * radius + clearance
+    if count == 0:
+        return np.zeros((0, 2))
+
+    def keep(p: FloatArray) -> FloatArray:
+        if inside is None:
+            return p
+        e = inside
+        # Shrink by a radius so the robot's body, not just its centre, is inside.
+        s, t = max(e[3] - radius, 1e-9), max(e[4] - radius, 1e-9)
+        return p[contains(p, e[0], e[1], e[2], s, t)]
+
+    if kind == "grid":
+        side = math.ceil(math.sqrt(count)) + 2
+        if region is not None:
+            xmin, ymin, xmax, ymax = region
+            nx = int((xmax - xmin) / spacing) + 1
+            ny = int((ymax - ymin) / (spacing * math.sqrt(3) / 2)) + 1
+        else:
+            nx = ny = side
+            xmin = centre[0] - (nx - 1) * spacing / 2
+            ymin = centre[1] - (ny - 1) * spacing * math.sqrt(3) / 4
+        for _ in range(6):
+            ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
+            x = xmin + (ix + 0.5 * (iy % 2)) * spacing
+            y = ymin + iy * spacing * math.sqrt(3) / 2
+            pts = keep(np.column_stack((x.ravel(), y.ravel())))
+            if region is not None:
+                ok = (pts[:, 0] <= region[2]) & (pts[:, 1] <= region[3])
+                pts = pts[ok]
+            if len(pts) >= count or region is not None:
+                break
+            nx, ny = nx * 2, ny * 2
+            xmin = centre[0] - (nx - 1) * spacing / 2
+            ymin = centre[1] - (ny - 1) * spacing * math.sqrt(3) / 4
+        if len(pts) < count:
+            raise PlacementError(f"only {len(pts)} of {count} robots fit on the grid")
+        # Closest lattice points to the centre first: a compact block.
+        c = np.asarray(centre if region is None else ((region[0] + region[2]) / 2,
+                                                      (region[1] + region[3]) / 2))  # fmt: skip
+        order = np.argsort(np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]), kind="stable")
+        return pts[order[:count]]
+
+    out = np.zeros((0, 2))
+    batch = max(4 * count, 64)
+    for _ in range(max_batches):
+        if kind == "normal":
+            cand = rng.normal(loc=centre, scale=std, size=(batch, 2))
+        elif kind == "uniform":
+            if region is None:
+                raise PlacementError("a uniform placement needs a region")
+            lo, hi = np.array(region[:2]), np.array(region[2:])
+            cand = lo + (hi - lo) * rng.random((batch, 2))
+        else:
+            raise PlacementError(f"unknown placement {kind!r}")
+        cand = keep(cand)
+        new = _accept_non_overlapping(cand, spacing, count - len(out), np.vstack((existing, out)))
+        out = np.vstack((out, new))
+        if len(out) >= count:
+            return out[:count]
+    raise PlacementError(
+        f"could not place {count} robots of radius {radius} without overlap "
+        f"(placed {len(out)}): enlarge the region or the ellipse"
+    )

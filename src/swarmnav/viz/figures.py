@@ -1,0 +1,153 @@
+"""Figures in the style of the paper: robots as discs coloured by group, ellipses outlined."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import EllipseCollection
+from matplotlib.patches import Ellipse as EllipsePatch
+
+from swarmnav.io import atomic_save
+
+COLOURS = plt.get_cmap("tab10").colors
+
+
+def _extent(rec: dict[str, np.ndarray], scenario: Any) -> tuple[float, float, float, float]:
+    pos = rec["positions"]
+    par = rec["params"]
+    r = float(np.max(rec["radius"])) if len(rec["radius"]) else 0.0
+    ext = np.maximum(par[..., 3], par[..., 4])
+    xmin = min(pos[..., 0].min() - r, (par[..., 0] - ext).min())
+    xmax = max(pos[..., 0].max() + r, (par[..., 0] + ext).max())
+    ymin = min(pos[..., 1].min() - r, (par[..., 1] - ext).min())
+    ymax = max(pos[..., 1].max() + r, (par[..., 1] + ext).max())
+    pad = 0.05 * max(xmax - xmin, ymax - ymin)
+    return xmin - pad, xmax + pad, ymin - pad, ymax + pad
+
+
+def draw_frame(
+    ax: plt.Axes,
+    positions: np.ndarray,
+    params: np.ndarray,
+    group: np.ndarray,
+    radius: np.ndarray,
+    obstacles: list[np.ndarray] | None = None,
+) -> None:
+    """Robots as discs (true size) coloured by group, each group's ellipse outlined."""
+    for poly in obstacles or ():
+        ax.fill(poly[:, 0], poly[:, 1], color="0.35", zorder=1)
+    colours = np.array([COLOURS[g % len(COLOURS)] for g in group]).reshape(-1, 3)
+    d = 2 * radius
+    ax.add_collection(
+        EllipseCollection(
+            d, d, np.zeros_like(d), units="xy", offsets=positions,
+            offset_transform=ax.transData, facecolors=colours, edgecolors="k",
+            linewidths=0.3, zorder=3,
+        )
+    )  # fmt: skip
+    for gi, (x, y, th, s, t) in enumerate(params):
+        ax.add_patch(
+            EllipsePatch(
+                (x, y), 2 * s, 2 * t, angle=math.degrees(th), fill=False,
+                edgecolor=COLOURS[gi % len(COLOURS)], linewidth=1.2, linestyle="--", zorder=2,
+            )
+        )  # fmt: skip
+    ax.set_aspect("equal")
+
+
+def snapshot_indices(n_frames: int, panels: int = 6) -> list[int]:
+    if n_frames <= panels:
+        return list(range(n_frames))
+    return [round(k * (n_frames - 1) / (panels - 1)) for k in range(panels)]
+
+
+def save_snapshots(
+    rec: dict[str, np.ndarray],
+    scenario: Any,
+    path: Path,
+    title: str = "",
+    obstacles: list[np.ndarray] | None = None,
+) -> Path:
+    """Six panels (a)-(f) evenly spaced in time, the time under each."""
+    idx = snapshot_indices(len(rec["steps"]))
+    fig, axes = plt.subplots(2, 3, figsize=(12, 8.2))
+    x0, x1, y0, y1 = _extent(rec, scenario)
+    for k, ax in enumerate(axes.ravel()):
+        if k >= len(idx):
+            ax.axis("off")
+            continue
+        i = idx[k]
+        draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
+                   obstacles)  # fmt: skip
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel(f"({'abcdef'[k]}) t = {rec['time'][i]:.1f} s", fontsize=10)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def save_animation(
+    rec: dict[str, np.ndarray],
+    scenario: Any,
+    path: Path,
+    max_frames: int = 80,
+    obstacles: list[np.ndarray] | None = None,
+) -> Path:
+    """An animated GIF of the recording (at most ``max_frames`` frames, evenly spaced)."""
+    from PIL import Image
+
+    n = len(rec["steps"])
+    idx = np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
+    x0, x1, y0, y1 = _extent(rec, scenario)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.4))
+    frames = []
+    for i in idx:
+        ax.clear()
+        draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
+                   obstacles)  # fmt: skip
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_title(f"t = {rec['time'][i]:.1f} s", fontsize=9)
+        ax.tick_params(labelsize=7)
+        fig.canvas.draw()
+        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
+    plt.close(fig)
+    pal = [f.convert("P", palette=Image.Palette.ADAPTIVE, colors=64) for f in frames]
+    atomic_save(
+        path,
+        lambda p: pal[0].save(
+            p, format="GIF", save_all=True, append_images=pal[1:], duration=80, loop=0
+        ),
+    )
+    return path
+
+
+def plot_series(
+    series: dict[str, dict[str, list[float]]], path: Path, keys: tuple[str, ...]
+) -> Path:
+    """Line plots of time series, one panel per key, one line per label."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, key in zip(axes, keys, strict=True):
+        for label, s in series.items():
+            ax.plot(s["time"], s[key], label=label)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(key.replace("_", " "))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path

@@ -1,0 +1,144 @@
+"""Eq. 4, the cell lists, the bodies' physics, against straightforward references."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist, squareform
+
+from swarmnav.control.robot import (
+    GAP_FLOOR,
+    repulsion_magnitude,
+    robot_control,
+    robot_control_reference,
+)
+from swarmnav.geometry.cells import build_cell_list, neighbour_pairs
+from swarmnav.geometry.ellipse import potential_grad
+from swarmnav.sim import physics
+
+
+def _swarm(rng, n=400, groups=3, spread=6.0):
+    pos = rng.uniform(-spread, spread, (n, 2))
+    vel = rng.normal(scale=0.3, size=(n, 2))
+    group = rng.integers(0, groups, n)
+    radius = rng.choice([0.15, 0.2], n)
+    ellipses = np.column_stack(
+        (
+            rng.uniform(-3, 3, groups),
+            rng.uniform(-3, 3, groups),
+            rng.uniform(-3, 3, groups),
+            rng.uniform(1, 5, groups),
+            rng.uniform(1, 5, groups),
+        )
+    )
+    gains = dict(
+        k1=rng.uniform(0.5, 4, groups),
+        k2=rng.uniform(0.1, 2, groups),
+        gamma=rng.uniform(0.5, 5, groups),
+        delta=rng.uniform(0.5, 0.9, groups),
+        k_rep=rng.uniform(0.001, 0.01, groups),
+    )
+    return pos, vel, group, radius, ellipses, gains
+
+
+def test_neighbour_pairs_match_brute_force(rng):
+    for spread in (2.0, 10.0, 1000.0):  # dense, sparse, and far too sparse for a full grid
+        pos = rng.uniform(-spread, spread, (700, 2))
+        pairs = neighbour_pairs(pos, 0.8)
+        d = squareform(pdist(pos))
+        i, j = np.nonzero(np.triu(d < 0.8, k=1))
+        np.testing.assert_array_equal(pairs, np.column_stack((i, j)))
+
+
+def test_cell_list_holds_every_robot_once(rng):
+    pos = rng.normal(size=(1000, 2)) * 5
+    cl = build_cell_list(pos, 0.6)
+    assert sorted(cl.order.tolist()) == list(range(1000))
+    assert cl.size >= 0.6
+    for c in rng.integers(0, cl.nx * cl.ny, 50):
+        members = cl.order[cl.start[c] : cl.start[c + 1]]
+        assert np.all(cl.cell[members] == c)
+        assert np.all(np.diff(members) > 0)  # stable: index order inside a cell
+
+
+def test_compiled_control_matches_the_reference(rng):
+    for _ in range(5):
+        pos, vel, group, radius, ellipses, gains = _swarm(rng)
+        args = (pos, vel, group, radius, ellipses, *gains.values())
+        u_fast, d_fast = robot_control(*args)
+        u_ref, d_ref = robot_control_reference(*args)
+        np.testing.assert_allclose(u_fast, u_ref, rtol=1e-10, atol=1e-10)
+        assert d_fast == pytest.approx(d_ref, rel=1e-12)
+
+
+def test_each_robot_is_evaluated_against_its_own_group_only(rng):
+    pos, vel, group, radius, ellipses, gains = _swarm(rng, n=60, spread=30)
+    gains["k_rep"][:] = 0.0  # isolate the aggregation and damping terms
+    u, _ = robot_control(pos, vel, group, radius, ellipses, *gains.values())
+    e = ellipses[group]
+    expected = (
+        -gains["k1"][group][:, None] * potential_grad(pos, *e.T, gains["gamma"][group])
+        - gains["k2"][group][:, None] * vel
+    )
+    np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-14)
+
+
+def test_pair_repulsion_follows_the_documented_formula():
+    r, delta, k = 0.2, 0.6, 0.004
+    for d in (0.41, 0.45, 0.5, 0.59, 0.61, 0.39):
+        pos = np.array([[0.0, 0.0], [d, 0.0]])
+        args = (pos, np.zeros((2, 2)), np.zeros(2, np.int64), np.full(2, r),
+                np.array([[50.0, 50.0, 0, 1, 1]]), np.zeros(1), np.zeros(1), np.ones(1),
+                np.full(1, delta), np.full(1, k))  # fmt: skip
+        u, _ = robot_control(*args)
+        gap, gap0 = d - 2 * r, delta - 2 * r
+        g = max(gap, GAP_FLOOR * r)
+        mag = k * (1 / g - 1 / gap0) / g**2 if d < delta else 0.0
+        np.testing.assert_allclose(u[0], [-mag, 0.0], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(u[1], [mag, 0.0], rtol=1e-12, atol=1e-15)
+    # It grows without bound as the gap closes (up to the floor) and vanishes at delta.
+    gaps = np.array([0.1, 0.01, 0.001])
+    m = repulsion_magnitude(gaps, 0.2, 1.0, 0.2)
+    assert np.all(np.diff(m) > 0) and m[-1] > 1e8
+    assert repulsion_magnitude(np.array([0.2]), 0.2, 1.0, 0.2)[0] == 0.0
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_contact_pass_separates_overlapping_discs_and_stops_approach(rng, compiled):
+    pos = rng.uniform(-3, 3, (300, 2))  # dense: many overlaps
+    vel = rng.normal(size=(300, 2))
+    radius = np.full(300, 0.1)
+    before = pdist(pos)
+    n_over = int((before < 0.2 * (1 - physics.CONTACT_RTOL)).sum())
+    if compiled:
+        cl = build_cell_list(pos, 0.6)
+        contacts, left = physics.resolve_contacts(pos, vel, radius, cl, max_sweeps=200)
+    else:
+        contacts, left = physics.resolve_contacts_reference(pos, vel, radius, max_sweeps=200)
+    assert contacts == n_over > 0
+    assert left == 0
+    assert pdist(pos).min() >= 0.2 * (1 - 1e-6)
+
+
+def test_contact_pass_cancels_the_approach_speed_of_a_head_on_pair():
+    pos = np.array([[0.0, 0.0], [0.35, 0.0]])
+    vel = np.array([[1.0, 0.5], [-1.0, 0.0]])
+    radius = np.full(2, 0.2)
+    contacts, left = physics.resolve_contacts(pos, vel, radius, build_cell_list(pos, 0.6))
+    assert (contacts, left) == (1, 0)
+    np.testing.assert_allclose(pos[1] - pos[0], [0.4 * (1 + physics.CONTACT_SKIN), 0.0])
+    np.testing.assert_allclose(vel, [[0.0, 0.5], [0.0, 0.0]])  # normal parts cancelled
+
+
+def test_integration_respects_the_limits(rng):
+    pos = np.zeros((500, 2))
+    vel = rng.normal(size=(500, 2))
+    u = rng.normal(scale=50, size=(500, 2))
+    ref_pos, ref_vel = pos.copy(), vel.copy()
+    physics.integrate(pos, vel, u, 0.05, 0.8, 3.0)
+    physics.integrate_reference(ref_pos, ref_vel, u, 0.05, 0.8, 3.0)
+    np.testing.assert_allclose(pos, ref_pos, atol=1e-15)
+    np.testing.assert_allclose(vel, ref_vel, atol=1e-15)
+    assert np.hypot(*vel.T).max() <= 0.8 * (1 + 1e-12)
+    np.testing.assert_allclose(pos, vel * 0.05)  # semi-implicit: the new speed moves the robot
+    assert math.isclose(np.hypot(*(vel - (ref_vel)).T).max(), 0.0, abs_tol=1e-15)
