@@ -65,16 +65,22 @@ def test_compiled_control_matches_the_reference(rng):
     for _ in range(5):
         pos, vel, group, radius, ellipses, gains = _swarm(rng)
         args = (pos, vel, group, radius, ellipses, *gains.values())
-        u_fast, d_fast = robot_control(*args)
-        u_ref, d_ref = robot_control_reference(*args)
+        u_fast, d_fast, g_fast = robot_control(*args)
+        u_ref, d_ref, g_ref = robot_control_reference(*args)
         np.testing.assert_allclose(u_fast, u_ref, rtol=1e-10, atol=1e-10)
         assert d_fast == pytest.approx(d_ref, rel=1e-12)
+        assert g_fast == pytest.approx(g_ref, rel=1e-12)
+        # Brute force: the smallest gap between robots of different groups within delta.
+        d = squareform(pdist(pos))
+        gap = d - radius[:, None] - radius[None, :]
+        mask = (group[:, None] != group[None, :]) & (d < gains["delta"][group][:, None])
+        assert g_ref == pytest.approx(gap[mask].min(), rel=1e-12)
 
 
 def test_each_robot_is_evaluated_against_its_own_group_only(rng):
     pos, vel, group, radius, ellipses, gains = _swarm(rng, n=60, spread=30)
     gains["k_rep"][:] = 0.0  # isolate the aggregation and damping terms
-    u, _ = robot_control(pos, vel, group, radius, ellipses, *gains.values())
+    u, _, _ = robot_control(pos, vel, group, radius, ellipses, *gains.values())
     e = ellipses[group]
     expected = (
         -gains["k1"][group][:, None] * potential_grad(pos, *e.T, gains["gamma"][group])
@@ -90,7 +96,7 @@ def test_pair_repulsion_follows_the_documented_formula():
         args = (pos, np.zeros((2, 2)), np.zeros(2, np.int64), np.full(2, r),
                 np.array([[50.0, 50.0, 0, 1, 1]]), np.zeros(1), np.zeros(1), np.ones(1),
                 np.full(1, delta), np.full(1, k))  # fmt: skip
-        u, _ = robot_control(*args)
+        u, _, _ = robot_control(*args)
         gap, gap0 = d - 2 * r, delta - 2 * r
         g = max(gap, GAP_FLOOR * r)
         mag = k * (1 / g - 1 / gap0) / g**2 if d < delta else 0.0

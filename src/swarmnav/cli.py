@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from swarmnav.experiments.scenario import ScenarioError, bundled_names, load_scenario
+from swarmnav.experiments.scenario import METHODS, ScenarioError, bundled_names, load_scenario
 
 app = typer.Typer(
     add_completion=False,
@@ -45,13 +45,20 @@ def _progress() -> Progress:
     )
 
 
-def run_one(spec: str, out_dir: Path, seed: int | None, steps: int | None, render: bool) -> dict:
-    from swarmnav.experiments.runner import run_scenario, write_results
+def check_method(method: str | None) -> None:
+    if method is not None and method not in METHODS:
+        fail(f"--method: unknown method {method!r} (one of {', '.join(METHODS)})")
+
+
+def run_result(spec: str, seed: int | None, steps: int | None, method: str | None = None):
+    """Load, override and run a scenario, with a progress bar; bad input exits with status 2."""
+    from swarmnav.experiments.runner import run_scenario
     from swarmnav.sim.placement import PlacementError
 
+    check_method(method)
     try:
         scenario, _ = load_scenario(spec)
-        scenario = scenario.with_overrides(seed=seed, max_steps=steps)
+        scenario = scenario.with_overrides(method=method, seed=seed, max_steps=steps)
     except ScenarioError as exc:
         fail(str(exc))
     with _progress() as bar:
@@ -62,6 +69,20 @@ def run_one(spec: str, out_dir: Path, seed: int | None, steps: int | None, rende
             )
         except PlacementError as exc:
             fail(f"{spec}: groups.robots.distribution: {exc}")
+    return result
+
+
+def run_one(
+    spec: str,
+    out_dir: Path,
+    seed: int | None,
+    steps: int | None,
+    render: bool,
+    method: str | None = None,
+) -> dict:
+    from swarmnav.experiments.runner import write_results
+
+    result = run_result(spec, seed, steps, method)
     write_results(result, out_dir, render=render)
     return result.metrics
 
@@ -73,20 +94,61 @@ def run(
     seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
     steps: Annotated[int | None, typer.Option(help="Override the maximum steps.")] = None,
     no_render: Annotated[bool, typer.Option("--no-render", help="Skip the GIF.")] = False,
+    method: Annotated[
+        str | None,
+        typer.Option(help="Override the method: coordinated, uncoordinated, abstraction-only."),
+    ] = None,
 ) -> None:
     """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures."""
     if seed is not None and seed < 0:
         fail("--seed: must be >= 0")
     if steps is not None and steps < 1:
         fail("--steps: must be >= 1")
-    m = run_one(scenario, out_dir, seed, steps, render=not no_render)
+    m = run_one(scenario, out_dir, seed, steps, render=not no_render, method=method)
+    out.print(summary_line(m))
+    out.print(f"results in {out_dir}/")
+
+
+def summary_line(m: dict) -> str:
     state = "completed" if m["completed"] else "did not complete"
     at = f" at step {m['completion_step']}" if m["completed"] else f" in {m['steps']} steps"
-    out.print(
-        f"{m['scenario']}: {m['n_robots']} robots {state}{at}; cohesion {m['cohesion']:.3f}, "
+    coh = "n/a" if m["cohesion"] is None else f"{m['cohesion']:.3f}"
+    return (
+        f"{m['scenario']} [{m['method']}]: {m['n_robots']} robots {state}{at}; cohesion {coh}, "
         f"contacts {m['contacts']}, min pair distance {m['min_pair_distance']}"
     )
-    out.print(f"results in {out_dir}/")
+
+
+@app.command()
+def compare(
+    scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path(
+        "results/compare"
+    ),
+    methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = (
+        "uncoordinated,coordinated"
+    ),
+    seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
+    steps: Annotated[int | None, typer.Option(help="Override the maximum steps.")] = None,
+) -> None:
+    """Run a scenario with several methods; snapshots side by side (paper Figs. 6 and 7) and
+    speed, coherence and cohesion over time."""
+    from swarmnav.experiments.runner import write_results
+    from swarmnav.viz.figures import save_comparison, save_series_comparison
+
+    names = [m.strip() for m in methods.split(",") if m.strip()]
+    if not names:
+        fail("--methods: give at least one method")
+    for m in names:
+        check_method(m)
+    results = {}
+    for m in names:
+        results[m] = run_result(scenario, seed, steps, m)
+        write_results(results[m], out_dir / m, render=False)
+        out.print(summary_line(results[m].metrics))
+    save_comparison(results, out_dir / "snapshots_side_by_side.png")
+    save_series_comparison(results, out_dir / "speed_cohesion.png")
+    out.print(f"results in {out_dir}/ (snapshots_side_by_side.png, speed_cohesion.png)")
 
 
 @app.command()
@@ -139,6 +201,15 @@ def demo(
             f"cohesion={m['cohesion']:.3f} contacts={m['contacts']}"
         )
     out.print(f"results in {out_dir}/ (snapshots.png, animation.gif, metrics.json per run)")
+
+
+try:
+    from swarmnav.cli_sweep import plot_sweep_cmd, sweep
+except ImportError:  # pragma: no cover
+    pass
+else:
+    app.command("sweep")(sweep)
+    app.command("plot-sweep")(plot_sweep_cmd)
 
 
 def main() -> None:

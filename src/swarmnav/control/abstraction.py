@@ -30,6 +30,7 @@ class AbstractionGains:
     kd: float = 2.0
     max_speed: float = 0.3
     max_accel: float = 0.5
+    max_group_accel: float = 1.0  # limit of the group forces (eq. 7's k3 sum D) on the centre
     max_angular_speed: float = 0.3
     max_shape_rate: float = 0.3
 
@@ -49,7 +50,8 @@ def pd_accel(
     return kp[:, None] * e - kd[:, None] * rates
 
 
-def _clip_norm(v: FloatArray, limit: FloatArray) -> FloatArray:
+def clip_norm(v: FloatArray, limit: FloatArray) -> FloatArray:
+    """Rows of ``v (G, 2)`` scaled down to norm at most ``limit (G,)``."""
     n = np.hypot(v[:, 0], v[:, 1])
     scale = np.where(n > limit, limit / np.where(n > 0, n, 1.0), 1.0)
     return v * scale[:, None]
@@ -67,9 +69,9 @@ def integrate_abstraction(
 ) -> tuple[FloatArray, FloatArray]:
     """One semi-implicit Euler step of the abstraction with its limits; returns new arrays."""
     a = np.array(accel, dtype=float)
-    a[:, :2] = _clip_norm(a[:, :2], max_accel)
+    a[:, :2] = clip_norm(a[:, :2], max_accel)
     v = rates + a * dt
-    v[:, :2] = _clip_norm(v[:, :2], max_speed)
+    v[:, :2] = clip_norm(v[:, :2], max_speed)
     v[:, 2] = np.clip(v[:, 2], -max_angular_speed, max_angular_speed)
     v[:, 3:] = np.clip(v[:, 3:], -max_shape_rate[:, None], max_shape_rate[:, None])
     p = params + v * dt

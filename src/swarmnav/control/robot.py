@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from swarmnav.geometry.cells import build_cell_list
-from swarmnav.geometry.ellipse import CENTRE_CUTOFF, potential_grad
+from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
 
@@ -52,12 +52,14 @@ def robot_control_reference(
     gamma: FloatArray,
     delta: FloatArray,
     k_rep: FloatArray,
-) -> tuple[FloatArray, float]:
-    """Eq. 4 for every robot, the straightforward way. Returns ``(u (N, 2), min pair distance)``.
+) -> tuple[FloatArray, float, float]:
+    """Eq. 4 for every robot, the straightforward way.
+
+    Returns ``(u (N, 2), min pair distance, min gap between robots of different groups)``.
 
     ``ellipses`` is ``(G, 5)``; ``k1 .. k_rep`` are per group, ``radius`` per robot. A group with
     ``k1 = 0`` contributes no aggregation term. The minimum distance is over pairs closer than
-    the largest ``delta`` (``inf`` if there is none).
+    each robot's ``delta`` (``inf`` if there is none), and so is the gap.
     """
     e = ellipses[group]
     grad = potential_grad(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma[group])
@@ -65,6 +67,7 @@ def robot_control_reference(
     n = len(positions)
     pairs = cKDTree(positions).query_pairs(float(delta.max()), output_type="ndarray")
     min_d = math.inf
+    min_gap_other = math.inf
     if len(pairs):
         # Each robot applies its own gains: robot i feels k when d < delta_i.
         i = np.concatenate((pairs[:, 0], pairs[:, 1]))
@@ -75,12 +78,14 @@ def robot_control_reference(
         near = d < delta[gi]
         min_d = float(d[near].min()) if near.any() else math.inf
         gap = d - radius[i] - radius[j]
+        other = near & (group[i] != group[j])
+        min_gap_other = float(gap[other].min()) if other.any() else math.inf
         gap0 = delta[gi] - radius[i] - radius[j]
         mag = np.where(near, repulsion_magnitude(gap, gap0, k_rep[gi], radius[i]), 0.0)
         f = diff * (mag / np.where(d > 0, d, 1.0))[:, None]
         u[:, 0] += np.bincount(i, weights=f[:, 0], minlength=n)
         u[:, 1] += np.bincount(i, weights=f[:, 1], minlength=n)
-    return u, min_d
+    return u, min_d, min_gap_other
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -112,7 +117,7 @@ def _grad_u(px, py, ex, ey, c, sn, s, t, gamma):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, parallel=True)
 def _control_cells(
-    positions, velocities, group, radius, table, order, start, cell, nx, ny, u, min_d
+    positions, velocities, group, radius, table, order, start, cell, nx, ny, u, min_d, gap_other
 ):  # pragma: no cover - compiled
     # table columns: x, y, cos, sin, s, t, gamma, k1, k2, delta, k_rep
     n = positions.shape[0]
@@ -146,6 +151,7 @@ def _control_cells(
         fx = 0.0
         fy = 0.0
         best = np.inf
+        best_other = np.inf
         ci = cell[i]
         cx = ci % nx
         cy = ci // nx
@@ -165,6 +171,8 @@ def _control_cells(
                     best = min(best, d)
                     rj = radius[j]
                     gap = d - ri - rj
+                    if group[j] != g:
+                        best_other = min(best_other, gap)
                     gap0 = delta - ri - rj
                     if gap >= gap0:
                         continue
@@ -176,6 +184,7 @@ def _control_cells(
         u[i, 0] = ux + fx
         u[i, 1] = uy + fy
         min_d[i] = best
+        gap_other[i] = best_other
 
 
 def group_table(
@@ -219,14 +228,39 @@ def robot_control(
     delta: FloatArray,
     k_rep: FloatArray,
     out: FloatArray | None = None,
-) -> tuple[FloatArray, float]:
+) -> tuple[FloatArray, float, float]:
     """Eq. 4 for every robot over cell lists (numba, parallel). Same contract as the reference."""
     table = group_table(ellipses, k1, k2, gamma, delta, k_rep)
     cl = build_cell_list(positions, float(np.max(delta)))
     u = np.empty_like(positions) if out is None else out
     min_d = np.empty(len(positions))
+    gap_other = np.empty(len(positions))
     _control_cells(
         positions, velocities, group, radius, table, cl.order, cl.start, cl.cell, cl.nx, cl.ny,
-        u, min_d,
+        u, min_d, gap_other,
     )  # fmt: skip
-    return u, float(min_d.min()) if len(min_d) else math.inf
+    if len(min_d) == 0:
+        return u, math.inf, math.inf
+    return u, float(min_d.min()), float(gap_other.min())
+
+
+def goal_seeking(
+    positions: FloatArray,
+    group: NDArray[np.int64],
+    goals: FloatArray,
+    speed: FloatArray,
+    k2: FloatArray,
+) -> FloatArray:
+    """The uncoordinated baseline's attraction: each robot on its own towards its goal region.
+
+    A robot outside its group's goal ellipse ``goals[g]`` is given ``k2 * v_des``, ``v_des`` of
+    magnitude ``speed[g]`` towards the goal's centre; with eq. 4's damping ``-k2 v`` this tracks
+    ``v_des``. Inside the goal region the attraction is off (METHOD.md §10: left on, it locks
+    robots of other groups inside the goal cluster).
+    """
+    e = goals[group]
+    inside = contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+    to_goal = e[:, :2] - positions
+    dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
+    gain = np.where(inside | (dist == 0), 0.0, k2[group] * speed[group] / np.maximum(dist, 1e-12))
+    return to_goal * gain[:, None]

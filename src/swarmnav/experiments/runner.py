@@ -15,9 +15,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from swarmnav.control.abstraction import AbstractionGains
+from swarmnav.control.group import deviation_forces
+from swarmnav.control.robot import goal_seeking
 from swarmnav.experiments.scenario import Scenario
+from swarmnav.geometry.ellipse import contains
 from swarmnav.io import atomic_save, atomic_write_json, atomic_write_text
 from swarmnav.sim.placement import place_robots
 from swarmnav.sim.simulator import (
@@ -42,21 +46,35 @@ class RunResult:
     series: dict[str, list[float]] = field(default_factory=dict)
 
 
+def goal_regions(scenario: Scenario) -> np.ndarray:
+    """Each group's goal region: its last waypoint, scaled by ``completion.goal_scale``."""
+    goals = np.array([g.path()[-1] for g in scenario.groups], dtype=float)
+    goals[:, 3:] *= scenario.completion.goal_scale
+    return goals
+
+
 def group_specs(scenario: Scenario) -> list[GroupSpec]:
+    """Run-time groups. Without an abstraction (``uncoordinated``) the ellipses stay where they
+    start and exert nothing (``k1 = 0``): only the robots' own attraction moves them."""
     specs = []
+    uncoordinated = scenario.method == "uncoordinated"
     for g in scenario.groups:
         c = g.controller
+        gains = g.gains.model_dump()
+        if uncoordinated:
+            gains["k1"] = 0.0
         specs.append(
             GroupSpec(
                 name=g.name,
                 ellipse=np.asarray(g.ellipse, dtype=float),
-                waypoints=np.asarray(g.path(), dtype=float),
-                robot_gains=RobotGains(**g.gains.model_dump()),
+                waypoints=np.asarray([g.ellipse] if uncoordinated else g.path(), dtype=float),
+                robot_gains=RobotGains(**gains),
                 abstraction_gains=AbstractionGains(
                     kp=c.kp,
                     kd=c.kd,
                     max_speed=c.max_speed,
                     max_accel=c.max_accel,
+                    max_group_accel=c.max_group_accel,
                     max_angular_speed=c.max_angular_speed,
                     max_shape_rate=c.max_shape_rate,
                 ),
@@ -110,14 +128,41 @@ def initial_state(scenario: Scenario) -> tuple[SwarmState, int]:
 
 
 def build_simulator(scenario: Scenario) -> tuple[Simulator, int]:
+    """The simulator for a scenario, its method's hooks installed (see README, "Methods")."""
     state, outside = initial_state(scenario)
     s = scenario.simulation
     config = SimConfig(dt=s.dt, max_speed=s.max_speed, max_accel=s.max_accel, engine=s.engine)
-    return Simulator(state, group_specs(scenario), config), outside
+    sim = Simulator(state, group_specs(scenario), config)
+    if scenario.method == "coordinated":
+        k3 = np.array([g.controller.k3 for g in scenario.groups])
+        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+    elif scenario.method == "uncoordinated":
+        goals = goal_regions(scenario)
+        speed = np.array([g.controller.max_speed for g in scenario.groups])
+        k2 = np.array([g.gains.k2 for g in scenario.groups])
+        sim.robot_hook = lambda sm: goal_seeking(sm.state.positions, sm.state.group, goals,
+                                                 speed, k2)  # fmt: skip
+    return sim, outside
 
 
-def is_complete(sim: Simulator, scenario: Scenario) -> bool:
+def in_goal(sim: Simulator, goals: np.ndarray) -> np.ndarray:
+    """Which robots are inside their group's goal region."""
+    e = goals[sim.state.group]
+    return contains(sim.state.positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+
+
+def coherence(positions: np.ndarray, group: np.ndarray) -> float:
+    """Fraction of robots whose nearest neighbour belongs to their own group."""
+    if len(positions) < 2:
+        return 1.0
+    _, idx = cKDTree(positions).query(positions, k=2)
+    return float((group[idx[:, 1]] == group).mean())
+
+
+def is_complete(sim: Simulator, scenario: Scenario, at_goal: np.ndarray) -> bool:
     c = scenario.completion
+    if c.kind == "goal_region":
+        return bool(at_goal.all())
     if not sim.arrived.all():
         return False
     v = sim.state.velocities
@@ -134,18 +179,34 @@ def run_scenario(
     cfg = scenario.simulation
     rec = Recorder(cfg.record_stride)
     rec.maybe_record(sim, force=True)
-    series: dict[str, list[float]] = {"time": [], "cohesion": [], "mean_speed": []}
+    keys = ("time", "cohesion", "coherence", "mean_speed", "at_goal", "congested")
+    series: dict[str, list[float]] = {k: [] for k in keys}
     completion_step: int | None = None
+    goals = goal_regions(scenario)
+    n_groups = sim.state.n_groups
+    group_done: list[int | None] = [None] * n_groups
+    congestion = 0
+    slow = scenario.completion.congestion_speed
     t0 = time.perf_counter()
     for _ in range(cfg.max_steps):
         sim.step()
         rec.maybe_record(sim)
+        at_goal = in_goal(sim, goals)
+        v = sim.state.velocities
+        speed = np.hypot(v[:, 0], v[:, 1])
+        congested = (speed < slow) & ~at_goal
+        congestion += int(congested.sum())
+        for gi in range(n_groups):
+            if group_done[gi] is None and at_goal[sim.state.group == gi].all():
+                group_done[gi] = sim.step_count
         if sim.step_count % cfg.record_stride == 0:
-            v = sim.state.velocities
             series["time"].append(sim.step_count * cfg.dt)
             series["cohesion"].append(sim.cohesion())
-            series["mean_speed"].append(float(np.hypot(v[:, 0], v[:, 1]).mean()))
-        if completion_step is None and is_complete(sim, scenario):
+            series["coherence"].append(coherence(sim.state.positions, sim.state.group))
+            series["mean_speed"].append(float(speed.mean()) if len(speed) else 0.0)
+            series["at_goal"].append(float(at_goal.mean()) if len(at_goal) else 1.0)
+            series["congested"].append(float(congested.mean()) if len(congested) else 0.0)
+        if completion_step is None and is_complete(sim, scenario, at_goal):
             completion_step = sim.step_count
             if cfg.stop_on_completion:
                 break
@@ -155,9 +216,12 @@ def run_scenario(
     rec.maybe_record(sim, force=True)
     radii = np.unique(sim.state.radius)
     min_d = min(sim.min_pair_distance, sim.final_min_pair_distance())
+    gap = sim.min_intergroup_gap
+    names = [g.name for g in scenario.groups]
     metrics: dict[str, Any] = {
         "scenario": scenario.name,
         "scenario_hash": scenario.content_hash(),
+        "method": scenario.method,
         "n_robots": sim.state.n_robots,
         "n_groups": sim.state.n_groups,
         "steps": sim.step_count,
@@ -167,7 +231,13 @@ def run_scenario(
         "robot_radius": float(radii[0]) if len(radii) == 1 else [float(r) for r in radii],
         "contacts": sim.contacts,
         "unresolved_overlaps": sim.unresolved_overlaps,
-        "cohesion": sim.cohesion(),
+        # Inside the own group's ellipse; undefined without an abstraction.
+        "cohesion": None if scenario.method == "uncoordinated" else sim.cohesion(),
+        "coherence": coherence(sim.state.positions, sim.state.group),
+        "min_coherence": min(series["coherence"], default=1.0),
+        "group_completion_steps": dict(zip(names, group_done, strict=True)),
+        "congestion": congestion,
+        "min_intergroup_gap": None if math.isinf(gap) else gap,
         "robots_outside_initial_ellipses": outside,
         "wall_time_s": wall,
         "robot_steps_per_s": sim.state.n_robots * sim.step_count / wall if wall > 0 else None,

@@ -114,7 +114,7 @@ class Gains(Strict):
     k2: Annotated[float, Field(ge=0)] = 1.0  # damping
     gamma: Annotated[float, Field(gt=0)] = 4.0  # 1 / (wall thickness)^2
     delta: Annotated[float, Field(gt=0)] = 0.6  # repulsion range (centre to centre)
-    k_rep: Annotated[float, Field(ge=0)] = 0.005  # repulsion gain
+    k_rep: Annotated[float, Field(ge=0)] = 0.01  # repulsion gain
 
 
 class Controller(Strict):
@@ -131,6 +131,8 @@ class Controller(Strict):
     shape_tol: Annotated[float, Field(gt=0)] = 0.05
     pass_factor: Annotated[float, Field(ge=1)] = 5.0
     hold: Annotated[float, Field(ge=0)] = 0.0  # seconds at each waypoint
+    k3: Annotated[float, Field(ge=0)] = 1.0  # eq. 7: gain of the congestion forces D
+    max_group_accel: Annotated[float, Field(gt=0)] = 1.0  # limit of k3 * sum D
 
 
 class Group(Strict):
@@ -177,9 +179,9 @@ class Group(Strict):
 
 
 class Simulation(Strict):
-    dt: Annotated[float, Field(gt=0, le=1)] = 0.05
-    max_steps: Annotated[int, Field(ge=1)] = 5000
-    record_stride: Annotated[int, Field(ge=1)] = 10
+    dt: Annotated[float, Field(gt=0, le=1)] = 0.02
+    max_steps: Annotated[int, Field(ge=1)] = 15000
+    record_stride: Annotated[int, Field(ge=1)] = 25
     seed: Annotated[int, Field(ge=0)] = 0
     max_speed: Annotated[float, Field(ge=0)] = 1.0  # robots' speed limit (0: none)
     max_accel: Annotated[float, Field(ge=0)] = 10.0  # robots' acceleration limit (0: none)
@@ -188,18 +190,32 @@ class Simulation(Strict):
 
 
 class Completion(Strict):
-    """``settled``: every group has arrived at its last waypoint, at least ``cohesion`` of the
-    robots are inside their ellipse and the robots' mean speed is below ``speed``."""
+    """When a run is complete.
 
-    kind: Literal["settled"] = "settled"
+    ``settled``: every group has arrived at its last waypoint, at least ``cohesion`` of the robots
+    are inside their ellipse and the robots' mean speed is below ``speed``.
+    ``goal_region``: every robot is inside its group's goal region, the group's last waypoint
+    (scaled by ``goal_scale``). ``congestion_speed``: a robot not yet in its goal region and
+    slower than this counts as congested.
+    """
+
+    kind: Literal["settled", "goal_region"] = "settled"
     cohesion: Annotated[float, Field(ge=0, le=1)] = 0.95
     speed: Annotated[float, Field(gt=0)] = 0.05
+    goal_scale: Annotated[float, Field(gt=0)] = 1.0
+    congestion_speed: Annotated[float, Field(gt=0)] = 0.03
+
+
+#: How groups are steered (see README, "Methods").
+Method = Literal["coordinated", "uncoordinated", "abstraction-only"]
+METHODS: tuple[str, ...] = ("coordinated", "uncoordinated", "abstraction-only")
 
 
 class Scenario(Strict):
     name: str
     description: str = ""
     world: World = World()
+    method: Method = "coordinated"
     groups: Annotated[list[Group], Field(min_length=1)]
     simulation: Simulation = Simulation()
     completion: Completion = Completion()
@@ -211,10 +227,12 @@ class Scenario(Strict):
             raise ValueError(f"group names must be unique, got {names}")
         return self
 
-    def with_overrides(self, **simulation: Any) -> Scenario:
-        """A copy with some ``simulation`` fields replaced (validated again)."""
+    def with_overrides(self, method: str | None = None, **simulation: Any) -> Scenario:
+        """A copy with the method and some ``simulation`` fields replaced (validated again)."""
         data = self.model_dump(mode="json")
         data["simulation"].update({k: v for k, v in simulation.items() if v is not None})
+        if method is not None:
+            data["method"] = method
         return Scenario.model_validate(data)
 
     def to_yaml(self) -> str:
@@ -301,3 +319,29 @@ def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(name, where, f"YAML syntax error: {problem}") from None
     return parse_scenario(data, name), path
+
+
+def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:
+    """The same scenario with ``n_robots`` split equally between its groups (paper Fig. 8).
+
+    Each group's ellipses (initial and waypoints) and its initial spread are scaled by
+    ``sqrt(new count / old count)`` so that the density of robots stays the same; positions,
+    orientations and everything else are unchanged. The first groups take any remainder.
+    """
+    if n_robots < len(scenario.groups):
+        raise ValueError(f"need at least one robot per group ({len(scenario.groups)})")
+    data = scenario.model_dump(mode="json")
+    base, extra = divmod(n_robots, len(scenario.groups))
+    for k, g in enumerate(data["groups"]):
+        count = base + (1 if k < extra else 0)
+        f = math.sqrt(count / g["robots"]["count"])
+        g["robots"]["count"] = count
+        for key in ("ellipse", "target"):
+            if g[key] is not None:
+                g[key] = [*g[key][:3], g[key][3] * f, g[key][4] * f]
+        if g["waypoints"] is not None:
+            g["waypoints"] = [[*w[:3], w[3] * f, w[4] * f] for w in g["waypoints"]]
+        dist = g["robots"]["distribution"]
+        dist["std"] = [v * f for v in dist["std"]]
+    data["name"] = f"{scenario.name}"
+    return Scenario.model_validate(data)

@@ -9,10 +9,18 @@ from swarmnav.geometry.ellipse import (
     to_local,
     wrap_angle_pi,
 )
+from swarmnav.geometry.intersection import (
+    ellipse_intersection,
+    ellipse_intersection_many,
+    intersection_centroid,
+)
 
 __all__ = [
     "Ellipse",
     "contains",
+    "ellipse_intersection",
+    "ellipse_intersection_many",
+    "intersection_centroid",
     "phi",
     "potential",
     "potential_grad",

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from swarmnav.control.abstraction import (
     AbstractionGains,
+    clip_norm,
     integrate_abstraction,
     pd_accel,
     within_tolerance,
@@ -41,7 +42,7 @@ class RobotGains:
     k2: float = 1.0
     gamma: float = 4.0
     delta: float = 0.6
-    k_rep: float = 0.005
+    k_rep: float = 0.01
 
 
 @dataclass(slots=True)
@@ -62,7 +63,7 @@ class GroupSpec:
 
 @dataclass(frozen=True, slots=True)
 class SimConfig:
-    dt: float = 0.05
+    dt: float = 0.02
     max_speed: float = 1.0  # robots' speed limit (<= 0: none)
     max_accel: float = 10.0  # robots' acceleration limit (<= 0: none)
     contact_sweeps: int = 16
@@ -146,6 +147,7 @@ class Simulator:
         self._kd = np.array([a.kd for a in ag])
         self._max_speed = np.array([a.max_speed for a in ag])
         self._max_accel = np.array([a.max_accel for a in ag])
+        self._max_group_accel = np.array([a.max_group_accel for a in ag])
         self._max_ang = np.array([a.max_angular_speed for a in ag])
         self._max_shape = np.array([a.max_shape_rate for a in ag])
         self.waypoint_index = np.zeros(len(g), dtype=np.int64)
@@ -155,6 +157,7 @@ class Simulator:
         self.contacts = 0
         self.unresolved_overlaps = 0
         self.min_pair_distance = math.inf
+        self.min_intergroup_gap = math.inf  # between robots of different groups, within delta
         self._cell_cutoff = max(float(self._delta.max()), 2.0 * float(state.radius.max(initial=0)))
 
     # -- targets -----------------------------------------------------------------------------
@@ -167,12 +170,17 @@ class Simulator:
             ]
         )
 
-    def group_position_accel(self) -> FloatArray:
-        """Abstraction acceleration before limits, ``(G, 5)`` (hook for the group forces)."""
+    def group_accel(self) -> FloatArray:
+        """Every abstraction's acceleration, ``(G, 5)``.
+
+        The PD law's centre acceleration is limited to ``max_accel`` first, so that the group
+        forces of the hook (limited to ``max_group_accel``) are not swamped by a far goal.
+        """
         s = self.state
         a = pd_accel(s.params, s.rates, self.current_targets(), self._kp, self._kd)
+        a[:, :2] = clip_norm(a[:, :2], self._max_accel)
         if self.group_hook is not None:
-            a[:, :2] += self.group_hook(self)
+            a[:, :2] += clip_norm(self.group_hook(self), self._max_group_accel)
         return a
 
     # -- the step ----------------------------------------------------------------------------
@@ -184,10 +192,11 @@ class Simulator:
             self._k1, self._k2, self._gamma, self._delta, self._k_rep,
         )  # fmt: skip
         if cfg.engine == "numba":
-            u, min_d = robot_control(*args)
+            u, min_d, gap_other = robot_control(*args)
         else:
-            u, min_d = robot_control_reference(*args)
+            u, min_d, gap_other = robot_control_reference(*args)
         self.min_pair_distance = min(self.min_pair_distance, min_d)
+        self.min_intergroup_gap = min(self.min_intergroup_gap, gap_other)
         if self.robot_hook is not None:
             u += self.robot_hook(self)
         if cfg.engine == "numba":
@@ -205,10 +214,11 @@ class Simulator:
             )
         self.contacts += c
         self.unresolved_overlaps += left
-        a = self.group_position_accel()
+        a = self.group_accel()
         s.params, s.rates = integrate_abstraction(
             s.params, s.rates, a, cfg.dt,
-            self._max_speed, self._max_accel, self._max_ang, self._max_shape,
+            self._max_speed, self._max_accel + self._max_group_accel, self._max_ang,
+            self._max_shape,
         )  # fmt: skip
         self._advance_waypoints()
         self.step_count += 1

@@ -39,8 +39,11 @@ def draw_frame(
     group: np.ndarray,
     radius: np.ndarray,
     obstacles: list[np.ndarray] | None = None,
+    ellipses: bool = True,
+    goals: np.ndarray | None = None,
 ) -> None:
-    """Robots as discs (true size) coloured by group, each group's ellipse outlined."""
+    """Robots as discs (true size) coloured by group, each group's ellipse outlined (dashed);
+    goal regions, if given, dotted."""
     for poly in obstacles or ():
         ax.fill(poly[:, 0], poly[:, 1], color="0.35", zorder=1)
     colours = np.array([COLOURS[g % len(COLOURS)] for g in group]).reshape(-1, 3)
@@ -52,7 +55,14 @@ def draw_frame(
             linewidths=0.3, zorder=3,
         )
     )  # fmt: skip
-    for gi, (x, y, th, s, t) in enumerate(params):
+    for gi, (x, y, th, s, t) in enumerate(goals if goals is not None else ()):
+        ax.add_patch(
+            EllipsePatch(
+                (x, y), 2 * s, 2 * t, angle=math.degrees(th), fill=False,
+                edgecolor=COLOURS[gi % len(COLOURS)], linewidth=0.8, linestyle=":", zorder=2,
+            )
+        )  # fmt: skip
+    for gi, (x, y, th, s, t) in enumerate(params if ellipses else ()):
         ax.add_patch(
             EllipsePatch(
                 (x, y), 2 * s, 2 * t, angle=math.degrees(th), fill=False,
@@ -149,5 +159,64 @@ def plot_series(
         ax.legend(fontsize=8)
     fig.tight_layout()
     atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def save_comparison(results: dict[str, Any], path: Path, panels: int = 4) -> Path:
+    """Snapshots of several runs of one scenario side by side, one row per method, at the same
+    times (paper Figs. 6 and 7). Without an abstraction, the goal regions are drawn instead."""
+    from swarmnav.experiments.runner import goal_regions
+
+    rows = list(results.items())
+    t_end = max(r.recording["time"][-1] for _, r in rows)
+    times = np.linspace(0.0, t_end, panels)
+    fig, axes = plt.subplots(len(rows), panels, figsize=(3.6 * panels, 3.3 * len(rows)),
+                             squeeze=False)  # fmt: skip
+    ext = [_extent(r.recording, None) for _, r in rows]
+    x0, x1 = min(e[0] for e in ext), max(e[1] for e in ext)
+    y0, y1 = min(e[2] for e in ext), max(e[3] for e in ext)
+    for row, (method, res) in enumerate(rows):
+        rec = res.recording
+        abstraction = method != "uncoordinated"
+        goals = goal_regions(res.scenario)
+        for k, t in enumerate(times):
+            i = int(np.argmin(np.abs(rec["time"] - t)))
+            ax = axes[row, k]
+            draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
+                       ellipses=abstraction, goals=None if abstraction else goals)  # fmt: skip
+            ax.set_xlim(x0, x1)
+            ax.set_ylim(y0, y1)
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel(f"({'abcdefgh'[k]}) t = {rec['time'][i]:.1f} s", fontsize=9)
+        axes[row, 0].set_ylabel(method, fontsize=11)
+    fig.tight_layout()
+    atomic_save(path, lambda p: fig.savefig(p, dpi=100, format="png"))
+    plt.close(fig)
+    return path
+
+
+def save_series_comparison(results: dict[str, Any], path: Path) -> Path:
+    """Mean speed, coherence (nearest neighbour in the own group) and cohesion (inside the own
+    ellipse) over time, one line per method."""
+    keys = ("mean_speed", "coherence", "cohesion", "at_goal")
+    labels = {
+        "mean_speed": "mean speed (m/s)",
+        "coherence": "nearest neighbour in own group",
+        "cohesion": "inside own ellipse",
+        "at_goal": "fraction in goal region",
+    }
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.4 * len(keys), 3.4))
+    for ax, key in zip(axes, keys, strict=True):
+        for method, res in results.items():
+            if key == "cohesion" and method == "uncoordinated":
+                continue  # no ellipse without the abstraction
+            ax.plot(res.series["time"], res.series[key], label=method)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(labels[key])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_save(path, lambda p: fig.savefig(p, dpi=100, format="png"))
     plt.close(fig)
     return path

@@ -18,5 +18,5 @@ groups:
       - [0, 0, 1.570796, 3.6, 1.45]
       - [0, 0, 1.570796, 5.2, 1.0]
     controller: {hold: 4.0, max_shape_rate: 0.4, max_angular_speed: 0.25}
-simulation: {dt: 0.05, max_steps: 6000, record_stride: 10, seed: 1}
+simulation: {dt: 0.02, max_steps: 15000, record_stride: 25, seed: 1}
 completion: {kind: settled, cohesion: 0.95, speed: 0.05}

@@ -22,5 +22,5 @@ groups:
       - [7.391, 3.0615, -1.1781, 3.2, 1.75]
       - [8.0, 0.0, -1.5708, 3.2, 1.75]
     controller: {max_speed: 0.3, max_angular_speed: 0.1, pass_factor: 8.0}
-simulation: {dt: 0.05, max_steps: 6000, record_stride: 10, seed: 2}
+simulation: {dt: 0.02, max_steps: 15000, record_stride: 25, seed: 2}
 completion: {kind: settled, cohesion: 0.95, speed: 0.05}
