@@ -23,7 +23,7 @@ app = typer.Typer(
     help="Hierarchical navigation of robotic swarms: groups as ellipses (Santos & Chaimowicz).",
 )
 err = Console(stderr=True)
-out = Console()
+out = Console(highlight=False, soft_wrap=True)
 
 
 def fail(message: str) -> None:
@@ -105,7 +105,7 @@ def run(
     if steps is not None and steps < 1:
         fail("--steps: must be >= 1")
     m = run_one(scenario, out_dir, seed, steps, render=not no_render, method=method)
-    out.print(summary_line(m))
+    out.print(summary_line(m), markup=False)
     out.print(f"results in {out_dir}/")
 
 
@@ -145,7 +145,7 @@ def compare(
     for m in names:
         results[m] = run_result(scenario, seed, steps, m)
         write_results(results[m], out_dir / m, render=False)
-        out.print(summary_line(results[m].metrics))
+        out.print(summary_line(results[m].metrics), markup=False)
     save_comparison(results, out_dir / "snapshots_side_by_side.png")
     save_series_comparison(results, out_dir / "speed_cohesion.png")
     out.print(f"results in {out_dir}/ (snapshots_side_by_side.png, speed_cohesion.png)")

@@ -24,6 +24,10 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
         dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp"
     )
     os.close(fd)
+    # mkstemp creates the file private (0600); results are ordinary files: honour the umask.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
