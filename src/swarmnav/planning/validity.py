@@ -1,0 +1,186 @@
+"""Validity of ellipse configurations: shape constraints, world bounds and obstacles.
+
+A configuration is valid when its numbers are finite, ``s`` and ``t`` are within the space's
+bounds, ``pi s t >= min_area``, the whole ellipse (grown by ``margin``) lies inside the map's
+world bounds and it meets no obstacle (exact tests of ``swarmnav.geometry.obstacles``).
+The batch test runs as one fused numba loop (no temporaries: it checks millions of motion
+states per roadmap); ``is_valid_one`` is the same test for a single state from Python.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol, runtime_checkable
+
+import numba as nb
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmnav.geometry.obstacles import (
+    PolygonSet,
+    grid_collides_one,
+    grown_axes,
+    occupancy_prefix,
+    polygon_collides_one,
+)
+from swarmnav.planning.maps import Map, OccupancyGrid, PolygonMap
+from swarmnav.planning.space import EllipseStateSpace
+
+BoolArray = NDArray[np.bool_]
+
+
+@runtime_checkable
+class ValidityChecker(Protocol):
+    """Anything that says which of many configurations ``(M, 5)`` are valid, bool ``(M,)``."""
+
+    def is_valid(self, configs: ArrayLike) -> BoolArray: ...
+
+
+@nb.njit(cache=True, inline="always")
+def _cheap_ok(c: np.ndarray, i: int, p: np.ndarray) -> bool:
+    # p = [s_lo, s_hi, t_lo, t_hi, min_area, xmin, ymin, xmax, ymax, margin]
+    x, y, th, s, t = c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4]
+    finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(th)
+    if not (finite and math.isfinite(s) and math.isfinite(t)):
+        return False
+    if not (p[0] <= s <= p[1] and p[2] <= t <= p[3] and math.pi * s * t >= p[4]):
+        return False
+    co = math.cos(th)
+    si = math.sin(th)
+    hx = math.hypot(s * co, t * si) + p[9]
+    hy = math.hypot(s * si, t * co) + p[9]
+    return x - hx >= p[5] and x + hx <= p[7] and y - hy >= p[6] and y + hy <= p[8]
+
+
+@nb.njit(cache=True)
+def _valid_polygons(
+    c: np.ndarray, p: np.ndarray, verts: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    for i in range(c.shape[0]):
+        if not _cheap_ok(c, i, p):
+            out[i] = False
+            continue
+        a, b = grown_axes(c[i, 3], c[i, 4], p[9])
+        out[i] = not polygon_collides_one(c[i, 0], c[i, 1], c[i, 2], a, b, verts, starts, boxes)
+
+
+@nb.njit(cache=True)
+def _valid_grid(
+    c: np.ndarray, p: np.ndarray, prefix: np.ndarray, ox: float, oy: float, res: float,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    for i in range(c.shape[0]):
+        if not _cheap_ok(c, i, p):
+            out[i] = False
+            continue
+        a, b = grown_axes(c[i, 3], c[i, 4], p[9])
+        out[i] = not grid_collides_one(c[i, 0], c[i, 1], c[i, 2], a, b, prefix, ox, oy, res)
+
+
+class _BaseChecker:
+    """Shape bounds, then the whole ellipse inside the world, then the obstacle test.
+
+    The obstacle test runs only on configurations that passed the cheap tests, which also
+    keeps non-positive or non-finite semi-axes away from it.
+    """
+
+    def __init__(self, space: EllipseStateSpace, world_bounds: tuple, margin: float) -> None:
+        if not margin >= 0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.space = space
+        self.world_bounds = tuple(float(v) for v in world_bounds)
+        self.margin = float(margin)
+        self._params = np.array(
+            [*space.s_bounds, *space.t_bounds, space.min_area, *self.world_bounds, self.margin],
+            dtype=np.float64,
+        )
+
+    def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
+        raise NotImplementedError
+
+    def is_valid(self, configs: ArrayLike) -> BoolArray:
+        """Valid mask of configurations ``(M, 5)`` (a single ``(5,)`` row is accepted)."""
+        c = np.ascontiguousarray(configs, dtype=np.float64)
+        if c.ndim == 1:
+            c = c.reshape(1, -1)
+        if c.ndim != 2 or c.shape[1] != 5:
+            raise ValueError(f"configurations must be an (M, 5) array, got shape {c.shape}")
+        out = np.empty(c.shape[0], dtype=np.bool_)
+        if c.shape[0]:
+            self._kernel(c, out)
+        return out
+
+    def is_valid_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
+        """The same test for one configuration, without arrays (a few microseconds a call).
+
+        For callers that can only test one state at a time, such as OMPL's planners.
+        """
+        sp = self.space
+        if not (
+            sp.s_bounds[0] <= s <= sp.s_bounds[1]
+            and sp.t_bounds[0] <= t <= sp.t_bounds[1]
+            and math.pi * s * t >= sp.min_area
+            and math.isfinite(x)
+            and math.isfinite(y)
+            and math.isfinite(theta)
+        ):
+            return False
+        co, si = math.cos(theta), math.sin(theta)
+        hx = math.hypot(s * co, t * si) + self.margin
+        hy = math.hypot(s * si, t * co) + self.margin
+        xmin, ymin, xmax, ymax = self.world_bounds
+        if x - hx < xmin or x + hx > xmax or y - hy < ymin or y + hy > ymax:
+            return False
+        a, b = grown_axes(s, t, self.margin)
+        return not self._collides_one(x, y, theta, a, b)
+
+    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+        raise NotImplementedError
+
+
+class PolygonValidityChecker(_BaseChecker):
+    """Exact test against a ``PolygonMap``; ``margin``: clearance, see geometry.obstacles."""
+
+    def __init__(self, space: EllipseStateSpace, world: PolygonMap, margin: float = 0.0) -> None:
+        super().__init__(space, world.bounds, margin)
+        self.map = world
+        self._polys = PolygonSet(world.obstacles)
+
+    def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
+        p = self._polys
+        _valid_polygons(configs, self._params, p.verts, p.starts, p.boxes, out)
+
+    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+        p = self._polys
+        return bool(polygon_collides_one(x, y, theta, a, b, p.verts, p.starts, p.boxes))
+
+
+class GridValidityChecker(_BaseChecker):
+    """Test exact to the cell against an ``OccupancyGrid`` (outside the grid is occupied)."""
+
+    def __init__(self, space: EllipseStateSpace, world: OccupancyGrid, margin: float = 0.0) -> None:
+        super().__init__(space, world.bounds, margin)
+        self.map = world
+        self._prefix = occupancy_prefix(world.occupied)
+
+    def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
+        g = self.map
+        ox, oy = g.origin
+        _valid_grid(configs, self._params, self._prefix, ox, oy, g.resolution, out)
+
+    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+        g = self.map
+        ox, oy = g.origin
+        return bool(grid_collides_one(x, y, theta, a, b, self._prefix, ox, oy, g.resolution))
+
+
+def make_checker(
+    space: EllipseStateSpace, world: Map, margin: float = 0.0
+) -> PolygonValidityChecker | GridValidityChecker:
+    """The checker for a map of either kind."""
+    if isinstance(world, PolygonMap):
+        return PolygonValidityChecker(space, world, margin)
+    if isinstance(world, OccupancyGrid):
+        return GridValidityChecker(space, world, margin)
+    raise TypeError(f"unsupported map type {type(world).__name__}")
