@@ -1,0 +1,240 @@
+"""The ``sweep`` and ``plot-sweep`` commands (paper Fig. 8), registered by ``swarmnav.cli``.
+
+Bad input never gives a traceback: one line ``error: FILE_OR_OPTION: FIELD: PROBLEM`` on
+standard error and exit status 2. A sweep whose runs raised exits with status 1 (the other runs
+are stored); an interrupted one with 130. Running the same ``sweep`` command again resumes.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import sys
+from pathlib import Path
+from typing import Annotated, Any, NoReturn
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from swarmnav.experiments.scenario import ScenarioError, load_scenario
+
+_err = Console(stderr=True)
+_out = Console()
+
+
+def _fail(message: str, code: int = 2) -> NoReturn:
+    # Plain print, not rich: exactly one line, never wrapped or styled.
+    print(f"error: {message}", file=sys.stderr)
+    raise typer.Exit(code)
+
+
+def _say(text: str) -> None:
+    # No wrapping (one result a line, also in a pipe) and no markup from scenario names.
+    _out.print(text, soft_wrap=True, markup=False, highlight=False)
+
+
+def _fmt(v: float | None, spec: str = ".1f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _summary_table(summary: list[dict[str, Any]]) -> Table:
+    t = Table(title="iterations to completion (completed runs; sample std)")
+    for col in ("robots", "method", "runs", "not completed", "mean", "std", "gain"):
+        t.add_column(col, justify="left" if col == "method" else "right")
+    for s in summary:
+        gain = None if s["gain"] is None else 100 * s["gain"]
+        t.add_row(
+            str(s["robots"]),
+            s["method"],
+            str(s["n"]),
+            str(s["n_not_completed"]),
+            _fmt(s["mean"]),
+            _fmt(s["std"]),
+            "-" if gain is None else f"{gain:.0f}%",
+        )
+    return t
+
+
+def _fit_line(fit: dict[str, float] | None) -> str:
+    if fit is None:
+        return "linear fit (coordinated): needs two sizes with completed runs"
+    return (
+        f"linear fit (coordinated): iterations = {fit['slope']:.3f} * robots + "
+        f"{fit['intercept']:.1f}, R² = {fit['r2']:.4f} ({fit['points']} sizes)"
+    )
+
+
+def _open_store(db: Path) -> Any:
+    from swarmnav.experiments.sweep import ResultStore
+
+    try:
+        return ResultStore(db)
+    except (sqlite3.Error, OSError) as exc:
+        _fail(f"{db}: (database): cannot open: {exc}")
+
+
+def sweep(
+    scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
+    robots: Annotated[
+        str, typer.Option(help="Robot counts: START:STOP:STEP (inclusive) or 20,40,100.")
+    ] = "10:110:10",
+    seeds: Annotated[int, typer.Option(help="Runs per size and method (seeds 0..N-1).")] = 10,
+    methods: Annotated[
+        str, typer.Option(help="Comma list of methods.")
+    ] = "coordinated,uncoordinated",
+    db: Annotated[Path, typer.Option(help="SQLite result store (resumable).")] = Path(
+        "results.sqlite"
+    ),
+    workers: Annotated[
+        int | None, typer.Option(help="Local worker processes (default: CPU count).")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Run on a dask cluster: tcp://HOST:PORT.")
+    ] = None,
+    dask_local: Annotated[
+        int | None, typer.Option(help="Run on a local dask cluster of N worker processes.")
+    ] = None,
+    steps: Annotated[
+        int | None, typer.Option(help="Override max_steps (part of the sweep's key).")
+    ] = None,
+) -> None:
+    """Fig. 8: run a scenario for many robot counts, seeds and methods; store every run."""
+    from swarmnav.experiments.sweep import (
+        SweepError,
+        linear_fit,
+        parse_robots,
+        plan_sweep,
+        run_sweep,
+        summarise,
+        sweep_hash,
+    )
+
+    try:
+        scen, _ = load_scenario(scenario)
+    except ScenarioError as exc:
+        _fail(str(exc))
+    try:
+        counts = parse_robots(robots)
+    except ValueError as exc:
+        _fail(f"--robots: {exc}")
+    if seeds < 1:
+        _fail(f"--seeds: {seeds}: must be >= 1")
+    if steps is not None and steps < 1:
+        _fail(f"--steps: {steps}: must be >= 1")
+    if workers is not None and workers < 1:
+        _fail(f"--workers: {workers}: must be >= 1")
+    if dask_local is not None and dask_local < 1:
+        _fail(f"--dask-local: {dask_local}: must be >= 1")
+    if scheduler is not None and dask_local is not None:
+        _fail("--scheduler: --dask-local: give one of them, not both")
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    try:
+        scen = scen.with_overrides(max_steps=steps)
+        plan_sweep(scen, counts, seeds, method_list)  # validates everything before a run
+    except ValueError as exc:
+        _fail(str(exc))
+    _open_store(db).close()
+
+    progress = Progress(
+        TextColumn("[bold]sweep"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        TimeElapsedColumn(),
+        TextColumn("left {task.fields[eta]}"),
+        console=_err,
+        transient=True,
+        disable=not _err.is_terminal,
+    )
+
+    def report(done: int, total: int, eta: float | None) -> None:
+        left = "?" if eta is None else f"{int(eta) // 60}:{int(eta) % 60:02d}"
+        progress.update(task, completed=done, total=total, eta=left)
+
+    key = sweep_hash(scen)
+    try:
+        with progress:
+            task = progress.add_task("sweep", total=None, eta="?")
+            outcome = run_sweep(
+                scen,
+                counts,
+                seeds,
+                method_list,
+                db,
+                workers=workers,
+                scheduler=scheduler,
+                dask_local=dask_local,
+                progress=report,
+            )
+    except SweepError as exc:
+        _fail(f"sweep: {exc}", code=1)
+    except KeyboardInterrupt:
+        print("interrupted; the finished runs are stored: run the same command to resume",
+              file=sys.stderr)  # fmt: skip
+        raise typer.Exit(130) from None
+    except (OSError, TimeoutError, RuntimeError) as exc:
+        if scheduler is None and dask_local is None:
+            raise
+        _fail(f"--scheduler: {scheduler or 'local cluster'}: {exc}".replace("\n", " "))
+
+    with _open_store(db) as store:
+        summary = summarise(store.rows(key))
+    _say(
+        f"{scen.name} (scenario hash {key}): {outcome.total} runs, {outcome.skipped} already in "
+        f"{db}, {outcome.ran} run now"
+    )
+    _out.print(_summary_table(summary))
+    _say(_fit_line(linear_fit(summary)))
+
+
+def plot_sweep_cmd(
+    db: Annotated[Path, typer.Argument(help="The SQLite result store of a sweep.")],
+    out: Annotated[Path, typer.Option("--out", help="The figure (PNG).")] = Path("fig8.png"),
+    csv: Annotated[
+        Path | None, typer.Option("--csv", help="Also write one CSV line per run.")
+    ] = None,
+    scenario_hash: Annotated[
+        str | None, typer.Option(help="Which sweep, if the store holds several.")
+    ] = None,
+) -> None:
+    """Fig. 8 from a sweep's store: mean ± std of iterations vs robots; gains and the fit."""
+    from swarmnav.experiments.sweep import export_csv, gains, linear_fit, summarise
+    from swarmnav.viz.sweep_plot import plot_sweep
+
+    if not db.is_file():
+        _fail(f"{db}: (file): no such result store")
+    with _open_store(db) as store:
+        sweeps = store.hashes()
+        if not sweeps:
+            _fail(f"{db}: runs: the store holds no runs")
+        if scenario_hash is None:
+            if len(sweeps) > 1:
+                known = ", ".join(f"{h} ({name}, {n} runs)" for h, name, n in sweeps)
+                _fail(f"{db}: --scenario-hash: the store holds several sweeps: {known}")
+            scenario_hash = sweeps[0][0]
+        elif scenario_hash not in {h for h, _, _ in sweeps}:
+            known = ", ".join(h for h, _, _ in sweeps)
+            _fail(f"{db}: --scenario-hash: {scenario_hash!r} not in the store ({known})")
+        rows = store.rows(scenario_hash)
+    name = next(name for h, name, _ in sweeps if h == scenario_hash)
+    summary = summarise(rows)
+    plot_sweep(summary, out, title=f"{name}: iterations vs robots")
+    if csv is not None:
+        export_csv(rows, csv)
+    t = Table(title=f"{name} ({scenario_hash}): gain of coordination")
+    for col in ("robots", "T coordinated", "T uncoordinated", "gain", "T_unc / T_coord"):
+        t.add_column(col, justify="right")
+    for g in gains(summary):
+        t.add_row(
+            str(g["robots"]),
+            _fmt(g["T_coord"]),
+            _fmt(g["T_unc"]),
+            "-" if g["gain"] is None else f"{100 * g['gain']:.0f}%",
+            _fmt(g["ratio"], ".2f"),
+        )
+    _out.print(t)
+    missed = sum(s["n_not_completed"] for s in summary)
+    if missed:
+        _say(f"{missed} run(s) did not complete: left out of the means (counted above)")
+    _say(_fit_line(linear_fit(summary)))
+    _say(f"figure: {out}" + (f", runs: {csv}" if csv is not None else ""))
