@@ -15,6 +15,8 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from swarmnav.cli_plan import bench_plan, plan
+from swarmnav.cli_sweep import plot_sweep_cmd, sweep
 from swarmnav.experiments.scenario import METHODS, ScenarioError, bundled_names, load_scenario
 
 app = typer.Typer(
@@ -203,13 +205,10 @@ def demo(
     out.print(f"results in {out_dir}/ (snapshots.png, animation.gif, metrics.json per run)")
 
 
-try:
-    from swarmnav.cli_sweep import plot_sweep_cmd, sweep
-except ImportError:  # pragma: no cover
-    pass
-else:
-    app.command("sweep")(sweep)
-    app.command("plot-sweep")(plot_sweep_cmd)
+app.command("sweep")(sweep)
+app.command("plot-sweep")(plot_sweep_cmd)
+app.command("plan")(plan)
+app.command("bench-plan")(bench_plan)
 
 
 def main() -> None:

@@ -19,6 +19,11 @@ from scipy.spatial import cKDTree
 
 from swarmnav.control.abstraction import AbstractionGains
 from swarmnav.control.group import deviation_forces
+from swarmnav.control.obstacles import (
+    ObstacleField,
+    obstacle_repulsion,
+    resolve_obstacle_contacts,
+)
 from swarmnav.control.robot import goal_seeking
 from swarmnav.experiments.scenario import Scenario
 from swarmnav.geometry.ellipse import contains
@@ -44,6 +49,7 @@ class RunResult:
     sim: Simulator
     scenario: Scenario
     series: dict[str, list[float]] = field(default_factory=dict)
+    obstacles: Any = None  # shapely geometry of the map's obstacles, for figures
 
 
 def goal_regions(scenario: Scenario) -> np.ndarray:
@@ -127,12 +133,19 @@ def initial_state(scenario: Scenario) -> tuple[SwarmState, int]:
     return state, outside
 
 
-def build_simulator(scenario: Scenario) -> tuple[Simulator, int]:
-    """The simulator for a scenario, its method's hooks installed (see README, "Methods")."""
+def build_simulator(
+    scenario: Scenario, field: ObstacleField | None = None
+) -> tuple[Simulator, int]:
+    """The simulator for a scenario, its method's hooks installed (see README, "Methods").
+
+    With an obstacle ``field``, every robot also feels the obstacles' repulsion (the safety net
+    of planned paths); the runner resolves robot-obstacle contacts after each step.
+    """
     state, outside = initial_state(scenario)
     s = scenario.simulation
     config = SimConfig(dt=s.dt, max_speed=s.max_speed, max_accel=s.max_accel, engine=s.engine)
     sim = Simulator(state, group_specs(scenario), config)
+    terms = []
     if scenario.method == "coordinated":
         k3 = np.array([g.controller.k3 for g in scenario.groups])
         sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
@@ -140,8 +153,16 @@ def build_simulator(scenario: Scenario) -> tuple[Simulator, int]:
         goals = goal_regions(scenario)
         speed = np.array([g.controller.max_speed for g in scenario.groups])
         k2 = np.array([g.gains.k2 for g in scenario.groups])
-        sim.robot_hook = lambda sm: goal_seeking(sm.state.positions, sm.state.group, goals,
-                                                 speed, k2)  # fmt: skip
+        terms.append(lambda sm: goal_seeking(sm.state.positions, sm.state.group, goals,
+                                             speed, k2))  # fmt: skip
+    if field is not None and not field.empty:
+        p = scenario.planning
+        n = state.n_robots
+        delta, k_rep = np.full(n, p.obstacle_delta), np.full(n, p.obstacle_k_rep)
+        terms.append(lambda sm: obstacle_repulsion(field, sm.state.positions, sm.state.radius,
+                                                   delta, k_rep))  # fmt: skip
+    if terms:
+        sim.robot_hook = lambda sm: sum(term(sm) for term in terms)
     return sim, outside
 
 
@@ -173,9 +194,24 @@ def is_complete(sim: Simulator, scenario: Scenario, at_goal: np.ndarray) -> bool
 def run_scenario(
     scenario: Scenario,
     progress: Callable[[int, int], None] | None = None,
+    source: str = "<scenario>",
 ) -> RunResult:
-    """Run until completion (if ``stop_on_completion``) or ``max_steps``."""
-    sim, outside = build_simulator(scenario)
+    """Run until completion (if ``stop_on_completion``) or ``max_steps``.
+
+    Groups with ``plan: true`` are planned first (their paths become waypoints); if a path is
+    not found the run is not simulated and reports ``completed: false``.
+    """
+    plans: dict[str, dict] = {}
+    field = None
+    if scenario.map is not None:
+        from swarmnav.experiments.planned import obstacle_polygons, plan_scenario, scenario_map
+
+        scenario, plans = plan_scenario(scenario, source)
+        field = ObstacleField(obstacle_polygons(scenario_map(scenario, source)))
+    if any(not p["found"] for p in plans.values()):
+        scenario = scenario.with_overrides(max_steps=1)
+    sim, outside = build_simulator(scenario, field)
+    obstacle_contacts = 0
     cfg = scenario.simulation
     rec = Recorder(cfg.record_stride)
     rec.maybe_record(sim, force=True)
@@ -188,8 +224,13 @@ def run_scenario(
     congestion = 0
     slow = scenario.completion.congestion_speed
     t0 = time.perf_counter()
-    for _ in range(cfg.max_steps):
+    no_path = any(not p["found"] for p in plans.values())
+    for _ in range(0 if no_path else cfg.max_steps):
         sim.step()
+        if field is not None:
+            st = sim.state
+            obstacle_contacts += resolve_obstacle_contacts(field, st.positions, st.velocities,
+                                                           st.radius)  # fmt: skip
         rec.maybe_record(sim)
         at_goal = in_goal(sim, goals)
         v = sim.state.velocities
@@ -235,9 +276,14 @@ def run_scenario(
         "cohesion": None if scenario.method == "uncoordinated" else sim.cohesion(),
         "coherence": coherence(sim.state.positions, sim.state.group),
         "min_coherence": min(series["coherence"], default=1.0),
+        "min_cohesion": None
+        if scenario.method == "uncoordinated"
+        else min(series["cohesion"], default=sim.cohesion()),
         "group_completion_steps": dict(zip(names, group_done, strict=True)),
         "congestion": congestion,
         "min_intergroup_gap": None if math.isinf(gap) else gap,
+        "robot_obstacle_contacts": obstacle_contacts,
+        "plans": plans,
         "robots_outside_initial_ellipses": outside,
         "wall_time_s": wall,
         "robot_steps_per_s": sim.state.n_robots * sim.step_count / wall if wall > 0 else None,
@@ -247,7 +293,9 @@ def run_scenario(
     }
     if progress is not None:
         progress(sim.step_count, sim.step_count)
-    return RunResult(metrics, rec.arrays(sim), sim, scenario, series)
+    result = RunResult(metrics, rec.arrays(sim), sim, scenario, series)
+    result.obstacles = None if field is None or field.empty else field.geometry
+    return result
 
 
 def write_results(result: RunResult, out: Path, render: bool = True) -> list[Path]:
@@ -263,7 +311,12 @@ def write_results(result: RunResult, out: Path, render: bool = True) -> list[Pat
     from swarmnav.viz.figures import save_animation, save_snapshots
 
     title = result.scenario.name
-    written.append(save_snapshots(result.recording, result.scenario, out / "snapshots.png", title))
+    obs = result.obstacles
+    written.append(
+        save_snapshots(result.recording, result.scenario, out / "snapshots.png", title, obs)
+    )
     if render:
-        written.append(save_animation(result.recording, result.scenario, out / "animation.gif"))
+        written.append(
+            save_animation(result.recording, result.scenario, out / "animation.gif", obstacles=obs)
+        )
     return written

@@ -141,6 +141,7 @@ class Group(Strict):
     ellipse: Config5
     target: Config5 | None = None
     waypoints: list[Config5] | None = None
+    plan: bool = False  # plan a path from ``ellipse`` to ``target`` among the map's obstacles
     gains: Gains = Gains()
     controller: Controller = Controller()
 
@@ -162,6 +163,8 @@ class Group(Strict):
     def _consistent(self) -> Group:
         if self.target is not None and self.waypoints is not None:
             raise ValueError("give either target or waypoints, not both")
+        if self.plan and self.target is None:
+            raise ValueError("a group with plan: true needs a target")
         if self.gains.delta <= 2 * self.robots.radius:
             raise ValueError(
                 f"gains.delta ({self.gains.delta}) must exceed the robots' diameter "
@@ -176,6 +179,53 @@ class Group(Strict):
         if self.target is not None:
             return [self.target]
         return [self.ellipse]
+
+
+Point = tuple[float, float]
+
+
+class MapSpec(Strict):
+    """Obstacles: polygons (lists of ``[x, y]`` vertices) and/or an occupancy grid in the ROS
+    map_server format (a YAML file, relative to the scenario file, or a bundled map's name)."""
+
+    obstacles: list[Annotated[list[Point], Field(min_length=3)]] = []
+    grid: str | None = None
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> MapSpec:
+        if self.grid is not None and self.obstacles:
+            raise ValueError("give either obstacles (polygons) or grid, not both")
+        return self
+
+
+class Planning(Strict):
+    """How groups with ``plan: true`` get their path (paper §3.3)."""
+
+    planner: str = "prm"  # "prm" or "ompl:NAME" (PRM, PRMstar, RRTConnect, RRTstar, BITstar...)
+    vertices: Annotated[int, Field(ge=10)] = 2000
+    k: Annotated[int, Field(ge=1)] = 10
+    resolution: Annotated[float, Field(gt=0)] = 0.05
+    time_limit: Annotated[float, Field(gt=0)] = 10.0  # OMPL planners
+    packing_density: Annotated[float, Field(gt=0, le=0.9)] = 0.35  # min area = footprint / it
+    min_area: Annotated[float, Field(ge=0)] | None = None  # default: from the footprint
+    shape_bounds: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] | None = None
+    margin: Annotated[float, Field(ge=0)] | None = None  # default: robot radius + 0.2 m
+    waypoint_spacing: Annotated[float, Field(gt=0)] = 0.25  # path densified for the controller
+    obstacle_delta: Annotated[float, Field(gt=0)] = 0.5  # robots' repulsion range from walls
+    obstacle_k_rep: Annotated[float, Field(ge=0)] = 0.01
+
+    @field_validator("planner")
+    @classmethod
+    def _planner_name(cls, v: str) -> str:
+        if v != "prm" and not (v.startswith("ompl:") and len(v) > 5):
+            raise ValueError("planner must be 'prm' or 'ompl:NAME', e.g. ompl:RRTConnect")
+        return v
+
+    @model_validator(mode="after")
+    def _shape(self) -> Planning:
+        if self.shape_bounds is not None and self.shape_bounds[0] > self.shape_bounds[1]:
+            raise ValueError("shape_bounds must be [min, max] with min <= max")
+        return self
 
 
 class Simulation(Strict):
@@ -216,6 +266,8 @@ class Scenario(Strict):
     description: str = ""
     world: World = World()
     method: Method = "coordinated"
+    map: MapSpec | None = None
+    planning: Planning = Planning()
     groups: Annotated[list[Group], Field(min_length=1)]
     simulation: Simulation = Simulation()
     completion: Completion = Completion()
@@ -225,6 +277,8 @@ class Scenario(Strict):
         names = [g.name for g in self.groups]
         if len(set(names)) != len(names):
             raise ValueError(f"group names must be unique, got {names}")
+        if any(g.plan for g in self.groups) and self.map is None:
+            raise ValueError("groups with plan: true need a map (obstacles or grid)")
         return self
 
     def with_overrides(self, method: str | None = None, **simulation: Any) -> Scenario:
@@ -318,7 +372,28 @@ def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
         where = f"line {mark.line + 1}" if mark is not None else "(yaml)"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(name, where, f"YAML syntax error: {problem}") from None
-    return parse_scenario(data, name), path
+    scenario = parse_scenario(data, name)
+    if scenario.map is not None and scenario.map.grid is not None:
+        scenario = _resolve_grid(scenario, path, name)
+    return scenario, path
+
+
+def _resolve_grid(scenario: Scenario, path: Path, name: str) -> Scenario:
+    """Make the grid's path absolute (relative paths are relative to the scenario's folder) or
+    resolve a bundled map's name, so the resolved scenario runs from anywhere; check it exists."""
+    grid = scenario.map.grid  # type: ignore[union-attr]
+    candidate = Path(grid)
+    if not candidate.is_absolute():
+        candidate = (path.parent / candidate).resolve()
+    if not candidate.exists():
+        bundled = Path(str(resources.files("swarmnav.experiments") / "maps" / f"{grid}.yaml"))
+        if bundled.exists():
+            candidate = bundled
+        else:
+            raise ScenarioError(name, "map.grid", f"no such map file or bundled map: {grid}")
+    data = scenario.model_dump(mode="json")
+    data["map"]["grid"] = str(candidate)
+    return Scenario.model_validate(data)
 
 
 def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:

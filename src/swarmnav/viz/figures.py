@@ -19,7 +19,9 @@ from swarmnav.io import atomic_save
 COLOURS = plt.get_cmap("tab10").colors
 
 
-def _extent(rec: dict[str, np.ndarray], scenario: Any) -> tuple[float, float, float, float]:
+def _extent(
+    rec: dict[str, np.ndarray], scenario: Any, obstacles: Any = None
+) -> tuple[float, float, float, float]:
     pos = rec["positions"]
     par = rec["params"]
     r = float(np.max(rec["radius"])) if len(rec["radius"]) else 0.0
@@ -28,6 +30,9 @@ def _extent(rec: dict[str, np.ndarray], scenario: Any) -> tuple[float, float, fl
     xmax = max(pos[..., 0].max() + r, (par[..., 0] + ext).max())
     ymin = min(pos[..., 1].min() - r, (par[..., 1] - ext).min())
     ymax = max(pos[..., 1].max() + r, (par[..., 1] + ext).max())
+    if obstacles is not None and not obstacles.is_empty:
+        ox0, oy0, ox1, oy1 = obstacles.bounds
+        xmin, ymin, xmax, ymax = min(xmin, ox0), min(ymin, oy0), max(xmax, ox1), max(ymax, oy1)
     pad = 0.05 * max(xmax - xmin, ymax - ymin)
     return xmin - pad, xmax + pad, ymin - pad, ymax + pad
 
@@ -38,14 +43,14 @@ def draw_frame(
     params: np.ndarray,
     group: np.ndarray,
     radius: np.ndarray,
-    obstacles: list[np.ndarray] | None = None,
+    obstacles: Any = None,
     ellipses: bool = True,
     goals: np.ndarray | None = None,
 ) -> None:
     """Robots as discs (true size) coloured by group, each group's ellipse outlined (dashed);
     goal regions, if given, dotted."""
-    for poly in obstacles or ():
-        ax.fill(poly[:, 0], poly[:, 1], color="0.35", zorder=1)
+    if obstacles is not None:
+        draw_obstacles(ax, obstacles)
     colours = np.array([COLOURS[g % len(COLOURS)] for g in group]).reshape(-1, 3)
     d = 2 * radius
     ax.add_collection(
@@ -72,6 +77,31 @@ def draw_frame(
     ax.set_aspect("equal")
 
 
+def draw_obstacles(ax: plt.Axes, geometry: Any) -> None:
+    """Fill a shapely (multi)polygon, holes included, in grey."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+    from shapely.geometry.polygon import orient
+
+    polys = getattr(geometry, "geoms", [geometry])
+    verts: list[np.ndarray] = []
+    codes: list[np.ndarray] = []
+    for poly in polys:
+        if poly.is_empty or poly.geom_type != "Polygon":
+            continue
+        poly = orient(poly)  # exterior counter-clockwise, holes clockwise: filled correctly
+        for ring in (poly.exterior, *poly.interiors):
+            xy = np.asarray(ring.coords)
+            c = np.full(len(xy), MplPath.LINETO)
+            c[0] = MplPath.MOVETO
+            c[-1] = MplPath.CLOSEPOLY
+            verts.append(xy)
+            codes.append(c)
+    if verts:
+        path = MplPath(np.concatenate(verts), np.concatenate(codes))
+        ax.add_patch(PathPatch(path, facecolor="0.45", edgecolor="0.3", lw=0.5, zorder=1))
+
+
 def snapshot_indices(n_frames: int, panels: int = 6) -> list[int]:
     if n_frames <= panels:
         return list(range(n_frames))
@@ -83,12 +113,12 @@ def save_snapshots(
     scenario: Any,
     path: Path,
     title: str = "",
-    obstacles: list[np.ndarray] | None = None,
+    obstacles: Any = None,
 ) -> Path:
     """Six panels (a)-(f) evenly spaced in time, the time under each."""
     idx = snapshot_indices(len(rec["steps"]))
     fig, axes = plt.subplots(2, 3, figsize=(12, 8.2))
-    x0, x1, y0, y1 = _extent(rec, scenario)
+    x0, x1, y0, y1 = _extent(rec, scenario, obstacles)
     for k, ax in enumerate(axes.ravel()):
         if k >= len(idx):
             ax.axis("off")
@@ -113,14 +143,14 @@ def save_animation(
     scenario: Any,
     path: Path,
     max_frames: int = 80,
-    obstacles: list[np.ndarray] | None = None,
+    obstacles: Any = None,
 ) -> Path:
     """An animated GIF of the recording (at most ``max_frames`` frames, evenly spaced)."""
     from PIL import Image
 
     n = len(rec["steps"])
     idx = np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
-    x0, x1, y0, y1 = _extent(rec, scenario)
+    x0, x1, y0, y1 = _extent(rec, scenario, obstacles)
     fig, ax = plt.subplots(figsize=(5.5, 5.5 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.4))
     frames = []
     for i in idx:

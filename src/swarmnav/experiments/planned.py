@@ -1,0 +1,138 @@
+"""Planning a group's path from a scenario, and turning it into waypoints (paper §3.3, Fig. 9).
+
+The planner works in the 5-D space of the group's ellipse, whatever the number of robots. The
+space's shape limits come from the robots: the ellipse's area must hold their footprint at the
+planning's packing density, and its semi-axes stay within ``shape_bounds`` (by default from
+about one robot diameter to the largest of the group's initial semi-axes times two). The
+obstacles are grown by ``margin`` (default: the robots' radius, since robots' centres are inside
+the ellipse but their bodies are not, plus 0.2 m for the controller's tracking error).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+
+from swarmnav.experiments.scenario import Group, Scenario, ScenarioError
+from swarmnav.planning.maps import MapError, OccupancyGrid, PolygonMap, load_occupancy_grid
+from swarmnav.planning.problem import PlanningProblem, PlanResult
+from swarmnav.planning.space import EllipseStateSpace
+from swarmnav.planning.validity import make_checker
+
+Map = PolygonMap | OccupancyGrid
+
+#: Tracking allowance added to the robots' radius in the default planning margin.
+TRACKING_ALLOWANCE = 0.2
+
+
+def scenario_map(scenario: Scenario, source: str = "<scenario>") -> Map | None:
+    """The scenario's obstacles as a planning map (None without one)."""
+    spec = scenario.map
+    if spec is None:
+        return None
+    if spec.grid is not None:
+        try:
+            return load_occupancy_grid(spec.grid)
+        except MapError as exc:
+            raise ScenarioError(source, "map.grid", str(exc)) from None
+    w = scenario.world
+    try:
+        return PolygonMap((w.xmin, w.ymin, w.xmax, w.ymax), [list(p) for p in spec.obstacles])
+    except ValueError as exc:
+        raise ScenarioError(source, "map.obstacles", str(exc)) from None
+
+
+def obstacle_polygons(world: Map | None) -> list:
+    """The map's obstacles as shapely polygons (grid: the occupied cells)."""
+    if world is None:
+        return []
+    if isinstance(world, PolygonMap):
+        return world.shapely_obstacles()
+    return world.cell_boxes()
+
+
+def group_space(scenario: Scenario, group: Group, world: Map) -> EllipseStateSpace:
+    """The 5-D space for ``group``: world bounds, shape bounds and the minimum area."""
+    p = scenario.planning
+    r = group.robots.radius
+    footprint = group.robots.count * math.pi * r * r
+    min_area = p.min_area if p.min_area is not None else footprint / p.packing_density
+    if p.shape_bounds is not None:
+        lo, hi = p.shape_bounds
+    else:
+        lo = 2.0 * r
+        hi = 2.0 * max(group.ellipse[3], group.ellipse[4], group.target[3], group.target[4])
+    return EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=min_area)
+
+
+def plan_margin(scenario: Scenario, group: Group) -> float:
+    m = scenario.planning.margin
+    return group.robots.radius + TRACKING_ALLOWANCE if m is None else m
+
+
+def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanResult:
+    """Plan ``group``'s path from its initial ellipse to its target."""
+    p = scenario.planning
+    space = group_space(scenario, group, world)
+    checker = make_checker(space, world, plan_margin(scenario, group))
+    problem = PlanningProblem(group.ellipse, group.target)
+    t0 = time.perf_counter()
+    if p.planner == "prm":
+        from swarmnav.planning.prm import PRMPlanner
+
+        planner = PRMPlanner(space, checker, n_vertices=p.vertices, k=p.k,
+                             resolution=p.resolution, seed=seed, world=world)  # fmt: skip
+        result = planner.plan(problem)
+    else:
+        from swarmnav.planning.ompl_backend import plan_with_ompl
+
+        result = plan_with_ompl(space, checker, problem, p.planner.split(":", 1)[1],
+                                p.time_limit, seed, resolution=p.resolution)  # fmt: skip
+    result.extra.setdefault("wall_time_s", time.perf_counter() - t0)
+    return result
+
+
+def densify(configs: np.ndarray, spacing: float) -> np.ndarray:
+    """Waypoints along a path of configurations, at most ``spacing`` apart in position, angle
+    (times the mean semi-axis) and shape; theta interpolated the shortest way modulo pi."""
+    from swarmnav.geometry.ellipse import wrap_angle_pi
+
+    out = [configs[0]]
+    for a, b in itertools.pairwise(configs):
+        d = b - a
+        d[2] = wrap_angle_pi(d[2])
+        scale = 0.5 * (a[3] + a[4] + b[3] + b[4]) / 2
+        length = max(math.hypot(d[0], d[1]), abs(d[2]) * scale, abs(d[3]), abs(d[4]))
+        n = max(1, math.ceil(length / spacing))
+        for k in range(1, n + 1):
+            out.append(a + d * (k / n))
+    return np.asarray(out)
+
+
+def plan_scenario(scenario: Scenario, source: str = "<scenario>") -> tuple[Scenario, dict]:
+    """Plan every group with ``plan: true``; return the scenario with those groups' waypoints
+    set to their densified paths, and a report per group (``found``, ``length``, ...)."""
+    world = scenario_map(scenario, source)
+    report: dict[str, dict] = {}
+    if world is None or not any(g.plan for g in scenario.groups):
+        return scenario, report
+    data = scenario.model_dump(mode="json")
+    for k, g in enumerate(scenario.groups):
+        if not g.plan:
+            continue
+        res = plan_group(scenario, g, world, scenario.simulation.seed + k)
+        info = res.to_json_dict()
+        info.pop("configurations")
+        report[g.name] = info
+        if res.found:
+            wps = densify(np.asarray(res.configurations, dtype=float),
+                          scenario.planning.waypoint_spacing)  # fmt: skip
+            data["groups"][k]["target"] = None
+            data["groups"][k]["plan"] = False
+            data["groups"][k]["waypoints"] = wps.tolist()
+            info["waypoints"] = len(wps)
+            info["path"] = np.asarray(res.configurations).tolist()
+    return Scenario.model_validate(data), report
