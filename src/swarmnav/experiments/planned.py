@@ -10,7 +10,6 @@ the ellipse but their bodies are not, plus 0.2 m for the controller's tracking e
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 
@@ -100,9 +99,10 @@ def densify(configs: np.ndarray, spacing: float) -> np.ndarray:
     (times the mean semi-axis) and shape; theta interpolated the shortest way modulo pi."""
     from swarmnav.geometry.ellipse import wrap_angle_pi
 
-    out = [configs[0]]
-    for a, b in itertools.pairwise(configs):
-        d = b - a
+    out = [np.asarray(configs[0], dtype=float)]
+    for b in configs[1:]:
+        a = out[-1]  # theta unwrapped along the path: no jump of pi between segments
+        d = np.asarray(b, dtype=float) - a
         d[2] = wrap_angle_pi(d[2])
         scale = 0.5 * (a[3] + a[4] + b[3] + b[4]) / 2
         length = max(math.hypot(d[0], d[1]), abs(d[2]) * scale, abs(d[3]), abs(d[4]))

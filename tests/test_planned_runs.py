@@ -1,0 +1,167 @@
+"""Planning from scenarios, then executing the plan (paper Fig. 9, the corridor)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Polygon, box
+
+from swarmnav.control.obstacles import (
+    ObstacleField,
+    obstacle_repulsion,
+    resolve_obstacle_contacts,
+)
+from swarmnav.experiments.planned import (
+    densify,
+    group_space,
+    plan_group,
+    plan_margin,
+    scenario_map,
+)
+from swarmnav.experiments.runner import run_scenario
+from swarmnav.experiments.scenario import load_scenario
+from swarmnav.planning.prm import path_is_valid
+from swarmnav.planning.validity import make_checker
+
+
+def test_obstacle_distances_match_shapely(rng):
+    polys = [box(0, 0, 2, 1), Polygon([(4, 0), (6, 0.5), (5, 3)]), box(1, 3, 3, 3.5)]
+    field = ObstacleField(polys)
+    pts = rng.uniform(-1, 7, (2000, 2))
+    dist, normal, inside = field.nearest(pts)
+    union = shapely.union_all(polys)
+    ref = shapely.distance(shapely.points(pts), union.boundary)
+    np.testing.assert_allclose(dist, ref, atol=1e-12)
+    np.testing.assert_array_equal(inside, shapely.contains_xy(union, pts[:, 0], pts[:, 1]))
+    # Stepping along the normal moves away from the obstacles (outside) or out of them (inside).
+    out = ~inside & (dist > 1e-3)
+    stepped = shapely.distance(shapely.points(pts[out] + 1e-4 * normal[out]), union)
+    assert np.all(stepped > ref[out])
+
+
+def test_obstacle_repulsion_and_contacts():
+    field = ObstacleField([box(0, 0, 1, 10)])
+    pos = np.array([[1.3, 5.0], [1.1, 5.0], [3.0, 5.0]])
+    f = obstacle_repulsion(field, pos, np.full(3, 0.2), np.full(3, 0.6), np.full(3, 0.01))
+    assert f[0, 0] > 0 and f[1, 0] > f[0, 0] and f[2, 0] == 0  # pushes away, stronger nearer
+    np.testing.assert_array_equal(f[:, 1], 0)
+    vel = np.array([[-1.0, 0.3], [-1.0, 0.0], [0.0, 0.0]])
+    hits = resolve_obstacle_contacts(field, pos, vel, np.full(3, 0.2))
+    assert hits == 1  # only the robot whose disc overlaps the wall
+    assert pos[1, 0] == pytest.approx(1.2, abs=1e-5)
+    np.testing.assert_allclose(vel[1], [0.0, 0.0])  # its speed into the wall cancelled
+    np.testing.assert_allclose(vel[0], [-1.0, 0.3])
+
+
+def test_densified_waypoints_stay_on_the_path():
+    path = np.array([[0, 0, 0, 1, 1], [2, 0, 3.0, 1.5, 0.8], [2, 3, 3.0, 1.5, 0.8]], dtype=float)
+    wps = densify(path, 0.25)
+    np.testing.assert_array_equal(wps[0], path[0])
+    np.testing.assert_allclose(wps[-1, [0, 1, 3, 4]], path[-1, [0, 1, 3, 4]])
+    assert math.isclose((wps[-1, 2] - path[-1, 2]) % math.pi, 0.0, abs_tol=1e-12) or math.isclose(
+        (wps[-1, 2] - path[-1, 2]) % math.pi, math.pi, abs_tol=1e-12
+    )
+    steps = np.diff(wps, axis=0)
+    assert np.hypot(steps[:, 0], steps[:, 1]).max() <= 0.25 + 1e-12
+    # theta from 0 to 3.0 goes the short way modulo pi (by -0.14), never through 1.5.
+    assert np.abs(wps[:, 2]).max() <= abs(3.0 - math.pi) + 1e-12
+
+
+def test_corridor_is_planned_for_ten_seeds_and_every_state_is_valid():
+    sc, _ = load_scenario("corridor")
+    g = sc.groups[0]
+    world = scenario_map(sc)
+    space = group_space(sc, g, world)
+    checker = make_checker(space, world, plan_margin(sc, g))
+    wall_gap = 2.4
+    assert 2 * min(g.ellipse[3], g.ellipse[4]) > wall_gap  # the initial ellipse cannot pass
+    for seed in range(10):
+        res = plan_group(sc, g, world, seed)
+        assert res.found, (seed, res.message)
+        path = np.asarray(res.configurations)
+        np.testing.assert_allclose(path[0], g.ellipse)
+        assert path_is_valid(space, checker, path, sc.planning.resolution)
+        assert np.all(math.pi * path[:, 3] * path[:, 4] >= space.min_area * (1 - 1e-12))
+        # It had to stretch: somewhere the ellipse is thinner than the gap.
+        assert (2 * np.minimum(path[:, 3], path[:, 4])).min() < wall_gap
+
+
+@pytest.mark.slow
+def test_corridor_run_has_no_contacts_and_stays_cohesive():
+    sc, _ = load_scenario("corridor")
+    m = run_scenario(sc).metrics
+    assert m["plans"]["swarm"]["found"]
+    assert m["completed"]
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
+    assert m["min_cohesion"] >= 0.95
+
+
+def swarmnav(*args):
+    return subprocess.run([sys.executable, "-m", "swarmnav.cli", *args], capture_output=True,
+                          text=True, check=False)  # fmt: skip
+
+
+def test_plan_command_writes_the_path_and_the_figure(tmp_path):
+    r = swarmnav("plan", "corridor", "--out", str(tmp_path), "--seed", "3")
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "path.json").read_text())
+    for key in ("found", "configurations", "length", "planning_time_s", "roadmap_vertices"):
+        assert key in data
+    assert data["found"] and data["configurations"][0] == [4, 8, 0, 1.8, 1.8]
+    assert (tmp_path / "plan.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plan_without_a_path_says_so_and_exits_0(tmp_path):
+    # The goal is far too large to fit anywhere in the world.
+    r = swarmnav("plan", "corridor", "--out", str(tmp_path), "--goal", "26,8,0,9,9",
+                 "--shape-bounds", "0.4,10", "--vertices", "200")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "path.json").read_text())["found"] is False
+
+
+def test_plan_on_a_grid_map_and_a_roadmap_reused(tmp_path):
+    rm = tmp_path / "roadmap.npz"
+    args = ["plan", "rooms", "--start", "3,3,0,1,1", "--goal", "16,9,0,1,1", "--min-area", "2",
+            "--margin", "0.2", "--vertices", "1500", "--roadmap", str(rm)]  # fmt: skip
+    r1 = swarmnav(*args, "--out", str(tmp_path / "a"))
+    assert r1.returncode == 0, r1.stderr and rm.exists()
+    r2 = swarmnav(*args, "--out", str(tmp_path / "b"))
+    assert r2.returncode == 0, r2.stderr
+    a = json.loads((tmp_path / "a" / "path.json").read_text())
+    b = json.loads((tmp_path / "b" / "path.json").read_text())
+    assert a["found"] and a["configurations"] == b["configurations"]
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ("map: {grid: nowhere.yaml}\n", "map.grid"),
+        ("map: {obstacles: [[[0, 0], [1, 0]]]}\n", "map.obstacles[0]"),
+        ("planning: {planner: astar}\n", "planning.planner"),
+    ],
+)
+def test_bad_maps_and_planning_give_one_line_errors(tmp_path, text, field):
+    base = (
+        "name: x\ngroups:\n  - name: a\n    robots: {count: 4}\n"
+        "    ellipse: [0, 0, 0, 1, 1]\n    target: [3, 0, 0, 1, 1]\n    plan: true\n"
+    )
+    f = tmp_path / "s.yaml"
+    f.write_text(base + text)
+    r = swarmnav("run", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().startswith(f"error: {f}: {field}"), r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_bad_ros_map_file_is_reported(tmp_path):
+    text = "image: missing.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 0\n"
+    (tmp_path / "m.yaml").write_text(text + "occupied_thresh: 0.65\nfree_thresh: 0.2\n")
+    r = swarmnav("plan", str(tmp_path / "m.yaml"), "--start", "1,1,0,1,1", "--goal", "2,2,0,1,1",
+                 "--out", str(tmp_path / "o"))  # fmt: skip
+    assert r.returncode == 2
+    assert r.stderr.startswith("error: ") and "image" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
