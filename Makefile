@@ -19,7 +19,7 @@ $(STAMP): $(BIN)/python pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: install
-	$(BIN)/swarmnav demo --out $(OUT)
+	$(BIN)/swarmnav paper --quick --out $(OUT)
 
 test: install
 	$(BIN)/ruff check src tests

@@ -192,17 +192,39 @@ def bench(
 
 
 @app.command()
+def paper(
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path(
+        "results/paper"
+    ),
+    quick: Annotated[bool, typer.Option("--quick", help="A smaller scalability sweep.")] = False,
+    workers: Annotated[
+        int | None, typer.Option(help="Processes for the sweep (default: cores).", min=1)
+    ] = None,
+) -> None:
+    """Run every experiment of the paper; write DIR/report.html (resumable)."""
+    from swarmnav.experiments.paper import run_paper
+
+    with Progress(
+        TextColumn("[bold]scalability sweep"), BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"), TimeRemainingColumn(),
+        console=err, transient=True, disable=not err.is_terminal,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("sweep", total=None)
+
+        def progress(done: int, total: int, eta: float | None = None) -> None:
+            bar.update(task, completed=done, total=total)
+
+        report = run_paper(out_dir, quick=quick, workers=workers,
+                           log=lambda msg: err.print(msg, markup=False), progress=progress)  # fmt: skip
+    out.print(f"report: {report}")
+
+
+@app.command()
 def demo(
     out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results"),
 ) -> None:
-    """Run the bundled paper experiments on their defaults and say where the results are."""
-    for name in ("aggregation", "arc"):
-        m = run_one(name, out_dir / name, None, None, render=True)
-        out.print(
-            f"{name}: completed={m['completed']} step={m['completion_step']} "
-            f"cohesion={m['cohesion']:.3f} contacts={m['contacts']}"
-        )
-    out.print(f"results in {out_dir}/ (snapshots.png, animation.gif, metrics.json per run)")
+    """The main job on bundled defaults: ``swarmnav paper --quick``."""
+    paper(out_dir, quick=True, workers=None)
 
 
 app.command("sweep")(sweep)

@@ -400,8 +400,9 @@ def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:
     """The same scenario with ``n_robots`` split equally between its groups (paper Fig. 8).
 
     Each group's ellipses (initial and waypoints) and its initial spread are scaled by
-    ``sqrt(new count / old count)`` so that the density of robots stays the same; positions,
-    orientations and everything else are unchanged. The first groups take any remainder.
+    ``sqrt(new count / old count)`` so that the density of robots stays the same, and ``gamma``
+    by its inverse square so that the wall of U keeps its thickness relative to the ellipse;
+    positions, orientations and everything else are unchanged. The first groups take any remainder.
     """
     if n_robots < len(scenario.groups):
         raise ValueError(f"need at least one robot per group ({len(scenario.groups)})")
@@ -418,5 +419,7 @@ def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:
             g["waypoints"] = [[*w[:3], w[3] * f, w[4] * f] for w in g["waypoints"]]
         dist = g["robots"]["distribution"]
         dist["std"] = [v * f for v in dist["std"]]
+        # The wall of U keeps its thickness relative to the ellipse (METHOD.md §10).
+        g["gains"]["gamma"] = g["gains"]["gamma"] / (f * f)
     data["name"] = f"{scenario.name}"
     return Scenario.model_validate(data)
