@@ -193,9 +193,7 @@ def bench(
 
 @app.command()
 def paper(
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path(
-        "results/paper"
-    ),
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/paper"),
     quick: Annotated[bool, typer.Option("--quick", help="A smaller scalability sweep.")] = False,
     workers: Annotated[
         int | None, typer.Option(help="Processes for the sweep (default: cores).", min=1)
@@ -214,8 +212,13 @@ def paper(
         def progress(done: int, total: int, eta: float | None = None) -> None:
             bar.update(task, completed=done, total=total)
 
-        report = run_paper(out_dir, quick=quick, workers=workers,
-                           log=lambda msg: err.print(msg, markup=False), progress=progress)  # fmt: skip
+        report = run_paper(
+            out_dir,
+            quick=quick,
+            workers=workers,
+            log=lambda msg: err.print(msg, markup=False),
+            progress=progress,
+        )
     out.print(f"report: {report}")
 
 

@@ -8,6 +8,7 @@ and sets the paper's claim beside the value measured here. The scalability sweep
 from __future__ import annotations
 
 import html
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -50,29 +51,50 @@ def _iters(m: dict[str, Any]) -> str:
 
 def section_aggregation(out: Path) -> Section:
     m = _run("aggregation", out / "aggregation", render=True).metrics
-    s = Section("Aggregation", "Fig. 4", [("aggregation/snapshots.png",
+    s = Section(
+        "Aggregation",
+        "Fig. 4",
+        [
+            (
+                "aggregation/snapshots.png",
                 "Fig. 4: normally distributed robots gathered into five elliptical formations "
-                "in turn by transforming the shape and orientation of their ellipse.")])  # fmt: skip
+                "in turn by transforming the shape and orientation of their ellipse.",
+            )
+        ],
+    )
     s.claims += [
-        ("robots gather into the ellipse and follow its changes of shape", "yes (qualitative)",
-         f"fraction inside the ellipse: at least {_pct(m['min_cohesion'])} throughout, "
-         f"{_pct(m['cohesion'])} at the end"),
+        (
+            "robots gather into the ellipse and follow its changes of shape",
+            "yes (qualitative)",
+            f"fraction inside the ellipse: at least {_pct(m['min_cohesion'])} throughout, "
+            f"{_pct(m['cohesion'])} at the end",
+        ),
         ("no collisions between robots", "not stated", f"{m['contacts']} contacts"),
-    ]  # fmt: skip
+    ]
     return s
 
 
 def section_arc(out: Path) -> Section:
     m = _run("arc", out / "arc").metrics
-    s = Section("Navigation along a path", "Fig. 5", [("arc/snapshots.png",
+    s = Section(
+        "Navigation along a path",
+        "Fig. 5",
+        [
+            (
+                "arc/snapshots.png",
                 "Fig. 5: 40 robots follow an arc of a circle given as a sequence of "
-                "configurations (translations, rotations, a change of shape).")])  # fmt: skip
+                "configurations (translations, rotations, a change of shape).",
+            )
+        ],
+    )
     s.claims += [
-        ("motion is smooth with respect to changes in the abstract parameters",
-         "yes (qualitative)",
-         f"completed in {_iters(m)} steps; inside the ellipse at least "
-         f"{_pct(m['min_cohesion'])} of the time; {m['contacts']} contacts"),
-    ]  # fmt: skip
+        (
+            "motion is smooth with respect to changes in the abstract parameters",
+            "yes (qualitative)",
+            f"completed in {_iters(m)} steps; inside the ellipse at least "
+            f"{_pct(m['min_cohesion'])} of the time; {m['contacts']} contacts",
+        ),
+    ]
     return s
 
 
@@ -83,27 +105,46 @@ def section_deviation(out: Path, name: str, figure: str, title: str) -> Section:
     save_comparison(res, out / name / "side_by_side.png")
     save_series_comparison(res, out / name / "series.png")
     unc, coo = res["uncoordinated"].metrics, res["coordinated"].metrics
-    s = Section(title, figure, [
-        (f"{name}/side_by_side.png", f"{figure}: top, without the hierarchy (each robot "
-         "attracted to its goal, local repulsion only); bottom, with it (eqs. 5-7)."),
-        (f"{name}/series.png", "Mean speed, fraction of robots whose nearest neighbour is in "
-         "their own group, fraction inside their own ellipse, fraction in the goal region."),
-    ])  # fmt: skip
+    s = Section(
+        title,
+        figure,
+        [
+            (
+                f"{name}/side_by_side.png",
+                f"{figure}: top, without the hierarchy (each robot "
+                "attracted to its goal, local repulsion only); bottom, with it (eqs. 5-7).",
+            ),
+            (
+                f"{name}/series.png",
+                "Mean speed, fraction of robots whose nearest neighbour is in "
+                "their own group, fraction inside their own ellipse, fraction in the goal region.",
+            ),
+        ],
+    )
     gain = None
     if unc["completed"] and coo["completed"]:
         gain = 1 - coo["completion_step"] / unc["completion_step"]
     s.claims += [
-        ("without coordination the groups collide, mix and jam", "yes",
-         f"nearest neighbour in the own group down to {_pct(unc['min_coherence'])}; "
-         f"{unc['congestion']} congested robot-steps; {_iters(unc)} steps"),
-        ("with coordination the groups stay cohesive and congestion is avoided", "yes",
-         f"nearest neighbour in the own group at least {_pct(coo['min_coherence'])}; inside the "
-         f"own ellipse at least {_pct(coo['min_cohesion'])}; {coo['congestion']} congested "
-         f"robot-steps; {_iters(coo)} steps"),
+        (
+            "without coordination the groups collide, mix and jam",
+            "yes",
+            f"nearest neighbour in the own group down to {_pct(unc['min_coherence'])}; "
+            f"{unc['congestion']} congested robot-steps; {_iters(unc)} steps",
+        ),
+        (
+            "with coordination the groups stay cohesive and congestion is avoided",
+            "yes",
+            f"nearest neighbour in the own group at least {_pct(coo['min_coherence'])}; inside the "
+            f"own ellipse at least {_pct(coo['min_cohesion'])}; {coo['congestion']} congested "
+            f"robot-steps; {_iters(coo)} steps",
+        ),
         ("coordination is faster", "yes", f"{_pct(gain)} fewer iterations"),
-        ("bodies never overlap", "—",
-         f"contacts {unc['contacts']} (uncoordinated), {coo['contacts']} (coordinated)"),
-    ]  # fmt: skip
+        (
+            "bodies never overlap",
+            "—",
+            f"contacts {unc['contacts']} (uncoordinated), {coo['contacts']} (coordinated)",
+        ),
+    ]
     return s
 
 
@@ -124,8 +165,9 @@ def section_scalability(
     sc, _ = load_scenario("deviation-2groups")
     db = out / "sweep.sqlite"
     t0 = time.perf_counter()
-    run_sweep(sc, robots, seeds, ["coordinated", "uncoordinated"], db, workers=workers,
-              progress=progress)  # fmt: skip
+    run_sweep(
+        sc, robots, seeds, ["coordinated", "uncoordinated"], db, workers=workers, progress=progress
+    )
     wall = time.perf_counter() - t0
     with ResultStore(db) as store:
         rows = [r for r in store.rows(sweep_hash(sc)) if r["robots"] in robots]
@@ -136,40 +178,66 @@ def section_scalability(
     near100 = min(g, key=lambda n: abs(n - 100))
     coord = sorted((s["robots"], s["mean"]) for s in summary if s["method"] == "coordinated")
     unc = sorted((s["robots"], s["mean"]) for s in summary if s["method"] == "uncoordinated")
-    rel_std = max((s["std"] or 0) / s["mean"] for s in summary
-                  if s["method"] == "coordinated" and s["mean"])  # fmt: skip
-    rel_std_unc = max((s["std"] or 0) / s["mean"] for s in summary
-                      if s["method"] == "uncoordinated" and s["mean"])  # fmt: skip
+    rel_std = max(
+        (s["std"] or 0) / s["mean"] for s in summary if s["method"] == "coordinated" and s["mean"]
+    )
+    rel_std_unc = max(
+        (s["std"] or 0) / s["mean"] for s in summary if s["method"] == "uncoordinated" and s["mean"]
+    )
     incomplete = sum(s["n_not_completed"] for s in summary)
 
     def monotonic(curve: list[tuple[int, float]]) -> bool:
         vals = [v for _, v in curve if v is not None]
-        return all(b >= a for a, b in zip(vals, vals[1:], strict=False))
+        return all(b >= a for a, b in itertools.pairwise(vals))
 
-    s = Section("Scalability", "Fig. 8", [("fig8.png",
+    s = Section(
+        "Scalability",
+        "Fig. 8",
+        [
+            (
+                "fig8.png",
                 f"Fig. 8: mean ± standard deviation of the iterations over {seeds} seeds for "
                 f"{robots[0]} to {robots[-1]} robots split into two head-on groups; coordinated "
-                "dashed, with its least-squares line.")])  # fmt: skip
+                "dashed, with its least-squares line.",
+            )
+        ],
+    )
     slope = f"{fit['slope']:.2f}" if fit else "n/a"
     r2 = f"{fit['r2']:.3f}" if fit else "n/a"
     s.claims += [
-        (f"gain at {near100} robots, (T_unc - T_coord) / T_unc", "67% (at 100 robots)",
-         _pct(g[near100]["gain"])),
-        ("both curves grow monotonically with the number of robots", "yes",
-         f"coordinated: {'yes' if monotonic(coord) else 'no'}; "
-         f"uncoordinated: {'yes' if monotonic(unc) else 'no'}"),
-        ("the coordinated curve trends linearly", "yes",
-         f"least squares: {slope} iterations per robot, R² = {r2}"),
-        ("the coordinated spread is small (predictable)", "yes",
-         f"largest std / mean: {_pct(rel_std)} coordinated, {_pct(rel_std_unc)} uncoordinated"),
+        (
+            f"gain at {near100} robots, (T_unc - T_coord) / T_unc",
+            "67% (at 100 robots)",
+            _pct(g[near100]["gain"]),
+        ),
+        (
+            "both curves grow monotonically with the number of robots",
+            "yes",
+            f"coordinated: {'yes' if monotonic(coord) else 'no'}; "
+            f"uncoordinated: {'yes' if monotonic(unc) else 'no'}",
+        ),
+        (
+            "the coordinated curve trends linearly",
+            "yes",
+            f"least squares: {slope} iterations per robot, R² = {r2}",
+        ),
+        (
+            "the coordinated spread is small (predictable)",
+            "yes",
+            f"largest std / mean: {_pct(rel_std)} coordinated, {_pct(rel_std_unc)} uncoordinated",
+        ),
     ]
     s.notes.append(
-        "Sweep: " + ", ".join(f"{n}: gain {_pct(g[n]['gain'])}" for n in sorted(g))
+        "Sweep: "
+        + ", ".join(f"{n}: gain {_pct(g[n]['gain'])}" for n in sorted(g))
         + f". {len(rows)} runs, {incomplete} did not complete; this invocation took "
         f"{wall:.0f} s (runs already in sweep.sqlite are not run again)."
     )
-    if fit and coord and coord[-1][1] and fit["slope"] * (coord[-1][0] - coord[0][0]) < 0.25 * (
-        coord[-1][1]
+    if (
+        fit
+        and coord
+        and coord[-1][1]
+        and fit["slope"] * (coord[-1][0] - coord[0][0]) < 0.25 * (coord[-1][1])
     ):
         s.notes.append(
             "Why the coordinated curve is so flat: its time is set by the distance the ellipses "
@@ -188,30 +256,57 @@ def section_obstacles(out: Path) -> Section:
     res = _run("obstacles", out / "obstacles")
     m = res.metrics
     plan = m["plans"].get("swarm", {})
-    s = Section("Navigation among obstacles", "Fig. 9", [("obstacles/snapshots.png",
+    s = Section(
+        "Navigation among obstacles",
+        "Fig. 9",
+        [
+            (
+                "obstacles/snapshots.png",
                 "Fig. 9: one group among polygonal obstacles; its ellipse's path is planned by "
-                "a PRM with A* in R^4 x S^1 and the robots follow it.")])  # fmt: skip
+                "a PRM with A* in R^4 x S^1 and the robots follow it.",
+            )
+        ],
+    )
     s.claims += [
-        ("a sampling-based planner plans the swarm's path directly in the 5-D space", "yes",
-         f"path found: {plan.get('found')}; {plan.get('roadmap_vertices')} vertices, "
-         f"planned in {plan.get('planning_time_s', math.nan):.2f} s"),
-        ("the group follows the path to its goal", "yes",
-         f"completed in {_iters(m)} steps; robot-obstacle contacts "
-         f"{m['robot_obstacle_contacts']}; robot-robot contacts {m['contacts']}; inside the "
-         f"ellipse at least {_pct(m['min_cohesion'])}"),
-    ]  # fmt: skip
+        (
+            "a sampling-based planner plans the swarm's path directly in the 5-D space",
+            "yes",
+            f"path found: {plan.get('found')}; {plan.get('roadmap_vertices')} vertices, "
+            f"planned in {plan.get('planning_time_s', math.nan):.2f} s",
+        ),
+        (
+            "the group follows the path to its goal",
+            "yes",
+            f"completed in {_iters(m)} steps; robot-obstacle contacts "
+            f"{m['robot_obstacle_contacts']}; robot-robot contacts {m['contacts']}; inside the "
+            f"ellipse at least {_pct(m['min_cohesion'])}",
+        ),
+    ]
     return s
 
 
 def section_corridor(out: Path) -> Section:
     m = _run("corridor", out / "corridor").metrics
-    s = Section("Beyond the paper: a passage narrower than the group", "—", [
-        ("corridor/snapshots.png", "A gap narrower than the group's initial ellipse: the "
-         "planner stretches the ellipse to pass, which planning in five dimensions allows.")])  # fmt: skip
-    s.claims.append(("the group passes by changing shape", "—",
-                     f"completed in {_iters(m)} steps; robot-obstacle contacts "
-                     f"{m['robot_obstacle_contacts']}; inside the ellipse at least "
-                     f"{_pct(m['min_cohesion'])}"))  # fmt: skip
+    s = Section(
+        "Beyond the paper: a passage narrower than the group",
+        "—",
+        [
+            (
+                "corridor/snapshots.png",
+                "A gap narrower than the group's initial ellipse: the "
+                "planner stretches the ellipse to pass, which planning in five dimensions allows.",
+            )
+        ],
+    )
+    s.claims.append(
+        (
+            "the group passes by changing shape",
+            "—",
+            f"completed in {_iters(m)} steps; robot-obstacle contacts "
+            f"{m['robot_obstacle_contacts']}; inside the ellipse at least "
+            f"{_pct(m['min_cohesion'])}",
+        )
+    )
     return s
 
 
@@ -230,8 +325,10 @@ def render_html(sections: list[Section], quick: bool, wall: float) -> str:
     for s in sections:
         parts.append(f"<h2>{e(s.title)} <small>(paper {e(s.paper_figure)})</small></h2>")
         for f, cap in s.figures:
-            parts.append(f"<figure><img src='{e(f)}' alt='{e(cap)}'><figcaption>{e(cap)}"
-                         "</figcaption></figure>")  # fmt: skip
+            parts.append(
+                f"<figure><img src='{e(f)}' alt='{e(cap)}'><figcaption>{e(cap)}"
+                "</figcaption></figure>"
+            )
         if s.claims:
             parts.append("<table><tr><th>claim</th><th>paper</th><th>measured here</th></tr>")
             for c, p, m in s.claims:
@@ -256,15 +353,20 @@ def run_paper(
     steps: list[tuple[str, Callable[[], Section]]] = [
         ("aggregation (Fig. 4)", lambda: section_aggregation(out)),
         ("arc (Fig. 5)", lambda: section_arc(out)),
-        ("deviation, two groups (Figs. 6, 7)", lambda: section_deviation(
-            out, "deviation-2groups", "Figs. 6 and 7", "Two groups deviating")),
-        ("deviation, four groups (Fig. 12)", lambda: section_deviation(
-            out, "deviation-4groups", "Fig. 12", "Four groups deviating")),
-        ("scalability sweep (Fig. 8)", lambda: section_scalability(out, quick, workers,
-                                                                   progress)),
+        (
+            "deviation, two groups (Figs. 6, 7)",
+            lambda: section_deviation(
+                out, "deviation-2groups", "Figs. 6 and 7", "Two groups deviating"
+            ),
+        ),
+        (
+            "deviation, four groups (Fig. 12)",
+            lambda: section_deviation(out, "deviation-4groups", "Fig. 12", "Four groups deviating"),
+        ),
+        ("scalability sweep (Fig. 8)", lambda: section_scalability(out, quick, workers, progress)),
         ("obstacles (Fig. 9)", lambda: section_obstacles(out)),
         ("corridor", lambda: section_corridor(out)),
-    ]  # fmt: skip
+    ]
     sections = []
     for label, make in steps:
         t = time.perf_counter()
@@ -273,8 +375,16 @@ def run_paper(
     wall = time.perf_counter() - t0
     report = out / "report.html"
     atomic_write_text(report, render_html(sections, quick, wall))
-    atomic_write_json(out / "report.json", [
-        {"title": s.title, "paper_figure": s.paper_figure,
-         "claims": [{"claim": c, "paper": p, "measured": m} for c, p, m in s.claims],
-         "notes": s.notes} for s in sections])  # fmt: skip
+    atomic_write_json(
+        out / "report.json",
+        [
+            {
+                "title": s.title,
+                "paper_figure": s.paper_figure,
+                "claims": [{"claim": c, "paper": p, "measured": m} for c, p, m in s.claims],
+                "notes": s.notes,
+            }
+            for s in sections
+        ],
+    )
     return report
