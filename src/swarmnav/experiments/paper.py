@@ -22,7 +22,7 @@ from swarmnav.io import atomic_write_json, atomic_write_text
 
 #: Sizes and seeds of the scalability sweep (paper Fig. 8: 10 to 110 robots, 10 runs each).
 FULL_SWEEP = (list(range(10, 111, 10)), 10)
-QUICK_SWEEP = ([10, 40, 70, 100], 3)
+QUICK_SWEEP = ([10, 25, 40, 55, 70, 85, 100], 4)
 
 
 @dataclass
