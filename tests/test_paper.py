@@ -1,0 +1,33 @@
+"""swarmnav paper --quick: every experiment runs and the report references what it wrote."""
+
+import json
+import re
+
+import pytest
+
+from swarmnav.experiments.paper import QUICK_SWEEP, run_paper
+from swarmnav.experiments.sweep import ResultStore
+
+
+@pytest.mark.slow
+def test_quick_paper_report(tmp_path):
+    report = run_paper(tmp_path, quick=True, workers=2, log=lambda _: None)
+    text = report.read_text()
+    images = re.findall(r"<img src='([^']+)'", text)
+    assert len(images) >= 9
+    for img in images:
+        assert (tmp_path / img).read_bytes()[:4] == b"\x89PNG", img
+    for fig in ("Fig. 4", "Fig. 5", "Figs. 6 and 7", "Fig. 8", "Fig. 9", "Fig. 12"):
+        assert fig in text
+    claims = {c["claim"]: c for s in json.loads((tmp_path / "report.json").read_text())
+              for c in s["claims"]}  # fmt: skip
+    gain = next(c for k, c in claims.items() if k.startswith("gain at 100 robots"))
+    assert gain["paper"].startswith("67%")
+    assert re.fullmatch(r"\d+%", gain["measured"])
+    # Resumable: a second run finds the sweep in its store; every run is there exactly once.
+    run_paper(tmp_path, quick=True, workers=2, log=lambda _: None)
+    sizes, seeds = QUICK_SWEEP
+    with ResultStore(tmp_path / "sweep.sqlite") as store:
+        rows = store.rows()
+    keys = {(r["robots"], r["seed"], r["method"]) for r in rows}
+    assert len(rows) == len(keys) == len(sizes) * seeds * 2
