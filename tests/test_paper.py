@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from swarmnav.experiments.paper import QUICK_SWEEP, run_paper
+from swarmnav.experiments.paper import QUICK_SWEEP, run_paper, section_scalability
 from swarmnav.experiments.sweep import ResultStore
 
 
@@ -25,7 +25,7 @@ def test_quick_paper_report(tmp_path):
     assert gain["paper"].startswith("67%")
     assert re.fullmatch(r"\d+%", gain["measured"])
     # Resumable: a second run finds the sweep in its store; every run is there exactly once.
-    run_paper(tmp_path, quick=True, workers=2, log=lambda _: None)
+    section_scalability(tmp_path, quick=True, workers=2, progress=None)
     sizes, seeds = QUICK_SWEEP
     with ResultStore(tmp_path / "sweep.sqlite") as store:
         rows = store.rows()
