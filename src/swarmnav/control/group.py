@@ -26,8 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.ellipse import Ellipse, phi
-from swarmnav.geometry.intersection import intersection_centroid
+from swarmnav.geometry.ellipse import Ellipse, contains, phi
+from swarmnav.geometry.intersection import ellipse_intersection_many, intersection_centroid
 
 FloatArray = NDArray[np.float64]
 
@@ -105,11 +105,99 @@ def candidate_pairs(params: FloatArray) -> NDArray[np.int64]:
     return pairs[keep]
 
 
+def _directed_deviation(a: FloatArray, b: FloatArray, a_first: NDArray[np.bool_]) -> FloatArray:
+    """``deviation_force(m, n, m_first)`` for rows ``m = a[r]``, ``n = b[r]``, vectorised.
+
+    The same steps and arithmetic as the per-pair functions above: the intersection points
+    come from the same compiled kernel (``ellipse_intersection_many``), their centroid is
+    summed in the same order, and the open cases of eq. 5 are decided row by row with masks.
+    """
+    rows = len(a)
+    counts, points, coincident = ellipse_intersection_many(a, b)
+    p = np.full((rows, 2), np.nan)
+    has_p = np.zeros(rows, dtype=bool)
+    # Crossing boundaries: the centroid of the k points (summed in order, as ndarray.mean).
+    cross = counts > 0
+    if cross.any():
+        k = counts[cross]
+        pts = points[cross]
+        acc = pts[:, 0].copy()
+        for q in range(1, 4):
+            more = k > q
+            acc[more] += pts[more, q]
+        p[cross] = acc / k[:, None]
+        has_p |= cross
+    # The same curve: p is m's centre.
+    p[coincident] = a[coincident, :2]
+    has_p |= coincident
+    # No crossing: nested (p = the inner centre) or disjoint (no force).
+    none = (counts == 0) & ~coincident
+    if none.any():
+        am, bm = a[none], b[none]
+
+        def first_boundary_point(e: FloatArray) -> FloatArray:
+            # Ellipse.boundary(1): the point at parameter 0.
+            c, sn = np.cos(e[:, 2]), np.sin(e[:, 2])
+            lx, ly = e[:, 3] * 1.0, e[:, 4] * 0.0
+            return np.stack((e[:, 0] + c * lx - sn * ly, e[:, 1] + sn * lx + c * ly), axis=-1)
+
+        def inside(e: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
+            return contains(pts, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+
+        b_in_a = inside(am, first_boundary_point(bm)) & inside(am, bm[:, :2])
+        a_in_b = ~b_in_a & inside(bm, first_boundary_point(am)) & inside(bm, am[:, :2])
+        pn = np.full((len(am), 2), np.nan)
+        pn[b_in_a] = bm[b_in_a, :2]
+        pn[a_in_b] = am[a_in_b, :2]
+        p[none] = pn
+        has_p[np.flatnonzero(none)[b_in_a | a_in_b]] = True
+    # Eq. 5 (repulsive_force), then eq. 6.
+    fg = np.zeros((rows, 2))
+    if has_p.any():
+        m, n, pm = a[has_p], b[has_p], p[has_p]
+        direction = m[:, :2] - pm
+        size = np.maximum(m[:, 3], m[:, 4])
+        at_centre = np.hypot(direction[:, 0], direction[:, 1]) <= CENTRE_TOL * size
+        depth = np.empty(len(m))
+        if (~at_centre).any():
+            mo, po = m[~at_centre], pm[~at_centre]
+            depth[~at_centre] = np.abs(phi(po, mo[:, 0], mo[:, 1], mo[:, 2], mo[:, 3], mo[:, 4]))
+        if at_centre.any():
+            depth[at_centre] = np.minimum(m[at_centre, 3], m[at_centre, 4])
+            d2 = m[at_centre, :2] - n[at_centre, :2]
+            same = np.hypot(d2[:, 0], d2[:, 1]) <= CENTRE_TOL * size[at_centre]
+            fixed = np.where(a_first[has_p][at_centre], 1.0, -1.0)
+            d2[same] = np.column_stack((fixed[same], np.zeros(int(same.sum()))))
+            direction[at_centre] = d2
+        norm = np.hypot(direction[:, 0], direction[:, 1])
+        fg[has_p] = depth[:, None] * direction / norm[:, None]
+    return np.column_stack((fg[:, 0] - fg[:, 1], fg[:, 1] + fg[:, 0]))
+
+
 def deviation_forces(params: FloatArray, k3: FloatArray) -> FloatArray:
-    """Eq. 7's congestion term for every group: ``k3_m * sum_n D(m, n)``, ``(G, 2)``."""
+    """Eq. 7's congestion term for every group: ``k3_m * sum_n D(m, n)``, ``(G, 2)``.
+
+    Vectorised over the candidate pairs (bounding circles overlapping, so the work grows with
+    the pairs that can interact, not with all G^2); equal to summing ``deviation_force`` pair
+    by pair, in the same order.
+    """
+    params = np.asarray(params, dtype=float).reshape(-1, 5)
+    if not np.all(np.isfinite(params)) or np.any(params[:, 3:] <= 0):
+        raise ValueError("ellipse parameters must be finite with positive semi-axes")
     out = np.zeros((len(params), 2))
-    ellipses = [Ellipse.from_array(p) for p in params]
-    for i, j in candidate_pairs(params):
-        out[i] += deviation_force(ellipses[i], ellipses[j], m_first=True)
-        out[j] += deviation_force(ellipses[j], ellipses[i], m_first=False)
+    pairs = candidate_pairs(params)
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        m = len(pairs)
+        d = _directed_deviation(
+            params[np.concatenate((i, j))],
+            params[np.concatenate((j, i))],
+            np.concatenate((np.ones(m, bool), np.zeros(m, bool))),
+        )
+        # out[i] += D(i, j); out[j] += D(j, i), pair after pair: np.add.at keeps that order.
+        idx = np.empty(2 * m, dtype=np.int64)
+        idx[0::2], idx[1::2] = i, j
+        vals = np.empty((2 * m, 2))
+        vals[0::2], vals[1::2] = d[:m], d[m:]
+        np.add.at(out, idx, vals)
     return out * np.asarray(k3, dtype=float)[:, None]

@@ -11,10 +11,13 @@ between the two discs, with ``g0 = delta - r_i - r_k`` the gap at which it vanis
 It grows without bound as the discs close (the gap is floored at ``GAP_FLOOR * r_i`` so the
 force stays finite) and vanishes with its derivative's first factor at ``delta``.
 
-Two implementations with the same arithmetic: ``robot_control_reference`` (NumPy and a
-``scipy.spatial.cKDTree``, easy to read) and ``robot_control`` (numba over cell lists, parallel
-over robots, the one the simulator uses). Group parameters are given per group and gathered per
-robot, so each robot is only ever evaluated against its own group's ellipse.
+Implementations: ``robot_control_reference`` (NumPy and a ``scipy.spatial.cKDTree``, easy to
+read), ``robot_control`` (numba over cell lists, parallel over robots) and ``control_step``
+(the same law fused with the integration and the reorder by cell: the simulator's hot loop).
+The compiled ones agree with the reference to rounding (``sqrt`` for ``hypot``, reciprocals
+for divisions, exact shortcuts where a term is exactly zero). Group parameters are given per
+group and gathered per robot, so each robot is only ever evaluated against its own group's
+ellipse.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import build_cell_list
+from swarmnav.geometry.cells import CHUNK, build_cell_list, cell_index, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -88,103 +91,282 @@ def robot_control_reference(
     return u, min_d, min_gap_other
 
 
-@numba.njit(cache=True, fastmath=False)
-def _grad_u(px, py, ex, ey, c, sn, s, t, gamma):  # pragma: no cover - compiled
-    """grad U at one point; the same formula as geometry.ellipse.potential_grad."""
+#: Beyond this squared distance ``phi`` from the boundary, ``gamma phi^2 >= 750``: U's exp
+#: underflows to exactly 0 (below -745.2) and so does the gradient.
+ZERO_ARG = 750.0
+
+
+@numba.njit(cache=True, inline="always")
+def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no cover - compiled
+    """grad U at one point: geometry.ellipse.potential_grad's formula, arranged for speed.
+
+    ``sqrt(x*x + y*y)`` instead of ``hypot`` (4x cheaper; no overflow at robot scales) and
+    multiplications by two reciprocals instead of nine divisions: the same values to a few
+    ulps, which the tests against the NumPy reference bound.
+
+    Since ``min(s, t) <= s t / D <= max(s, t)``, ``|phi| >= sqrt(ZERO_ARG / gamma)`` wherever
+    ``rho`` is below ``r_in = min(s, t) - sqrt(ZERO_ARG / gamma)`` or above ``r_out``: there U
+    underflows to 0 and the gradient is exactly 0 (to the sign of zero), so it is returned
+    at once. Most robots of a large group sit that deep inside.
+    """
     dx = px - ex
     dy = py - ey
     lx = c * dx + sn * dy
     ly = -sn * dx + c * dy
-    rho = math.hypot(lx, ly)
+    r2 = lx * lx + ly * ly
+    if r2 < r_in2 or r2 > r_out2:
+        return 0.0, 0.0
+    rho = math.sqrt(r2)
     if rho == 0.0:
         return 0.0, 0.0
-    ux = lx / rho
-    uy = ly / rho
-    dh = math.hypot(ux * t, uy * s)
+    inv_rho = 1.0 / rho
+    ux = lx * inv_rho
+    uy = ly * inv_rho
+    wx = ux * t
+    wy = uy * s
+    dh = math.sqrt(wx * wx + wy * wy)
+    inv_dh = 1.0 / dh
     st = s * t
-    ph = rho - st / dh
-    u = math.exp(-gamma * ph * ph)
-    ax = ux / dh - ux * t * t / dh**3
-    ay = uy / dh - uy * s * s / dh**3
+    ph = rho - st * inv_dh
+    # exp underflows to exactly 0 below -745.2, where libm takes a slow path (errno): skip it.
+    arg = -gamma * ph * ph
+    u = math.exp(arg) if arg > -746.0 else 0.0
+    inv_dh3 = inv_dh * inv_dh * inv_dh
+    ax = ux * inv_dh - ux * t * t * inv_dh3
+    ay = uy * inv_dh - uy * s * s * inv_dh3
     cutoff = CENTRE_CUTOFF * min(s, t)
-    f = min(rho / cutoff, 1.0)
-    inv = 1.0 / max(rho, cutoff)
     scale = -2.0 * gamma * ph * u
-    gx = scale * f * (ux - st * ax * inv)
-    gy = scale * f * (uy - st * ay * inv)
+    if rho < cutoff:
+        # The linear scale-down near the centre, with 1/rho frozen at the cutoff.
+        scale *= rho / cutoff
+        inv = 1.0 / cutoff
+    else:
+        inv = inv_rho
+    gx = scale * (ux - st * ax * inv)
+    gy = scale * (uy - st * ay * inv)
     return c * gx - sn * gy, sn * gx + c * gy
+
+
+#: Capacity of the per-thread buffer of a robot's neighbours within delta (flushed when full,
+#: so any number of neighbours is handled, in the same order).
+NEIGHBOUR_BUFFER = 64
+
+
+@numba.njit(cache=True, inline="always")
+def _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group, radius, acc):
+    # F_r of the buffered neighbours, in buffer order, added to acc = (fx, fy, nearest d^2,
+    # smallest gap to another group); returns the new acc.
+    fx, fy, best2, best_other = acc
+    floor = GAP_FLOOR * ri
+    for q in range(m):
+        j = buf[q]
+        dx = px - positions[j, 0]
+        dy = py - positions[j, 1]
+        d2 = dx * dx + dy * dy
+        best2 = min(best2, d2)
+        d = math.sqrt(d2)
+        rj = radius[j]
+        gap = d - ri - rj
+        if group[j] != g:
+            best_other = min(best_other, gap)
+        # d < delta, hence gap <= gap0 = delta - ri - rj: F_r is on (0 at equality).
+        gap0 = delta - ri - rj
+        gg = max(gap, floor)
+        if d > 0.0:
+            # |F_r| / d = k_rep (1/gg - 1/gap0) / gg^2 / d, with one division instead of four.
+            w = k_rep * (gap0 - gg) / (gg * gg * gg * gap0 * d)
+            fx += dx * w
+            fy += dy * w
+    return fx, fy, best2, best_other
+
+
+@numba.njit(cache=True, inline="always")
+def _own_terms(i, positions, velocities, group, table):  # pragma: no cover - compiled
+    # Eq. 4's terms of robot i alone: -k1 grad U (its own group's ellipse) - k2 v.
+    # table columns: x, y, cos, sin, s, t, gamma, k1, k2, delta, k_rep
+    g = group[i]
+    k1 = table[g, 7]
+    ux = 0.0
+    uy = 0.0
+    if k1 != 0.0:
+        gx, gy = _grad_u(
+            positions[i, 0], positions[i, 1], table[g, 0], table[g, 1], table[g, 2],
+            table[g, 3], table[g, 4], table[g, 5], table[g, 6], table[g, 11], table[g, 12],
+        )  # fmt: skip
+        ux = -k1 * gx
+        uy = -k1 * gy
+    k2 = table[g, 8]
+    ux -= k2 * velocities[i, 0]
+    uy -= k2 * velocities[i, 1]
+    return ux, uy
+
+
+@numba.njit(cache=True, inline="always")
+def _neighbour_terms(
+    i, ci, positions, group, radius, table, order, start, nx, ny, buf
+):  # pragma: no cover - compiled
+    # Sum of F_r on robot i, in cell ci: (fx, fy, squared distance to the nearest neighbour
+    # within delta, smallest gap to another group within delta). Neighbours are visited row of
+    # cells by row, in cell-list order: a fixed summation order. The candidates within delta
+    # are first gathered without a branch (which of a robot's ~9 candidates are that close is
+    # unpredictable), then their forces summed in that order.
+    g = group[i]
+    px = positions[i, 0]
+    py = positions[i, 1]
+    delta = table[g, 9]
+    delta2 = delta * delta
+    k_rep = table[g, 10]
+    ri = radius[i]
+    acc = (0.0, 0.0, np.inf, np.inf)
+    cap = buf.shape[0]
+    m = 0
+    cy = ci // nx
+    cx = ci - cy * nx
+    x0 = max(cx - 1, 0)
+    x1 = min(cx + 2, nx)
+    for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        # The row's cells x0..x1-1 are consecutive: so are their robots in ``order``.
+        for k in range(start[oy * nx + x0], start[oy * nx + x1]):
+            j = order[k]
+            dx = px - positions[j, 0]
+            dy = py - positions[j, 1]
+            d2 = dx * dx + dy * dy
+            buf[m] = j
+            m += 1 if (d2 < delta2) & (j != i) else 0
+            if m == cap:
+                acc = _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group,
+                                   radius, acc)  # fmt: skip
+                m = 0
+    acc = _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group, radius, acc)
+    return acc[0], acc[1], acc[2], acc[3]
 
 
 @numba.njit(cache=True, parallel=True)
 def _control_cells(
-    positions, velocities, group, radius, table, order, start, cell, nx, ny, u, min_d, gap_other
-):  # pragma: no cover - compiled
-    # table columns: x, y, cos, sin, s, t, gamma, k1, k2, delta, k_rep
+    positions, velocities, group, radius, table, order, start, cell, nx, ny, u, cmin_d,
+    cgap_other, chunk,
+):  # fmt: skip  # pragma: no cover - compiled
+    # Chunked so that the minima are reduced per chunk: no (N,) scratch for them.
     n = positions.shape[0]
-    for i in numba.prange(n):
-        g = group[i]
-        px = positions[i, 0]
-        py = positions[i, 1]
-        k1 = table[g, 7]
-        ux = 0.0
-        uy = 0.0
-        if k1 != 0.0:
-            gx, gy = _grad_u(
-                px,
-                py,
-                table[g, 0],
-                table[g, 1],
-                table[g, 2],
-                table[g, 3],
-                table[g, 4],
-                table[g, 5],
-                table[g, 6],
-            )
-            ux = -k1 * gx
-            uy = -k1 * gy
-        k2 = table[g, 8]
-        ux -= k2 * velocities[i, 0]
-        uy -= k2 * velocities[i, 1]
-        delta = table[g, 9]
-        k_rep = table[g, 10]
-        ri = radius[i]
-        fx = 0.0
-        fy = 0.0
+    for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
         best_other = np.inf
-        ci = cell[i]
-        cx = ci % nx
-        cy = ci // nx
-        for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for ox in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = oy * nx + ox
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j == i:
-                        continue
-                    dx = px - positions[j, 0]
-                    dy = py - positions[j, 1]
-                    d2 = dx * dx + dy * dy
-                    if d2 >= delta * delta:
-                        continue
-                    d = math.sqrt(d2)
-                    best = min(best, d)
-                    rj = radius[j]
-                    gap = d - ri - rj
-                    if group[j] != g:
-                        best_other = min(best_other, gap)
-                    gap0 = delta - ri - rj
-                    if gap >= gap0:
-                        continue
-                    gg = max(gap, GAP_FLOOR * ri)
-                    mag = k_rep * (1.0 / gg - 1.0 / gap0) / (gg * gg)
-                    if d > 0.0:
-                        fx += dx * (mag / d)
-                        fy += dy * (mag / d)
-        u[i, 0] = ux + fx
-        u[i, 1] = uy + fy
-        min_d[i] = best
-        gap_other[i] = best_other
+        buf = np.empty(NEIGHBOUR_BUFFER, dtype=np.int64)
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            ox, oy = _own_terms(i, positions, velocities, group, table)
+            fx, fy, b2, bo = _neighbour_terms(
+                i, cell[i], positions, group, radius, table, order, start, nx, ny, buf
+            )
+            u[i, 0] = ox + fx
+            u[i, 1] = oy + fy
+            best = min(best, b2)
+            best_other = min(best_other, bo)
+        cmin_d[c] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
+        cgap_other[c] = best_other
+
+
+@numba.njit(cache=True, parallel=True)
+def control_step(
+    pos, vel, grp, rad, ids, order, start, nx, ny, table, extra, has_extra, dt, max_speed,
+    max_accel, r_max, d_bound, gx, gy, gsize, gnx, gny, pos_o, vel_o, grp_o, rad_o, ids_o,
+    cell_o, flag, cmin_d, cgap_other, cmax_disp, cflag, cbox, chunk,
+):  # fmt: skip  # pragma: no cover - compiled
+    """The simulator's one parallel pass: eq. 4, the integration, and the reorder by cell.
+
+    Output slot ``k`` holds the ``k``-th robot of the cell list (``order[k]``), so every step
+    leaves the arrays sorted by cell (neighbours close in memory) at no extra pass; ``ids``
+    follows the robots. The arithmetic is that of ``robot_control`` then ``physics.integrate``
+    (``extra`` ``(N, 2)``, indexed by robot id, is added to the control when ``has_extra``).
+    Also, per output slot: its cell on the next step's grid (``gx, gy, gsize, gnx, gny``) in
+    ``cell_o``; ``flag`` = 1 where the robot may overlap another after the move, assuming no
+    robot moves more than ``d_bound`` (its nearest candidate is closer than
+    ``r + r_max + 2 d_bound``, or than ``+ own displacement + d_bound`` without a speed limit;
+    an overlapping pair has both its robots flagged).
+    Per chunk ``c``: minima as in ``robot_control``, the largest displacement, the number
+    flagged and the box ``(xmin, ymin, xmax, ymax)`` of the new positions.
+    """
+    n = pos.shape[0]
+    ginv = 1.0 / gsize
+    # Squared limits, a little below: the exact test (hypot, as in physics.integrate) decides
+    # near the limit; elsewhere hypot (slow) is not needed.
+    accel2 = max_accel * max_accel * (1.0 - 1e-12)
+    speed2 = max_speed * max_speed * (1.0 - 1e-12)
+    for c in numba.prange(cmin_d.shape[0]):
+        best = np.inf
+        best_other = np.inf
+        dmax = 0.0
+        nflag = 0
+        x0 = np.inf
+        y0 = np.inf
+        x1 = -np.inf
+        y1 = -np.inf
+        buf = np.empty(NEIGHBOUR_BUFFER, dtype=np.int64)
+        lo = c * chunk
+        hi = min(n, lo + chunk)
+        cc = np.searchsorted(start, lo, side="right") - 1  # the cell of sorted position lo
+        for k in range(lo, hi):
+            while start[cc + 1] <= k:
+                cc += 1
+            j = order[k]
+            ox, oy = _own_terms(j, pos, vel, grp, table)
+            fx, fy, b2, bo = _neighbour_terms(
+                j, cc, pos, grp, rad, table, order, start, nx, ny, buf
+            )
+            ux = ox + fx
+            uy = oy + fy
+            best = min(best, b2)
+            best_other = min(best_other, bo)
+            if has_extra:
+                ux += extra[ids[j], 0]
+                uy += extra[ids[j], 1]
+            if max_accel > 0.0 and ux * ux + uy * uy > accel2:
+                a = math.hypot(ux, uy)
+                if a > max_accel:
+                    ux *= max_accel / a
+                    uy *= max_accel / a
+            vx = vel[j, 0] + ux * dt
+            vy = vel[j, 1] + uy * dt
+            v2 = vx * vx + vy * vy
+            if max_speed > 0.0 and v2 > speed2:
+                v = math.hypot(vx, vy)
+                if v > max_speed:
+                    vx *= max_speed / v
+                    vy *= max_speed / v
+                    v2 = vx * vx + vy * vy
+            px = pos[j, 0] + vx * dt
+            py = pos[j, 1] + vy * dt
+            vel_o[k, 0] = vx
+            vel_o[k, 1] = vy
+            pos_o[k, 0] = px
+            pos_o[k, 1] = py
+            ri = rad[j]
+            grp_o[k] = grp[j]
+            rad_o[k] = ri
+            ids_o[k] = ids[j]
+            cell_o[k] = cell_index(px, py, gx, gy, ginv, gnx, gny)
+            # Displacement: bounded by d_bound under a speed limit, else measured.
+            disp = d_bound if max_speed > 0.0 else math.sqrt(v2) * dt
+            dmax = max(dmax, disp)
+            reach = (ri + r_max + disp + d_bound) * (1.0 + 1e-9)
+            # The nearest neighbour within delta stands for the nearest candidate as long as
+            # reach <= delta; otherwise the robot is flagged anyway.
+            if reach > table[grp[j], 9] or b2 < reach * reach:
+                flag[k] = 1
+                nflag += 1
+            else:
+                flag[k] = 0
+            x0 = min(x0, px)
+            x1 = max(x1, px)
+            y0 = min(y0, py)
+            y1 = max(y1, py)
+        cmin_d[c] = math.sqrt(best)
+        cgap_other[c] = best_other
+        cmax_disp[c] = dmax
+        cflag[c] = nflag
+        cbox[c, 0] = x0
+        cbox[c, 1] = y0
+        cbox[c, 2] = x1
+        cbox[c, 3] = y1
 
 
 def group_table(
@@ -194,26 +376,35 @@ def group_table(
     gamma: FloatArray,
     delta: FloatArray,
     k_rep: FloatArray,
+    out: FloatArray | None = None,
 ) -> FloatArray:
-    """Pack per-group parameters into the ``(G, 11)`` table the compiled kernel reads."""
+    """Pack per-group parameters into the ``(G, 13)`` table the compiled kernels read.
+
+    Columns: x, y, cos theta, sin theta, s, t, gamma, k1, k2, delta, k_rep, and the squared
+    radii inside / outside which grad U is exactly 0 (see ``_grad_u``). With ``out`` (a table
+    made earlier with the same gains) only the ellipse's columns are rewritten, in place.
+    """
     e = np.asarray(ellipses, dtype=float)
-    return np.ascontiguousarray(
-        np.column_stack(
-            (
-                e[:, 0],
-                e[:, 1],
-                np.cos(e[:, 2]),
-                np.sin(e[:, 2]),
-                e[:, 3],
-                e[:, 4],
-                gamma,
-                k1,
-                k2,
-                delta,
-                k_rep,
-            )
-        )
-    )
+    if out is None:
+        out = np.empty((len(e), 13))
+        out[:, 6] = gamma
+        out[:, 7] = k1
+        out[:, 8] = k2
+        out[:, 9] = delta
+        out[:, 10] = k_rep
+    out[:, 0] = e[:, 0]
+    out[:, 1] = e[:, 1]
+    np.cos(e[:, 2], out=out[:, 2])
+    np.sin(e[:, 2], out=out[:, 3])
+    out[:, 4] = e[:, 3]
+    out[:, 5] = e[:, 4]
+    g = out[:, 6]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = np.where(g > 0, np.sqrt(ZERO_ARG / np.where(g > 0, g, 1.0)), np.inf)
+    inner = np.minimum(e[:, 3], e[:, 4]) - m
+    out[:, 11] = np.where(inner > 0, inner * inner, -1.0)
+    out[:, 12] = (np.maximum(e[:, 3], e[:, 4]) + m) ** 2
+    return out
 
 
 def robot_control(
@@ -231,17 +422,19 @@ def robot_control(
 ) -> tuple[FloatArray, float, float]:
     """Eq. 4 for every robot over cell lists (numba, parallel). Same contract as the reference."""
     table = group_table(ellipses, k1, k2, gamma, delta, k_rep)
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
     cl = build_cell_list(positions, float(np.max(delta)))
     u = np.empty_like(positions) if out is None else out
-    min_d = np.empty(len(positions))
-    gap_other = np.empty(len(positions))
+    nc = n_chunks(len(positions))
+    cmin_d = np.full(nc, np.inf)
+    cgap = np.full(nc, np.inf)
     _control_cells(
-        positions, velocities, group, radius, table, cl.order, cl.start, cl.cell, cl.nx, cl.ny,
-        u, min_d, gap_other,
+        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, radius, table,
+        cl.order, cl.start, cl.cell, cl.nx, cl.ny, u, cmin_d, cgap, CHUNK,
     )  # fmt: skip
-    if len(min_d) == 0:
+    if len(positions) == 0:
         return u, math.inf, math.inf
-    return u, float(min_d.min()), float(gap_other.min())
+    return u, float(cmin_d.min()), float(cgap.min())
 
 
 def goal_seeking(

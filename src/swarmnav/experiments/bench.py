@@ -1,27 +1,42 @@
-"""Throughput benchmark of the simulator: robot-steps per second and peak memory.
+"""Throughput benchmark of the simulator: robot-steps per second, peak memory, bytes per robot.
 
 Workload: aggregation. ``N`` robots (radius 0.2 m, repulsion range 0.6 m) on a jittered hexagonal
 lattice at the packing density the scenarios use (0.35), split into ``G`` groups laid out on a
-square grid, each held by its own circular ellipse. Every size runs in a fresh process so that
-``peak_rss_mb`` is that run's own; the first steps (numba compilation, caches) are not timed.
+square grid, each held by its own circular ellipse; time step 0.05 s, speed limit 1 m/s. With
+``G > 1`` the groups' congestion forces (eq. 7, ``deviation_forces``) are on, so that their cost
+is part of the figure. Every size runs in a fresh process so that ``peak_rss_mb`` is that run's
+own; the first steps (numba compilation, caches) are not timed.
+
+``--compare rvo2`` runs the same workload through RVO2 (the ``pyrvo`` bindings of the C++
+library): the agents at the same positions, ``neighborDist = delta``, ``maxNeighbors = 10``,
+time horizons 0.5 s, radius 0.2 m, max speed 1 m/s, the same time step, and each agent's
+preferred velocity towards its group's centre (aggregation), at most the max speed. Only
+``doStep()`` is timed; the per-agent Python loop that sets the preferred velocities (part of any
+RVO2 user's cost, as the bindings have no batch call) is reported apart, as ``python_loop_s``.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import resource
+import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-from swarmnav.sim.simulator import GroupSpec, SimConfig, Simulator, SwarmState
+from swarmnav.sim.simulator import GroupSpec, RobotGains, SimConfig, Simulator, SwarmState
 
 RADIUS = 0.2
 DENSITY = 0.35
+DT = 0.05
+MAX_SPEED = 1.0
+ENGINES = ("numba", "reference", "rvo2")
 
 
 def bench_state(n: int, groups: int, seed: int = 0) -> tuple[SwarmState, list[GroupSpec]]:
@@ -61,38 +76,154 @@ def bench_state(n: int, groups: int, seed: int = 0) -> tuple[SwarmState, list[Gr
     return state, specs
 
 
-def bench_once(n: int, groups: int, steps: int, engine: str = "numba") -> dict[str, Any]:
-    state, specs = bench_state(n, groups)
-    sim = Simulator(state, specs, SimConfig(dt=0.05, engine=engine))
-    for _ in range(3):  # compile and warm up
-        sim.step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        sim.step()
-    wall = time.perf_counter() - t0
+def _common(n: int, groups: int, steps: int) -> dict[str, Any]:
+    import numba
+
     return {
-        "engine": "swarmnav" if engine == "numba" else f"swarmnav-{engine}",
-        "robots": state.n_robots,
-        "groups": state.n_groups,
+        "robots": n,
+        "groups": groups,
         "steps": steps,
-        "wall_s": round(wall, 4),
-        "robot_steps_per_s": round(state.n_robots * steps / wall, 1),
-        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-        "contacts": sim.contacts,
+        "dt": DT,
+        "density": DENSITY,
+        "threads": numba.get_num_threads(),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
     }
 
 
-def run_bench(robots: list[int], groups: int, steps: int, engine: str = "numba"):
-    """Yield one result dict per size, each measured in a fresh process."""
+def _peak_rss_mb() -> float:
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+
+
+def bench_once(
+    n: int, groups: int, steps: int, engine: str = "numba", group_forces: bool = True
+) -> dict[str, Any]:
+    """One run of the swarmnav simulator on the benchmark workload, in this process."""
+    from swarmnav.control.group import deviation_forces
+
+    state, specs = bench_state(n, groups)
+    g = state.n_groups
+    sim = Simulator(state, specs, SimConfig(dt=DT, max_speed=MAX_SPEED, engine=engine))
+    if group_forces and g > 1:
+        k3 = np.ones(g)
+        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+    for _ in range(3):  # compile and warm up
+        sim.step()
+    times = []
+    sim.phase_times = {}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        t = time.perf_counter()
+        sim.step()
+        times.append(time.perf_counter() - t)
+    wall = time.perf_counter() - t0
+    mem = sim.memory_bytes()
+    out = {
+        "engine": "swarmnav" if engine == "numba" else f"swarmnav-{engine}",
+        **_common(state.n_robots, g, steps),
+        "wall_s": round(wall, 4),
+        "robot_steps_per_s": round(state.n_robots * steps / wall, 1),
+        "step_ms_median": round(1e3 * statistics.median(times), 3),
+        "step_ms_min": round(1e3 * min(times), 3),
+        "phase_ms_per_step": {k: round(1e3 * v / steps, 3) for k, v in sim.phase_times.items()},
+        "peak_rss_mb": _peak_rss_mb(),
+        "bytes_per_robot": round(float(mem["bytes_per_robot"]), 1),
+        "contacts": sim.contacts,
+        "group_forces": bool(group_forces and g > 1),
+    }
+    return out
+
+
+def bench_rvo2(n: int, groups: int, steps: int) -> dict[str, Any]:
+    """The same workload through RVO2 (``pyrvo``): see the module docstring."""
+    import pyrvo
+
+    state, _ = bench_state(n, groups)
+    delta = RobotGains().delta
+    t0 = time.perf_counter()
+    sim = pyrvo.RVOSimulator(DT, delta, 10, 0.5, 0.5, RADIUS, MAX_SPEED)
+    for p in state.positions:
+        sim.add_agent((float(p[0]), float(p[1])))
+    setup = time.perf_counter() - t0
+    centres = state.params[state.group, :2]
+    m = state.n_robots
+
+    def set_preferred() -> None:
+        for i in range(m):
+            p = sim.get_agent_position(i)
+            dx, dy = centres[i, 0] - p.x, centres[i, 1] - p.y
+            d = math.hypot(dx, dy)
+            s = min(MAX_SPEED, d) / d if d > 0 else 0.0
+            sim.set_agent_pref_velocity(i, (dx * s, dy * s))
+
+    for _ in range(3):
+        set_preferred()
+        sim.do_step()
+    loop = 0.0
+    times = []
+    for _ in range(steps):
+        t = time.perf_counter()
+        set_preferred()
+        loop += time.perf_counter() - t
+        t = time.perf_counter()
+        sim.do_step()
+        times.append(time.perf_counter() - t)
+    wall = sum(times)
+    return {
+        "engine": "rvo2",
+        **_common(m, state.n_groups, steps),
+        "threads": 1,  # this build of RVO2 has no OpenMP
+        "wall_s": round(wall, 4),
+        "robot_steps_per_s": round(m * steps / wall, 1),
+        "step_ms_median": round(1e3 * statistics.median(times), 3),
+        "step_ms_min": round(1e3 * min(times), 3),
+        "python_loop_s": round(loop, 4),
+        "setup_s": round(setup, 4),
+        "peak_rss_mb": _peak_rss_mb(),
+        "neighbor_dist": delta,
+        "max_neighbors": 10,
+        "time_horizon": 0.5,
+    }
+
+
+def _run_child(n: int, groups: int, steps: int, engine: str) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "swarmnav.experiments.bench", str(n), str(groups), str(steps),
+           engine]  # fmt: skip
+    # OpenBLAS's threads spin after any BLAS call and would compete with the kernels' threads;
+    # the simulator makes no BLAS call. NUMBA_NUM_THREADS passes through.
+    env = {**os.environ}
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+    if out.returncode != 0:
+        raise RuntimeError(f"benchmark of {n} robots ({engine}) failed: {out.stderr[-800:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run_bench(
+    robots: list[int],
+    groups: int,
+    steps: int,
+    engine: str = "numba",
+    compare: str | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Yield one result dict per size (and per compared engine), each from a fresh process.
+
+    ``compare="rvo2"`` also runs every size through RVO2 (see the module docstring).
+    """
+    if engine not in ("numba", "reference"):
+        raise ValueError(f"unknown engine {engine!r}")
+    if compare not in (None, "rvo2"):
+        raise ValueError(f"unknown comparison {compare!r} (rvo2)")
     for n in robots:
-        cmd = [sys.executable, "-m", "swarmnav.experiments.bench", str(n), str(groups),
-               str(steps), engine]  # fmt: skip
-        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if out.returncode != 0:
-            raise RuntimeError(f"benchmark of {n} robots failed: {out.stderr.strip()[-500:]}")
-        yield json.loads(out.stdout.strip().splitlines()[-1])
+        yield _run_child(n, groups, steps, engine)
+        if compare is not None:
+            yield _run_child(n, groups, steps, compare)
 
 
 if __name__ == "__main__":
     n_, g_, s_, e_ = sys.argv[1:5]
-    print(json.dumps(bench_once(int(n_), int(g_), int(s_), e_)))
+    if e_ == "rvo2":
+        result = bench_rvo2(int(n_), int(g_), int(s_))
+    else:
+        result = bench_once(int(n_), int(g_), int(s_), e_)
+    print(json.dumps(result))

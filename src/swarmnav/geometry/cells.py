@@ -1,9 +1,15 @@
 """Cell lists: an O(N) spatial index for fixed-radius neighbour search.
 
-Robots are binned into square cells of side ``>= cutoff`` with a counting sort, so every pair
-closer than ``cutoff`` lies in the same or an adjacent cell. The sort is stable (robots in a cell
-keep their index order), which keeps every sum over neighbours in a fixed order: the simulator is
-bit-for-bit deterministic whatever the number of threads.
+Robots are binned into square cells of side ``>= cutoff`` with a stable counting sort, so every
+pair closer than ``cutoff`` lies in the same or an adjacent cell; robots in a cell keep their
+index order, so every sum over neighbours runs in a fixed order and results do not depend on
+the number of threads. A cell index is clamped to the grid on both sides: a robot outside the
+grid's box goes to the nearest border cell, which keeps "closer than a cell side => adjacent
+cells" true (clamping never separates two indices by more than they were), so a grid chosen a
+step ahead stays correct even if a robot leaves its box.
+
+``CellGrid`` is the reusable form (arrays allocated once, rebuilt in place);
+``build_cell_list`` the one-shot form. The simulator drives the same compiled pieces itself.
 """
 
 from __future__ import annotations
@@ -13,6 +19,11 @@ from typing import NamedTuple
 import numba
 import numpy as np
 from numpy.typing import NDArray
+
+#: Robots per chunk of the chunked parallel loops: big enough to amortise the scheduling, small
+#: enough to balance two to a few dozen threads. Results never depend on it (min, max and
+#: integer sums are exact whatever the grouping).
+CHUNK = 1024
 
 
 class CellList(NamedTuple):
@@ -28,21 +39,41 @@ class CellList(NamedTuple):
     size: float
 
 
-@numba.njit(cache=True)
-def _build(positions, cutoff, max_cells_per_robot):  # pragma: no cover - compiled
+def n_chunks(n: int, chunk: int = CHUNK) -> int:
+    """Number of chunks of ``chunk`` robots that cover ``n`` robots (at least 1)."""
+    return max(1, -(-n // chunk))
+
+
+@numba.njit(cache=True, parallel=True)
+def _bounds(positions, chunk):  # pragma: no cover - compiled
     n = positions.shape[0]
-    xmin = np.inf
-    ymin = np.inf
-    xmax = -np.inf
-    ymax = -np.inf
-    for i in range(n):
-        x = positions[i, 0]
-        y = positions[i, 1]
-        xmin = min(xmin, x)
-        xmax = max(xmax, x)
-        ymin = min(ymin, y)
-        ymax = max(ymax, y)
-    if n == 0:
+    nc = max(1, (n + chunk - 1) // chunk)
+    lo = np.full((nc, 2), np.inf)
+    hi = np.full((nc, 2), -np.inf)
+    for c in numba.prange(nc):
+        x0 = np.inf
+        y0 = np.inf
+        x1 = -np.inf
+        y1 = -np.inf
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            x = positions[i, 0]
+            y = positions[i, 1]
+            x0 = min(x0, x)
+            x1 = max(x1, x)
+            y0 = min(y0, y)
+            y1 = max(y1, y)
+        lo[c, 0] = x0
+        lo[c, 1] = y0
+        hi[c, 0] = x1
+        hi[c, 1] = y1
+    return lo[:, 0].min(), lo[:, 1].min(), hi[:, 0].max(), hi[:, 1].max()
+
+
+@numba.njit(cache=True)
+def _grid(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no cover
+    # (nx, ny, xmin, ymin, size): cells of side >= cutoff over the box, at most
+    # max_cells_per_robot * n + 16 of them.
+    if n == 0 or not (xmin <= xmax and ymin <= ymax):
         xmin = ymin = 0.0
         xmax = ymax = 0.0
     size = cutoff
@@ -55,24 +86,86 @@ def _build(positions, cutoff, max_cells_per_robot):  # pragma: no cover - compil
         if nx * ny <= limit:
             break
         size *= 1.5
-    ncell = nx * ny
-    cell = np.empty(n, dtype=np.int64)
-    start = np.zeros(ncell + 1, dtype=np.int64)
+    return nx, ny, xmin, ymin, size
+
+
+@numba.njit(cache=True, inline="always")
+def cell_index(x, y, xmin, ymin, inv_size, nx, ny):  # pragma: no cover - compiled
+    """The (clamped) cell of point ``(x, y)`` on a grid of ``nx`` x ``ny`` cells of side
+    ``1 / inv_size`` (a multiplication, not a division: only which cell a point within an ulp
+    of a cell edge falls in can change, and either is correct)."""
+    cx = int(min(max((x - xmin) * inv_size, 0.0), nx - 1.0))
+    cy = int(min(max((y - ymin) * inv_size, 0.0), ny - 1.0))
+    return cy * nx + cx
+
+
+@numba.njit(cache=True, parallel=True)
+def _assign(positions, xmin, ymin, size, nx, ny, cell):  # pragma: no cover - compiled
+    n = positions.shape[0]
+    inv = 1.0 / size
+    for i in numba.prange(n):
+        cell[i] = cell_index(positions[i, 0], positions[i, 1], xmin, ymin, inv, nx, ny)
+
+
+@numba.njit(cache=True)
+def _counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
+    # Stable counting sort. ``start`` doubles as the fill pointer (no extra array): after the
+    # scatter start[c] holds the end of cell c, which is shifted back into place.
+    n = cell.shape[0]
+    for c in range(ncell + 1):
+        start[c] = 0
     for i in range(n):
-        cx = min(int((positions[i, 0] - xmin) / size), nx - 1)
-        cy = min(int((positions[i, 1] - ymin) / size), ny - 1)
-        c = cy * nx + cx
-        cell[i] = c
-        start[c + 1] += 1
+        start[cell[i] + 1] += 1
     for c in range(ncell):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
     for i in range(n):
         c = cell[i]
-        order[fill[c]] = i
-        fill[c] += 1
-    return order, start, cell, nx, ny, xmin, ymin, size
+        order[start[c]] = i
+        start[c] += 1
+    for c in range(ncell, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+
+
+class CellGrid:
+    """A cell list whose arrays are allocated once and rebuilt in place.
+
+    ``build`` returns a ``CellList`` viewing this grid's arrays: it is valid until the next
+    ``build``. ``start`` grows (never shrinks) when the swarm spreads over more cells.
+    """
+
+    def __init__(self, n: int, max_cells_per_robot: int = 4) -> None:
+        self.n = int(n)
+        self.max_cells_per_robot = int(max_cells_per_robot)
+        self.cell = np.zeros(self.n, dtype=np.int64)
+        self.order = np.zeros(self.n, dtype=np.int64)
+        self._start = np.zeros(2, dtype=np.int64)
+        self.current: CellList | None = None
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by this grid's arrays."""
+        return self.cell.nbytes + self.order.nbytes + self._start.nbytes
+
+    def build(self, positions: NDArray[np.float64], cutoff: float) -> CellList:
+        """Bin ``positions (n, 2)`` into cells of side at least ``cutoff``."""
+        if cutoff <= 0:
+            raise ValueError("cutoff must be positive")
+        if len(positions) != self.n:
+            raise ValueError(f"expected {self.n} positions, got {len(positions)}")
+        bx0, by0, bx1, by1 = _bounds(positions, CHUNK)
+        nx, ny, xmin, ymin, size = _grid(
+            bx0, by0, bx1, by1, self.n, float(cutoff), self.max_cells_per_robot
+        )
+        ncell = nx * ny
+        if len(self._start) < ncell + 1:
+            self._start = np.zeros(max(ncell + 1, int(1.25 * len(self._start))), dtype=np.int64)
+        _assign(positions, xmin, ymin, size, nx, ny, self.cell)
+        _counting_sort(self.cell, ncell, self._start, self.order)
+        self.current = CellList(
+            self.order, self._start[: ncell + 1], self.cell, nx, ny, xmin, ymin, size
+        )
+        return self.current
 
 
 def build_cell_list(
@@ -82,7 +175,7 @@ def build_cell_list(
     if cutoff <= 0:
         raise ValueError("cutoff must be positive")
     pos = np.ascontiguousarray(positions, dtype=np.float64)
-    return CellList(*_build(pos, float(cutoff), int(max_cells_per_robot)))
+    return CellGrid(len(pos), max_cells_per_robot).build(pos, cutoff)
 
 
 @numba.njit(cache=True)

@@ -14,6 +14,8 @@ import math
 import numba
 import numpy as np
 
+from swarmnav.geometry.cells import CellList, _counting_sort, _grid, cell_index
+
 #: Two discs touch when closer than ``(r_i + r_j) * (1 - CONTACT_RTOL)``: the tolerance absorbs
 #: the rounding of a pair just separated by the contact pass.
 CONTACT_RTOL = 1e-9
@@ -47,68 +49,254 @@ def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no
         positions[i, 1] += vy * dt
 
 
-@numba.njit(cache=True, parallel=True)
-def _contact_sweep(
-    positions, velocities, radius, order, start, cell, nx, ny, dpos, dvel, count, fix_velocity
+@numba.njit(cache=True, inline="always")
+def _slot_cell(i, identity, start, cellof):  # pragma: no cover - compiled
+    # The cell of slot i: from the cell list's own array, or, for a list whose order is the
+    # identity (the simulator's arrays sorted by cell), by bisection of its start array.
+    if identity:
+        return np.searchsorted(start, i, side="right") - 1
+    return cellof[i]
+
+
+@numba.njit(cache=True, inline="always")
+def _contact_terms(
+    i, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix_velocity
 ):  # pragma: no cover - compiled
-    n = positions.shape[0]
-    for i in numba.prange(n):
-        px = positions[i, 0]
-        py = positions[i, 1]
-        ri = radius[i]
-        cxp = 0.0
-        cyp = 0.0
-        cvx = 0.0
-        cvy = 0.0
+    # Robot i's Jacobi correction: (dx, dy, dvx, dvy, overlapping pairs (i, j > i), any overlap).
+    px = positions[i, 0]
+    py = positions[i, 1]
+    ri = radius[i]
+    cxp = 0.0
+    cyp = 0.0
+    cvx = 0.0
+    cvy = 0.0
+    m = 0
+    hit = False
+    ci = _slot_cell(i, identity, start, cellof)
+    cy = ci // nx
+    cx = ci - cy * nx
+    x0 = max(cx - 1, 0)
+    x1 = min(cx + 2, nx)
+    for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        for k in range(start[oy * nx + x0], start[oy * nx + x1]):
+            j = k if identity else order[k]
+            if j == i:
+                continue
+            dx = px - positions[j, 0]
+            dy = py - positions[j, 1]
+            reach = (ri + radius[j]) * (1.0 - CONTACT_RTOL)
+            d2 = dx * dx + dy * dy
+            if d2 >= reach * reach:
+                continue
+            hit = True
+            d = math.sqrt(d2)
+            if d > 0.0:
+                nxv = dx / d
+                nyv = dy / d
+            else:
+                # Coincident centres: separate along a fixed axis, by robot id.
+                nxv = 1.0 if ids[i] > ids[j] else -1.0
+                nyv = 0.0
+            push = 0.5 * ((ri + radius[j]) * (1.0 + CONTACT_SKIN) - d)
+            cxp += push * nxv
+            cyp += push * nyv
+            if fix_velocity:
+                vn = (velocities[i, 0] - velocities[j, 0]) * nxv + (
+                    velocities[i, 1] - velocities[j, 1]
+                ) * nyv
+                if vn < 0.0:
+                    cvx -= 0.5 * vn * nxv
+                    cvy -= 0.5 * vn * nyv
+            if j > i:
+                m += 1
+    return cxp, cyp, cvx, cvy, m, hit
+
+
+@numba.njit(cache=True, parallel=True)
+def _sweep_parallel(
+    lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
+    dpos, dvel, hit, ccount, chunk,
+):  # fmt: skip  # pragma: no cover - compiled
+    for c in numba.prange((nl + chunk - 1) // chunk):
         m = 0
-        ci = cell[i]
-        cx = ci % nx
-        cy = ci // nx
-        for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for ox in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = oy * nx + ox
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j == i:
-                        continue
-                    dx = px - positions[j, 0]
-                    dy = py - positions[j, 1]
-                    reach = (ri + radius[j]) * (1.0 - CONTACT_RTOL)
-                    d2 = dx * dx + dy * dy
-                    if d2 >= reach * reach:
-                        continue
-                    d = math.sqrt(d2)
-                    if d > 0.0:
-                        nxv = dx / d
-                        nyv = dy / d
-                    else:
-                        # Coincident centres: separate along a fixed axis, by index order.
-                        nxv = 1.0 if i > j else -1.0
-                        nyv = 0.0
-                    push = 0.5 * ((ri + radius[j]) * (1.0 + CONTACT_SKIN) - d)
-                    cxp += push * nxv
-                    cyp += push * nyv
-                    if fix_velocity:
-                        vn = (velocities[i, 0] - velocities[j, 0]) * nxv + (
-                            velocities[i, 1] - velocities[j, 1]
-                        ) * nyv
-                        if vn < 0.0:
-                            cvx -= 0.5 * vn * nxv
-                            cvy -= 0.5 * vn * nyv
-                    if j > i:
-                        m += 1
-        dpos[i, 0] = cxp
-        dpos[i, 1] = cyp
-        dvel[i, 0] = cvx
-        dvel[i, 1] = cvy
-        count[i] = m
+        for q in range(c * chunk, min(nl, (c + 1) * chunk)):
+            cxp, cyp, cvx, cvy, mi, h = _contact_terms(
+                lst[q], positions, velocities, radius, ids, order, identity, start, cellof, nx,
+                ny, fix,
+            )  # fmt: skip
+            dpos[q, 0] = cxp
+            dpos[q, 1] = cyp
+            dvel[q, 0] = cvx
+            dvel[q, 1] = cvy
+            hit[q] = h
+            m += mi
+        ccount[c] = m
+
+
+#: Below this many robots to visit, a sweep runs on one thread (no parallel region to pay).
+PARALLEL_SWEEP_MIN = 4096
+
+
+@numba.njit(cache=True)
+def resolve_listed(
+    positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
+    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit, recell, cell_next, grid, box,
+):  # fmt: skip  # pragma: no cover - compiled
+    """The contact pass: Jacobi sweeps, visiting only the robots that can overlap.
+
+    Each sweep pushes every overlapping pair apart by half the overlap (and, on the first,
+    cancels its approach speed), exactly as ``resolve_contacts_reference``; but it visits a
+    list of robots: first those flagged (``flag[i] == 1``, if ``flagged``; else all), then
+    those the last sweep moved and their new partners. A robot left out has no overlap, so
+    its correction would have been zero: the result is that of visiting everyone.
+
+    ``order, identity, start, cellof, nx, ny, size``: the cell list (``identity``: its order
+    is the identity, cells found by bisection of ``start``), built on positions from which no
+    robot has moved more than ``moved``. Whenever ``2 (r_max + moved)`` exceeds the cell side
+    it may miss an overlapping pair, and a fresh one is built. ``lst, lst2`` (int, N),
+    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. With
+    ``recell``, a pushed robot's ``cell_next`` is recomputed on ``grid = (x, y, size, nx, ny)``
+    and ``box`` (xmin, ymin, xmax, ymax) widened. Returns ``(contacts, unresolved)``.
+    """
+    n = positions.shape[0]
+    ccount = np.zeros((n + 1023) // 1024 + 1, dtype=np.int64)
+    nl = 0
+    fresh = 2.0 * (r_max + moved) > size * (1.0 - 1e-9)
+    if flagged and not fresh:
+        for i in range(n):
+            if flag[i] != 0:
+                lst[nl] = i
+                nl += 1
+                flag[i] = 0
+    else:
+        for i in range(n):
+            lst[i] = i
+            flag[i] = 0
+        nl = n
+    contacts = 0
+    for sweep in range(max_sweeps + 1):
+        if fresh or 2.0 * (r_max + moved) > size * (1.0 - 1e-9):
+            # The list may miss a pair now: bin the current positions afresh.
+            b = _box(positions)
+            gnx, gny, gx, gy, gs = _grid(b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), 4)
+            while gnx * gny + 1 > start.shape[0]:
+                gs *= 1.5
+                gnx = int((b[2] - gx) / gs) + 1
+                gny = int((b[3] - gy) / gs) + 1
+            cellof = np.empty(n, dtype=np.int64)
+            ginv = 1.0 / gs
+            for i in range(n):
+                cellof[i] = cell_index(positions[i, 0], positions[i, 1], gx, gy, ginv, gnx, gny)
+            _counting_sort(cellof, gnx * gny, start, order)
+            identity = False
+            nx = gnx
+            ny = gny
+            size = gs
+            moved = 0.0
+            fresh = False
+        if sweep > 0:
+            # Next list: the robots just moved and whoever overlaps one of them now (a pair
+            # neither of whose robots moved keeps its distance: it overlapped before, and was
+            # listed).
+            nl2 = 0
+            for q in range(nl):
+                if not hit[q]:
+                    continue
+                i = lst[q]
+                if flag[i] == 0:
+                    flag[i] = 1
+                    lst2[nl2] = i
+                    nl2 += 1
+                px = positions[i, 0]
+                py = positions[i, 1]
+                ci = _slot_cell(i, identity, start, cellof)
+                cy = ci // nx
+                cx = ci - cy * nx
+                x0 = max(cx - 1, 0)
+                x1 = min(cx + 2, nx)
+                for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                    for k in range(start[oy * nx + x0], start[oy * nx + x1]):
+                        j = k if identity else order[k]
+                        dx = px - positions[j, 0]
+                        dy = py - positions[j, 1]
+                        reach = (radius[i] + radius[j]) * (1.0 - CONTACT_RTOL)
+                        if dx * dx + dy * dy < reach * reach and flag[j] == 0:
+                            flag[j] = 1
+                            lst2[nl2] = j
+                            nl2 += 1
+            for q in range(nl2):
+                flag[lst2[q]] = 0
+            lst, lst2 = lst2, lst
+            nl = nl2
+        fix = sweep == 0
+        found = 0
+        if nl >= PARALLEL_SWEEP_MIN:
+            _sweep_parallel(
+                lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx,
+                ny, fix, dpos, dvel, hit, ccount, 1024,
+            )  # fmt: skip
+            for c in range((nl + 1023) // 1024):
+                found += ccount[c]
+        else:
+            for q in range(nl):
+                cxp, cyp, cvx, cvy, mi, h = _contact_terms(
+                    lst[q], positions, velocities, radius, ids, order, identity, start, cellof,
+                    nx, ny, fix,
+                )  # fmt: skip
+                dpos[q, 0] = cxp
+                dpos[q, 1] = cyp
+                dvel[q, 0] = cvx
+                dvel[q, 1] = cvy
+                hit[q] = h
+                found += mi
+        if sweep == 0:
+            contacts = found
+        if found == 0 or sweep == max_sweeps:
+            return contacts, found
+        pmax = 0.0
+        for q in range(nl):
+            if not hit[q]:
+                continue
+            i = lst[q]
+            positions[i, 0] += dpos[q, 0]
+            positions[i, 1] += dpos[q, 1]
+            if fix:
+                velocities[i, 0] += dvel[q, 0]
+                velocities[i, 1] += dvel[q, 1]
+            pmax = max(pmax, math.sqrt(dpos[q, 0] ** 2 + dpos[q, 1] ** 2))
+            if recell:
+                px = positions[i, 0]
+                py = positions[i, 1]
+                cell_next[i] = cell_index(
+                    px, py, grid[0], grid[1], 1.0 / grid[2], int(grid[3]), int(grid[4])
+                )
+                box[0] = min(box[0], px)
+                box[1] = min(box[1], py)
+                box[2] = max(box[2], px)
+                box[3] = max(box[3], py)
+        moved += pmax * (1.0 + 1e-9)
+    return contacts, 0
+
+
+@numba.njit(cache=True)
+def _box(positions):  # pragma: no cover - compiled
+    x0 = np.inf
+    y0 = np.inf
+    x1 = -np.inf
+    y1 = -np.inf
+    for i in range(positions.shape[0]):
+        x0 = min(x0, positions[i, 0])
+        x1 = max(x1, positions[i, 0])
+        y0 = min(y0, positions[i, 1])
+        y1 = max(y1, positions[i, 1])
+    return x0, y0, x1, y1
 
 
 def resolve_contacts(
     positions: np.ndarray,
     velocities: np.ndarray,
     radius: np.ndarray,
-    cells,
+    cells: CellList,
     max_sweeps: int = 8,
 ) -> tuple[int, int]:
     """Separate interpenetrating discs in place. Returns ``(contacts, unresolved)``.
@@ -119,24 +307,16 @@ def resolve_contacts(
     cell, so it stays valid).
     """
     n = len(positions)
-    dpos = np.empty((n, 2))
-    dvel = np.empty((n, 2))
-    count = np.empty(n, dtype=np.int64)
-    contacts = 0
-    for sweep in range(max_sweeps + 1):
-        _contact_sweep(
-            positions, velocities, radius, cells.order, cells.start, cells.cell, cells.nx,
-            cells.ny, dpos, dvel, count, sweep == 0,
-        )  # fmt: skip
-        found = int(count.sum())
-        if sweep == 0:
-            contacts = found
-        if found == 0 or sweep == max_sweeps:
-            return contacts, found
-        positions += dpos
-        if sweep == 0:
-            velocities += dvel
-    return contacts, 0
+    r_max = float(np.max(radius, initial=0.0))
+    start = np.array(cells.start, dtype=np.int64)  # (a copy: a fresh list would overwrite it)
+    return resolve_listed(
+        positions, velocities, radius, np.arange(n, dtype=np.int64),
+        np.array(cells.order, dtype=np.int64), False, start, cells.cell, cells.nx, cells.ny,
+        cells.size, np.zeros(n, dtype=np.uint8), False, r_max, 0.0, max_sweeps,
+        np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
+        np.empty((n, 2)), np.empty(n, dtype=np.bool_), False, np.zeros(0, dtype=np.int64),
+        np.zeros(5), np.zeros(4),
+    )  # fmt: skip
 
 
 # -- the straightforward NumPy versions, the reference the compiled ones are tested against ----

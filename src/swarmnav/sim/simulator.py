@@ -13,21 +13,24 @@ A step, at fixed ``dt``:
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from swarmnav.control.abstraction import (
+    MIN_SEMI_AXIS,
     AbstractionGains,
     clip_norm,
+    config_error,
     integrate_abstraction,
     pd_accel,
-    within_tolerance,
 )
-from swarmnav.control.robot import robot_control, robot_control_reference
-from swarmnav.geometry.cells import build_cell_list
+from swarmnav.control.robot import ZERO_ARG, control_step, group_table, robot_control_reference
+from swarmnav.geometry.cells import CHUNK, _assign, _bounds, _counting_sort, _grid, n_chunks
 from swarmnav.geometry.ellipse import contains
 from swarmnav.sim import physics
 
@@ -90,6 +93,198 @@ class SwarmState:
         return len(self.params)
 
 
+_ROBOT_FIELDS = ("positions", "velocities", "group", "radius")
+_SLOT = {name: SwarmState.__dict__[name] for name in _ROBOT_FIELDS}
+
+
+class _SyncedState(SwarmState):
+    """The state the compiled engine hands out: robot arrays in the original robot order.
+
+    Each robot array is gathered from the simulator's (cell-ordered) arrays when it is read and
+    is out of date; whatever is read may be modified in place (or replaced) and is taken back
+    before the next step.
+    """
+
+    __slots__ = ("_sim",)
+
+    def __init__(self, sim: Simulator, base: SwarmState) -> None:
+        self._sim = sim
+        for name in _ROBOT_FIELDS:
+            _SLOT[name].__set__(self, getattr(base, name))
+        self.params = base.params
+        self.rates = base.rates
+
+    @property
+    def n_robots(self) -> int:
+        return self._sim._n
+
+
+def _robot_property(name: str) -> property:
+    def get(self: _SyncedState) -> np.ndarray:
+        return self._sim._user_array(name)
+
+    def put(self: _SyncedState, value: np.ndarray) -> None:
+        _SLOT[name].__set__(self, value)
+        self._sim._handed.add(name)
+        self._sim._fresh.add(name)
+
+    return property(get, put)
+
+
+for _name in _ROBOT_FIELDS:
+    setattr(_SyncedState, _name, _robot_property(_name))
+
+
+@numba.njit(cache=True, parallel=True)
+def _gather(src, idx, out):  # pragma: no cover - compiled
+    # out[k] = src[idx[k]], rows of 1-D or (N, 2) arrays.
+    if src.ndim == 1:
+        for k in numba.prange(idx.shape[0]):
+            out[k] = src[idx[k]]
+    else:
+        for k in numba.prange(idx.shape[0]):
+            j = idx[k]
+            out[k, 0] = src[j, 0]
+            out[k, 1] = src[j, 1]
+
+
+@numba.njit(cache=True, parallel=True)
+def _scatter(src, idx, out):  # pragma: no cover - compiled
+    # out[idx[k]] = src[k]
+    if src.ndim == 1:
+        for k in numba.prange(idx.shape[0]):
+            out[idx[k]] = src[k]
+    else:
+        for k in numba.prange(idx.shape[0]):
+            j = idx[k]
+            out[j, 0] = src[k, 0]
+            out[j, 1] = src[k, 1]
+
+
+@numba.njit(cache=True)
+def _reduce_chunks(cmin, cgap, cdisp, cflag, cbox, box):  # pragma: no cover - compiled
+    # The per-chunk results of robot.control_step, reduced (exact: min, max, integer sum).
+    box[0] = cbox[:, 0].min()
+    box[1] = cbox[:, 1].min()
+    box[2] = cbox[:, 2].max()
+    box[3] = cbox[:, 3].max()
+    return cmin.min(), cgap.min(), cdisp.max(), cflag.sum()
+
+
+@numba.njit(cache=True)
+def _ellipse_columns(params, table):  # pragma: no cover - compiled
+    # robot.group_table's ellipse-dependent columns, in place (once a step, one call).
+    for g in range(params.shape[0]):
+        s = params[g, 3]
+        t = params[g, 4]
+        table[g, 0] = params[g, 0]
+        table[g, 1] = params[g, 1]
+        table[g, 2] = math.cos(params[g, 2])
+        table[g, 3] = math.sin(params[g, 2])
+        table[g, 4] = s
+        table[g, 5] = t
+        gamma = table[g, 6]
+        m = math.sqrt(ZERO_ARG / gamma) if gamma > 0 else np.inf
+        inner = min(s, t) - m
+        table[g, 11] = inner * inner if inner > 0 else -1.0
+        outer = max(s, t) + m
+        table[g, 12] = outer * outer
+
+
+@numba.njit(cache=True, inline="always")
+def _clip_norm(x, y, limit):  # pragma: no cover - compiled
+    # abstraction.clip_norm for one row, the same arithmetic.
+    n = math.hypot(x, y)
+    scale = limit / (n if n > 0 else 1.0) if n > limit else 1.0
+    return x * scale, y * scale
+
+
+@numba.njit(cache=True)
+def _group_step(
+    params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, kp, kd, max_accel,
+    max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol, shape_tol, pass_factor,
+    speed_tol, dt, p_out, r_out,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Every group's abstraction step and waypoint bookkeeping, in one compiled loop.
+
+    The arithmetic of ``Simulator.group_accel`` (pd_accel, clip_norm), ``integrate_abstraction``
+    and the waypoint rule, group by group (tested equal to the NumPy version).
+    """
+    half_pi = math.pi / 2
+    for g in range(params.shape[0]):
+        t = wp[g, min(idx[g], n_wp[g] - 1)]
+        e0 = t[0] - params[g, 0]
+        e1 = t[1] - params[g, 1]
+        e2 = ((t[2] - params[g, 2]) + half_pi) % math.pi - half_pi
+        e3 = t[3] - params[g, 3]
+        e4 = t[4] - params[g, 4]
+        a0 = kp[g] * e0 - kd[g] * rates[g, 0]
+        a1 = kp[g] * e1 - kd[g] * rates[g, 1]
+        a2 = kp[g] * e2 - kd[g] * rates[g, 2]
+        a3 = kp[g] * e3 - kd[g] * rates[g, 3]
+        a4 = kp[g] * e4 - kd[g] * rates[g, 4]
+        a0, a1 = _clip_norm(a0, a1, max_accel[g])
+        if has_hook:
+            h0, h1 = _clip_norm(hook[g, 0], hook[g, 1], max_group_accel[g])
+            a0 += h0
+            a1 += h1
+        # integrate_abstraction
+        a0, a1 = _clip_norm(a0, a1, max_accel[g] + max_group_accel[g])
+        v0 = rates[g, 0] + a0 * dt
+        v1 = rates[g, 1] + a1 * dt
+        v2 = rates[g, 2] + a2 * dt
+        v3 = rates[g, 3] + a3 * dt
+        v4 = rates[g, 4] + a4 * dt
+        v0, v1 = _clip_norm(v0, v1, max_speed[g])
+        v2 = min(max(v2, -max_ang[g]), max_ang[g])
+        v3 = min(max(v3, -max_shape[g]), max_shape[g])
+        v4 = min(max(v4, -max_shape[g]), max_shape[g])
+        p0 = params[g, 0] + v0 * dt
+        p1 = params[g, 1] + v1 * dt
+        p2 = params[g, 2] + v2 * dt
+        p3 = params[g, 3] + v3 * dt
+        p4 = params[g, 4] + v4 * dt
+        if p3 < MIN_SEMI_AXIS:
+            p3 = MIN_SEMI_AXIS
+            v3 = 0.0
+        if p4 < MIN_SEMI_AXIS:
+            p4 = MIN_SEMI_AXIS
+            v4 = 0.0
+        p_out[g, 0] = p0
+        p_out[g, 1] = p1
+        p_out[g, 2] = p2
+        p_out[g, 3] = p3
+        p_out[g, 4] = p4
+        r_out[g, 0] = v0
+        r_out[g, 1] = v1
+        r_out[g, 2] = v2
+        r_out[g, 3] = v3
+        r_out[g, 4] = v4
+        # Waypoints, on the new configuration (Simulator._advance_waypoints).
+        last = idx[g] >= n_wp[g] - 1
+        f = 1.0 if last else pass_factor[g]
+        e0 = t[0] - p0
+        e1 = t[1] - p1
+        e2 = ((t[2] - p2) + half_pi) % math.pi - half_pi
+        ok = (
+            math.hypot(e0, e1) <= pos_tol[g] * f
+            and abs(e2) <= ang_tol[g] * f
+            and max(abs(t[3] - p3), abs(t[4] - p4)) <= shape_tol[g] * f
+        )
+        if ok and (last or hold[g] > 0):
+            ok = math.hypot(v0, v1) <= speed_tol[g]
+        if not ok:
+            continue
+        if hold_left[g] > 0:
+            hold_left[g] -= dt
+            continue
+        if last:
+            arrived[g] = True
+        else:
+            idx[g] += 1
+            hold_left[g] = hold[g]
+
+
 def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[np.int64], int]:
     """Each robot's group: the first ellipse that contains it (METHOD.md §3).
 
@@ -111,11 +306,50 @@ def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[
     return group, int(outside.sum())
 
 
+class _Robots:
+    """One buffer of the compiled engine's robot arrays, in its (cell-sorted) slot order."""
+
+    __slots__ = ("grp", "ids", "pos", "rad", "vel")
+
+    def __init__(self, n: int) -> None:
+        self.pos = np.empty((n, 2))
+        self.vel = np.empty((n, 2))
+        self.grp = np.empty(n, dtype=np.int64)
+        self.rad = np.empty(n)
+        self.ids = np.empty(n, dtype=np.int64)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return self.pos, self.vel, self.grp, self.rad, self.ids
+
+
 class Simulator:
     """Steps a swarm. Hooks let higher layers add terms without touching the step itself.
 
     ``robot_hook(sim) -> (N, 2)`` adds to every robot's control before integration;
     ``group_hook(sim) -> (G, 2)`` adds to every group centre's acceleration (eq. 7's forces).
+
+    The compiled step (engine ``"numba"``), with no Python loop over robots, pairs or groups:
+
+    1. a stable counting sort of the robots by cell (side ``max(delta, 2 r_max)``; the cells
+       were assigned during the previous step);
+    2. one parallel pass (``robot.control_step``): eq. 4 over the cell list, the integration,
+       each robot's cell on the next step's grid, the contact flags; robots are written out in
+       cell order, so the arrays stay sorted by cell (memory locality) at no extra cost;
+    3. the contact pass (``physics.resolve_listed``) on the same cell list, visiting only the
+       flagged robots (usually none or few). That list holds every overlapping pair after the
+       move as long as ``2 r_max + 2 * (largest displacement) <= cell side``: with the
+       defaults (side 0.6 m, r = 0.2 m, speed <= 1 m/s, dt <= 0.05 s) 0.5 <= 0.6. It is checked
+       every step and every sweep, and the pass bins the robots afresh when it fails;
+    4. every group's abstraction and waypoints, in one compiled loop over groups.
+
+    Each robot sums its neighbours in cell-list order, a fixed order: the same seed gives the
+    same trajectory bit for bit, whatever the number of threads; it matches the NumPy
+    reference (engine ``"reference"``) to rounding.
+
+    Since the robots are stored in cell order, ``sim.state`` hands out their arrays in the
+    original order, gathered when read; what is read may be modified in place (or replaced) and
+    is taken back before the next step. A ``SwarmState`` kept from before the run is not kept
+    current: read ``sim.state``.
     """
 
     def __init__(
@@ -128,7 +362,6 @@ class Simulator:
     ) -> None:
         if len(groups) != state.n_groups:
             raise ValueError("one GroupSpec per group is needed")
-        self.state = state
         self.groups = groups
         self.config = config or SimConfig()
         if self.config.engine not in ("numba", "reference"):
@@ -137,46 +370,207 @@ class Simulator:
         self.group_hook = group_hook
         self.step_count = 0
         g = groups
-        self._k1 = np.array([x.robot_gains.k1 for x in g])
-        self._k2 = np.array([x.robot_gains.k2 for x in g])
-        self._gamma = np.array([x.robot_gains.gamma for x in g])
-        self._delta = np.array([x.robot_gains.delta for x in g])
-        self._k_rep = np.array([x.robot_gains.k_rep for x in g])
+        self._k1 = np.array([x.robot_gains.k1 for x in g], dtype=float)
+        self._k2 = np.array([x.robot_gains.k2 for x in g], dtype=float)
+        self._gamma = np.array([x.robot_gains.gamma for x in g], dtype=float)
+        self._delta = np.array([x.robot_gains.delta for x in g], dtype=float)
+        self._k_rep = np.array([x.robot_gains.k_rep for x in g], dtype=float)
         ag = [x.abstraction_gains for x in g]
-        self._kp = np.array([a.kp for a in ag])
-        self._kd = np.array([a.kd for a in ag])
-        self._max_speed = np.array([a.max_speed for a in ag])
-        self._max_accel = np.array([a.max_accel for a in ag])
-        self._max_group_accel = np.array([a.max_group_accel for a in ag])
-        self._max_ang = np.array([a.max_angular_speed for a in ag])
-        self._max_shape = np.array([a.max_shape_rate for a in ag])
+        self._kp = np.array([a.kp for a in ag], dtype=float)
+        self._kd = np.array([a.kd for a in ag], dtype=float)
+        self._max_speed = np.array([a.max_speed for a in ag], dtype=float)
+        self._max_accel = np.array([a.max_accel for a in ag], dtype=float)
+        self._max_group_accel = np.array([a.max_group_accel for a in ag], dtype=float)
+        self._max_ang = np.array([a.max_angular_speed for a in ag], dtype=float)
+        self._max_shape = np.array([a.max_shape_rate for a in ag], dtype=float)
+        # Waypoints padded into one (G, W, 5) array and the tolerances as (G,) arrays: the
+        # waypoint bookkeeping is vectorised over groups.
+        n_wp = np.array([len(x.waypoints) for x in g], dtype=np.int64)
+        self._n_wp = n_wp
+        self._wp = np.zeros((len(g), int(n_wp.max(initial=1)), 5))
+        for gi, x in enumerate(g):
+            self._wp[gi, : n_wp[gi]] = x.waypoints
+        self._hold = np.array([x.hold for x in g], dtype=float)
+        self._pos_tol = np.array([x.position_tol for x in g], dtype=float)
+        self._ang_tol = np.array([x.angle_tol for x in g], dtype=float)
+        self._shape_tol = np.array([x.shape_tol for x in g], dtype=float)
+        self._pass = np.array([x.pass_factor for x in g], dtype=float)
+        self._speed_tol = self._max_speed * 0.1
+        self._rows = np.arange(len(g))
         self.waypoint_index = np.zeros(len(g), dtype=np.int64)
-        self.hold_left = np.array([x.hold for x in g], dtype=float)
+        self.hold_left = self._hold.copy()
         self.arrived = np.zeros(len(g), dtype=bool)
+        self._p_out = np.empty((len(g), 5))
+        self._r_out = np.empty((len(g), 5))
+        self._no_hook = np.zeros((len(g), 2))
         # Accumulated measurements.
         self.contacts = 0
         self.unresolved_overlaps = 0
         self.min_pair_distance = math.inf
         self.min_intergroup_gap = math.inf  # between robots of different groups, within delta
-        self._cell_cutoff = max(float(self._delta.max()), 2.0 * float(state.radius.max(initial=0)))
+        self._table = group_table(
+            state.params, self._k1, self._k2, self._gamma, self._delta, self._k_rep
+        )
+        #: Set to a dict to accumulate seconds per phase of the step (profiling; off by default).
+        self.phase_times: dict[str, float] | None = None
+        self._adopt(state)
+
+    def _lap(self, phase: str, t0: float) -> float:
+        t = time.perf_counter()
+        if self.phase_times is not None:
+            self.phase_times[phase] = self.phase_times.get(phase, 0.0) + t - t0
+        return t
+
+    # -- the robots' arrays ------------------------------------------------------------------
+    def _adopt(self, state: SwarmState) -> None:
+        """Take ``state`` as the swarm; set up the compiled engine's arrays and scratch."""
+        self._state = state
+        self._view: SwarmState = state
+        n = len(state.positions)
+        self._n = n
+        self._set_radius(state.radius)
+        if self.config.engine != "numba":
+            return
+        self._ensure_layout(state)
+        # Two buffers of robot arrays: a step reads one and writes the other.
+        self._cur, self._nxt = _Robots(n), _Robots(n)
+        c = self._cur
+        c.pos[:] = state.positions
+        c.vel[:] = state.velocities
+        c.grp[:] = state.group
+        c.rad[:] = state.radius
+        c.ids[:] = np.arange(n)
+        self._cell = np.zeros(n, dtype=np.int64)
+        self._order = np.zeros(n, dtype=np.int64)
+        self._start = np.zeros(2, dtype=np.int64)
+        self._flag = np.zeros(n, dtype=np.uint8)
+        self._hit = np.zeros(n, dtype=np.bool_)
+        self._extra = np.zeros((0, 2))
+        nc = n_chunks(n)
+        self._cmin = np.full(nc, np.inf)
+        self._cgap = np.full(nc, np.inf)
+        self._cdisp = np.zeros(nc)
+        self._cflag = np.zeros(nc, dtype=np.int64)
+        self._cbox = np.zeros((nc, 4))
+        self._box = np.zeros(4)
+        self._grid: tuple[float, float, float, int, int] = (0.0, 0.0, 1.0, 1, 1)
+        self._cells_valid = False
+        self._view = _SyncedState(self, state)
+        self._fresh = set(_ROBOT_FIELDS)  # user-order arrays up to date
+        self._handed: set[str] = set()  # user-order arrays read since the last step
+
+    def _set_radius(self, radius: FloatArray) -> None:
+        self._r_max = float(np.max(radius, initial=0))
+        # One cell side for the control law (>= delta) and the contact pass (>= 2 r_max).
+        cutoff = max(float(self._delta.max(initial=0)), 2.0 * self._r_max) or 1.0
+        if cutoff != getattr(self, "_cell_cutoff", None):
+            self._cell_cutoff = cutoff
+            self._cells_valid = False
+
+    @staticmethod
+    def _ensure_layout(state: SwarmState) -> None:
+        # The kernels want C-contiguous float64 / int64 arrays; same values either way.
+        for name, dtype in (("positions", np.float64), ("velocities", np.float64),
+                            ("group", np.int64), ("radius", np.float64)):  # fmt: skip
+            a = getattr(state, name)
+            if not (isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous):
+                setattr(state, name, np.ascontiguousarray(a, dtype=dtype))
+
+    @property
+    def state(self) -> SwarmState:
+        """The swarm, robots in their original order (see the class docstring)."""
+        return self._view
+
+    @state.setter
+    def state(self, value: SwarmState) -> None:
+        self._adopt(value)
+
+    def _user_array(self, name: str) -> np.ndarray:
+        arr = _SLOT[name].__get__(self._view)
+        if name not in self._fresh:
+            _scatter(self._internal(name), self._cur.ids, arr)
+            self._fresh.add(name)
+        self._handed.add(name)
+        return arr
+
+    def _internal(self, name: str) -> np.ndarray:
+        c = self._cur
+        return {"positions": c.pos, "velocities": c.vel, "group": c.grp, "radius": c.rad}[name]
+
+    def _take_back(self) -> None:
+        """Before a step: robot arrays handed out may have been modified; take them back."""
+        for name in self._handed:
+            user = _SLOT[name].__get__(self._view)
+            mine = self._internal(name)
+            if np.shape(user) != mine.shape:
+                raise ValueError(f"state.{name} changed shape; build a new Simulator")
+            _gather(np.ascontiguousarray(user, dtype=mine.dtype), self._cur.ids, mine)
+            if name == "positions":
+                self._cells_valid = False
+            elif name == "radius":
+                self._set_radius(self._cur.rad)
+        self._handed.clear()
+
+    def _choose_grid(self, box: FloatArray, margin: float) -> tuple[float, float, float, int, int]:
+        """Cells over ``box`` widened by ``margin``; ``start`` grown to hold them."""
+        nx, ny, x0, y0, size = _grid(
+            box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin, self._n,
+            self._cell_cutoff, 4,
+        )  # fmt: skip
+        if len(self._start) < nx * ny + 1:
+            self._start = np.zeros(max(nx * ny + 1, int(1.25 * len(self._start))), np.int64)
+        return float(x0), float(y0), float(size), int(nx), int(ny)
+
+    def _init_cells(self) -> None:
+        """Cells of the current positions, on a grid fitted to them (first step, or after the
+        positions were changed from outside)."""
+        c = self._cur
+        self._box[:] = _bounds(c.pos, CHUNK)
+        self._grid = self._choose_grid(self._box, 0.0)
+        x0, y0, size, nx, ny = self._grid
+        _assign(c.pos, x0, y0, size, nx, ny, self._cell)
+        self._cells_valid = True
+
+    def memory_bytes(self) -> dict[str, int | float]:
+        """Bytes held, per part: the state handed out, the engine's robot arrays (two buffers),
+        the cell list, and the scratch of a step (group-level arrays, O(G), included);
+        ``bytes_per_robot`` is their sum over the number of robots. Nothing else is
+        allocated per step except O(G) and O(N / 1024) arrays."""
+        st = self._view
+        out: dict[str, int | float] = {
+            "state": sum(_SLOT[f].__get__(st).nbytes for f in _ROBOT_FIELDS)
+            + st.params.nbytes
+            + st.rates.nbytes,
+            "engine": 0,
+            "cells": 0,
+            "scratch": 0,
+        }
+        if self.config.engine == "numba":
+            out["engine"] = sum(a.nbytes for b in (self._cur, self._nxt) for a in b.arrays())
+            out["cells"] = self._cell.nbytes + self._order.nbytes + self._start.nbytes
+            scratch = [self._flag, self._hit, self._extra, self._cmin, self._cgap, self._cdisp,
+                       self._cflag, self._cbox, self._table, self._p_out, self._r_out]  # fmt: skip
+            out["scratch"] = sum(a.nbytes for a in scratch)
+        out["groups"] = sum(
+            a.nbytes for a in (self._wp, self.waypoint_index, self.hold_left, self.arrived)
+        )
+        total = int(sum(out.values()))
+        out["total"] = total
+        out["bytes_per_robot"] = total / max(self._n, 1)
+        return out
 
     # -- targets -----------------------------------------------------------------------------
     def current_targets(self) -> FloatArray:
         """Each group's current waypoint, ``(G, 5)``."""
-        return np.stack(
-            [
-                spec.waypoints[min(int(k), len(spec.waypoints) - 1)]
-                for spec, k in zip(self.groups, self.waypoint_index, strict=True)
-            ]
-        )
+        return self._wp[self._rows, np.minimum(self.waypoint_index, self._n_wp - 1)]
 
     def group_accel(self) -> FloatArray:
-        """Every abstraction's acceleration, ``(G, 5)``.
+        """Every abstraction's acceleration, ``(G, 5)`` (the NumPy form of the group step).
 
         The PD law's centre acceleration is limited to ``max_accel`` first, so that the group
         forces of the hook (limited to ``max_group_accel``) are not swamped by a far goal.
         """
-        s = self.state
+        s = self._view
         a = pd_accel(s.params, s.rates, self.current_targets(), self._kp, self._kd)
         a[:, :2] = clip_norm(a[:, :2], self._max_accel)
         if self.group_hook is not None:
@@ -185,35 +579,21 @@ class Simulator:
 
     # -- the step ----------------------------------------------------------------------------
     def step(self) -> None:
-        s = self.state
+        if self.config.engine == "numba":
+            self._step_compiled()
+        else:
+            self._step_reference()
+        t0 = time.perf_counter()
+        if self.config.engine == "numba":
+            self._group_step_compiled()
+        else:
+            self._group_step_numpy()
+        self.step_count += 1
+        self._lap("groups", t0)
+
+    def _group_step_numpy(self) -> None:
+        s = self._view
         cfg = self.config
-        args = (
-            s.positions, s.velocities, s.group, s.radius, s.params,
-            self._k1, self._k2, self._gamma, self._delta, self._k_rep,
-        )  # fmt: skip
-        if cfg.engine == "numba":
-            u, min_d, gap_other = robot_control(*args)
-        else:
-            u, min_d, gap_other = robot_control_reference(*args)
-        self.min_pair_distance = min(self.min_pair_distance, min_d)
-        self.min_intergroup_gap = min(self.min_intergroup_gap, gap_other)
-        if self.robot_hook is not None:
-            u += self.robot_hook(self)
-        if cfg.engine == "numba":
-            physics.integrate(s.positions, s.velocities, u, cfg.dt, cfg.max_speed, cfg.max_accel)
-            cells = build_cell_list(s.positions, self._cell_cutoff)
-            c, left = physics.resolve_contacts(
-                s.positions, s.velocities, s.radius, cells, cfg.contact_sweeps
-            )
-        else:
-            physics.integrate_reference(
-                s.positions, s.velocities, u, cfg.dt, cfg.max_speed, cfg.max_accel
-            )
-            c, left = physics.resolve_contacts_reference(
-                s.positions, s.velocities, s.radius, cfg.contact_sweeps
-            )
-        self.contacts += c
-        self.unresolved_overlaps += left
         a = self.group_accel()
         s.params, s.rates = integrate_abstraction(
             s.params, s.rates, a, cfg.dt,
@@ -221,33 +601,136 @@ class Simulator:
             self._max_shape,
         )  # fmt: skip
         self._advance_waypoints()
-        self.step_count += 1
+
+    def _group_step_compiled(self) -> None:
+        s = self._view
+        hook = self._no_hook
+        if self.group_hook is not None:
+            hook = np.ascontiguousarray(
+                np.broadcast_to(self.group_hook(self), (len(self.groups), 2)), dtype=float
+            )
+        params = np.ascontiguousarray(s.params, dtype=float)
+        rates = np.ascontiguousarray(s.rates, dtype=float)
+        p_out, r_out = self._p_out, self._r_out
+        _group_step(
+            params, rates, self._wp, self._n_wp, self.waypoint_index, self.hold_left,
+            self._hold, self.arrived, hook, self.group_hook is not None, self._kp, self._kd,
+            self._max_accel, self._max_group_accel, self._max_speed, self._max_ang,
+            self._max_shape, self._pos_tol, self._ang_tol, self._shape_tol, self._pass,
+            self._speed_tol, self.config.dt, p_out, r_out,
+        )  # fmt: skip
+        # The previous arrays become next step's outputs: a params array kept by a caller
+        # would change under it, so hand out new ones (as integrate_abstraction does) instead.
+        self._p_out, self._r_out = np.empty_like(p_out), np.empty_like(r_out)
+        s.params, s.rates = p_out, r_out
+        if s is not self._state:  # keep the SwarmState given at construction's groups current
+            self._state.params, self._state.rates = p_out, r_out
+
+    def _step_reference(self) -> None:
+        s = self._state
+        cfg = self.config
+        u, min_d, gap_other = robot_control_reference(
+            s.positions, s.velocities, s.group, s.radius, s.params,
+            self._k1, self._k2, self._gamma, self._delta, self._k_rep,
+        )  # fmt: skip
+        self.min_pair_distance = min(self.min_pair_distance, min_d)
+        self.min_intergroup_gap = min(self.min_intergroup_gap, gap_other)
+        if self.robot_hook is not None:
+            u += self.robot_hook(self)
+        physics.integrate_reference(
+            s.positions, s.velocities, u, cfg.dt, cfg.max_speed, cfg.max_accel
+        )
+        c, left = physics.resolve_contacts_reference(
+            s.positions, s.velocities, s.radius, cfg.contact_sweeps
+        )
+        self.contacts += c
+        self.unresolved_overlaps += left
+
+    def _step_compiled(self) -> None:
+        cfg = self.config
+        t0 = time.perf_counter()
+        self._take_back()
+        extra, has_extra = self._extra, False
+        if self.robot_hook is not None:
+            # The hook sees the state at the start of the step, like the control law; its
+            # rows are in robot order, which the kernel reads by robot id.
+            extra = np.ascontiguousarray(
+                np.broadcast_to(self.robot_hook(self), (self._n, 2)), dtype=np.float64
+            )
+            has_extra = True
+        _ellipse_columns(np.ascontiguousarray(self._view.params, dtype=float), self._table)
+        if not self._cells_valid:
+            self._init_cells()
+        t0 = self._lap("hook", t0)
+        cur, nxt = self._cur, self._nxt
+        _, _, size, nx, ny = self._grid
+        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
+        _counting_sort(self._cell, nx * ny, start, self._order)
+        t0 = self._lap("sort", t0)
+        # No robot moves more than max_speed * dt: the next grid gets that margin (a robot
+        # outside it anyway is clamped to the border, still correct) and the contact flags
+        # assume it.
+        d_bound = cfg.max_speed * cfg.dt * (1.0 + 1e-9) if cfg.max_speed > 0 else math.inf
+        grid_next = self._choose_grid(self._box, d_bound if cfg.max_speed > 0 else 0.0)
+        gx, gy, gsize, gnx, gny = grid_next
+        control_step(
+            cur.pos, cur.vel, cur.grp, cur.rad, cur.ids, self._order, start, nx, ny,
+            self._table, extra, has_extra, cfg.dt, cfg.max_speed, cfg.max_accel, self._r_max,
+            d_bound, gx, gy, gsize, gnx, gny, nxt.pos, nxt.vel, nxt.grp, nxt.rad, nxt.ids,
+            self._cell, self._flag, self._cmin, self._cgap, self._cdisp, self._cflag,
+            self._cbox, CHUNK,
+        )  # fmt: skip
+        t0 = self._lap("control", t0)
+        self._cur, self._nxt = nxt, cur
+        # The handed-out positions and velocities are out of date now (a hook may have read
+        # them during the step): they are gathered again when read, and not taken back.
+        self._fresh.difference_update(("positions", "velocities"))
+        self._handed.difference_update(("positions", "velocities"))
+        moved = 0.0
+        nflag = 0
+        if self._n:
+            min_d, gap, moved, nflag = _reduce_chunks(
+                self._cmin, self._cgap, self._cdisp, self._cflag, self._cbox, self._box
+            )
+            self.min_pair_distance = min(self.min_pair_distance, min_d)
+            self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
+        flagged = moved <= d_bound
+        stale = 2.0 * (self._r_max + moved) > size * (1.0 - 1e-9)
+        if self._n and (stale or not flagged or nflag > 0):
+            # The old buffer (cur) is free: it is the contact pass's scratch.
+            c, left = physics.resolve_listed(
+                nxt.pos, nxt.vel, nxt.rad, nxt.ids, self._order, True, start,
+                self._cell, nx, ny, size, self._flag, flagged, self._r_max, moved,
+                cfg.contact_sweeps, cur.grp, cur.ids, cur.pos, cur.vel, self._hit, True,
+                self._cell, np.array(grid_next), self._box,
+            )  # fmt: skip
+            self.contacts += c
+            self.unresolved_overlaps += left
+        self._grid = grid_next
+        self._lap("contacts", t0)
 
     def _advance_waypoints(self) -> None:
-        s = self.state
+        """Vectorised over groups: a group within tolerance of its waypoint (and slow enough
+        where that is asked) first spends its hold time there, then moves on or has arrived."""
+        s = self._view
         targets = self.current_targets()
-        for gi, spec in enumerate(self.groups):
-            last = self.waypoint_index[gi] >= len(spec.waypoints) - 1
-            f = 1.0 if last else spec.pass_factor
-            ok = within_tolerance(
-                s.params[gi : gi + 1],
-                s.rates[gi : gi + 1],
-                targets[gi : gi + 1],
-                spec.position_tol * f,
-                spec.angle_tol * f,
-                spec.shape_tol * f,
-                spec.abstraction_gains.max_speed * 0.1 if last or spec.hold > 0 else None,
-            )[0]
-            if not ok:
-                continue
-            if self.hold_left[gi] > 0:
-                self.hold_left[gi] -= self.config.dt
-                continue
-            if last:
-                self.arrived[gi] = True
-            else:
-                self.waypoint_index[gi] += 1
-                self.hold_left[gi] = spec.hold
+        last = self.waypoint_index >= self._n_wp - 1
+        f = np.where(last, 1.0, self._pass)
+        e = config_error(s.params, targets)
+        ok = (
+            (np.hypot(e[:, 0], e[:, 1]) <= self._pos_tol * f)
+            & (np.abs(e[:, 2]) <= self._ang_tol * f)
+            & (np.abs(e[:, 3:]).max(axis=1, initial=0.0) <= self._shape_tol * f)
+        )
+        slow = np.hypot(s.rates[:, 0], s.rates[:, 1]) <= self._speed_tol
+        ok &= slow | ~(last | (self._hold > 0))
+        holding = ok & (self.hold_left > 0)
+        self.hold_left[holding] -= self.config.dt
+        go = ok & ~holding
+        self.arrived |= go & last
+        step = go & ~last
+        self.waypoint_index[step] += 1
+        self.hold_left[step] = self._hold[step]
 
     # -- measurements ------------------------------------------------------------------------
     def cohesion(self) -> float:

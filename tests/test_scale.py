@@ -1,0 +1,327 @@
+"""The scalable engine: same results as the straightforward one, group-level work vectorised,
+streamed recordings, memory per robot. No test here asserts a wall-clock time."""
+
+import math
+from dataclasses import replace
+
+import numba
+import numpy as np
+import pytest
+
+from swarmnav import Ellipse
+from swarmnav.control.abstraction import AbstractionGains, within_tolerance
+from swarmnav.control.group import candidate_pairs, deviation_force, deviation_forces
+from swarmnav.control.robot import goal_seeking
+from swarmnav.experiments.bench import bench_once, bench_state
+from swarmnav.geometry.cells import build_cell_list
+from swarmnav.sim import physics
+from swarmnav.sim.recorder import StreamingRecorder, iter_chunks, load_recording
+from swarmnav.sim.simulator import GroupSpec, Recorder, RobotGains, SimConfig, Simulator, SwarmState
+
+
+def _small_swarm(seed=3, n=180, groups=3, squeeze=0.8):
+    """Three groups, packed tighter than at rest (repulsion and contacts active), each with a
+    few waypoints, hold times and its own gains."""
+    state, specs = bench_state(n, groups, seed=seed)
+    rng = np.random.default_rng(seed)
+    c = state.params[state.group, :2]
+    state.positions[:] = c + (state.positions - c) * squeeze
+    state.velocities[:] = rng.normal(scale=0.3, size=state.velocities.shape)
+    new_specs = []
+    for gi, s in enumerate(specs):
+        e = s.ellipse
+        wps = e + np.array([[1.0, 0.5, 0.3, -0.5, 0.5], [2.0, -1.0, 0.8, 0.5, -0.8]])
+        new_specs.append(
+            GroupSpec(
+                s.name, e, wps,
+                robot_gains=RobotGains(k1=2.0 + gi, k2=1.0, gamma=3.0 + gi, delta=0.6 + 0.05 * gi,
+                                       k_rep=0.01),
+                abstraction_gains=AbstractionGains(max_speed=0.4 + 0.1 * gi),
+                hold=0.2 * gi, position_tol=0.3,
+            )
+        )  # fmt: skip
+    return state, new_specs
+
+
+def _copy_state(st):
+    return SwarmState(st.positions.copy(), st.velocities.copy(), st.group.copy(),
+                      st.radius.copy(), st.params.copy(), st.rates.copy())  # fmt: skip
+
+
+def _run(state, specs, engine, steps, hooks=True, **cfg):
+    sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=engine, **cfg))
+    if hooks:
+        k3 = np.full(state.n_groups, 1.5)
+        goals = state.params + np.array([3.0, 0.0, 0.0, 0.0, 0.0])
+        speed, k2 = np.full(state.n_groups, 0.3), np.ones(state.n_groups)
+        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        sim.robot_hook = lambda sm: 0.2 * goal_seeking(sm.state.positions, sm.state.group,
+                                                       goals, speed, k2)  # fmt: skip
+    frames = []
+    for _ in range(steps):
+        sim.step()
+        st = sim.state
+        frames.append((st.positions.copy(), st.velocities.copy(), st.params.copy()))
+    return sim, frames
+
+
+def test_fast_engine_matches_the_reference_with_several_groups():
+    # The compiled engine reorders its arrays by cell every step; what it hands out is in the
+    # original order and must follow the NumPy/cKDTree reference to rounding.
+    state, specs = _small_swarm()
+    fast, a = _run(state, specs, "numba", 120)
+    slow, b = _run(state, specs, "reference", 120)
+    assert fast.contacts > 0 and fast.contacts == slow.contacts
+    assert fast.unresolved_overlaps == slow.unresolved_overlaps
+    for (pa, va, ga), (pb, vb, gb) in zip(a, b, strict=True):
+        np.testing.assert_allclose(pa, pb, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ga, gb, rtol=0, atol=1e-9)
+    assert fast.min_pair_distance == pytest.approx(slow.min_pair_distance, rel=1e-9)
+    assert fast.min_intergroup_gap == pytest.approx(slow.min_intergroup_gap, rel=1e-9)
+    np.testing.assert_array_equal(fast.waypoint_index, slow.waypoint_index)
+    np.testing.assert_array_equal(fast.arrived, slow.arrived)
+
+
+def test_fast_engine_is_bit_for_bit_deterministic_whatever_the_threads():
+    state, specs = _small_swarm(seed=4)
+    runs = []
+    for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+        numba.set_num_threads(threads)
+        try:
+            runs.append(_run(state, specs, "numba", 60)[1])
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    runs.append(_run(state, specs, "numba", 60)[1])
+    for other in runs[1:]:
+        for fa, fb in zip(runs[0], other, strict=True):
+            for x, y in zip(fa, fb, strict=True):
+                np.testing.assert_array_equal(x, y)
+
+
+def test_unlimited_speed_falls_back_to_a_fresh_contact_list():
+    # No speed limit and a big time step: robots move farther than the cell list allows for,
+    # so the contact pass must bin them afresh, and still agree with the reference.
+    state, specs = _small_swarm(seed=5, squeeze=0.7)
+    state.velocities[:] *= 10  # up to ~0.15 m a step: beyond the list's 0.1 m margin
+    kw = dict(max_speed=0.0)
+    fast, a = _run(state, specs, "numba", 20, hooks=False, **kw)
+    slow, b = _run(state, specs, "reference", 20, hooks=False, **kw)
+    assert fast.contacts == slow.contacts > 0
+    for (pa, va, _), (pb, vb, _) in zip(a, b, strict=True):
+        np.testing.assert_allclose(pa, pb, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
+
+
+def test_changes_made_through_sim_state_are_taken_back():
+    # The runner edits sim.state's arrays in place between steps (obstacle contacts).
+    state, specs = _small_swarm(seed=6)
+    sims = [Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=e))
+            for e in ("numba", "reference")]  # fmt: skip
+    for k in range(30):
+        for sim in sims:
+            sim.step()
+            if k % 7 == 3:
+                st = sim.state
+                st.positions[::5] += 0.01
+                st.velocities[::3] *= 0.5
+    np.testing.assert_allclose(sims[0].state.positions, sims[1].state.positions, atol=1e-9)
+    np.testing.assert_allclose(sims[0].state.velocities, sims[1].state.velocities, atol=1e-9)
+    assert sims[0].state.n_robots == state.n_robots
+
+
+def test_a_hook_reading_the_state_during_the_step_changes_nothing():
+    # The hook reads sim.state inside the step; nobody reads it between steps.
+    state, specs = _small_swarm(seed=9)
+    goals = state.params + np.array([3.0, 0.0, 0.0, 0.0, 0.0])
+    speed, k2 = np.full(state.n_groups, 0.3), np.ones(state.n_groups)
+    out = []
+    for engine in ("numba", "reference"):
+        sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=engine))
+        sim.robot_hook = lambda sm: goal_seeking(sm.state.positions, sm.state.group, goals,
+                                                 speed, k2)  # fmt: skip
+        for _ in range(40):
+            sim.step()
+        out.append(sim.state.positions.copy())
+    np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-9)
+
+
+def test_listed_contact_pass_equals_the_full_jacobi_sweeps(rng):
+    # resolve_contacts visits only robots that can overlap; the reference visits every pair.
+    for _ in range(3):
+        pos = rng.uniform(-4, 4, (500, 2))
+        vel = rng.normal(size=(500, 2))
+        radius = rng.choice([0.1, 0.15], 500)
+        ref_pos, ref_vel = pos.copy(), vel.copy()
+        c, left = physics.resolve_contacts(pos, vel, radius, build_cell_list(pos, 0.6), 30)
+        rc, rleft = physics.resolve_contacts_reference(ref_pos, ref_vel, radius, 30)
+        assert (c, left) == (rc, rleft) and c > 0
+        np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(vel, ref_vel, rtol=0, atol=1e-12)
+
+
+def _per_pair_deviation_forces(params, k3):
+    # The per-pair implementation the vectorised one replaced.
+    out = np.zeros((len(params), 2))
+    es = [Ellipse.from_array(p) for p in params]
+    for i, j in candidate_pairs(params):
+        out[i] += deviation_force(es[i], es[j], m_first=True)
+        out[j] += deviation_force(es[j], es[i], m_first=False)
+    return out * np.asarray(k3, dtype=float)[:, None]
+
+
+def test_vectorised_group_forces_equal_the_per_pair_version(rng):
+    for g in (2, 7, 40, 300):
+        side = math.sqrt(g) * 3.0
+        params = np.column_stack(
+            (rng.uniform(0, side, g), rng.uniform(0, side, g), rng.uniform(-3, 3, g),
+             rng.uniform(0.3, 3, g), rng.uniform(0.3, 3, g))
+        )  # fmt: skip
+        if g >= 7:  # the open cases of eq. 5: same curve, nested, concentric cross
+            params[1] = params[0] + [0, 0, math.pi, 0, 0]
+            params[3] = params[2] * [1, 1, 1, 0.3, 0.3]
+            params[5] = [*params[4, :2], params[4, 2] + math.pi / 2, *params[4, 3:]]
+        k3 = rng.uniform(0.5, 2, g)
+        np.testing.assert_allclose(
+            deviation_forces(params, k3), _per_pair_deviation_forces(params, k3), rtol=0,
+            atol=1e-12,
+        )  # fmt: skip
+    assert not deviation_forces(np.array([[0, 0, 0, 1, 1], [9, 0, 0, 1, 1.0]]), [1, 1]).any()
+
+
+def _advance_waypoints_loop(sim, params, rates, index, hold_left, arrived):
+    # The per-group loop the simulator used to run, on copies of its bookkeeping.
+    targets = np.stack([s.waypoints[min(int(k), len(s.waypoints) - 1)]
+                        for s, k in zip(sim.groups, index, strict=True)])  # fmt: skip
+    for gi, spec in enumerate(sim.groups):
+        last = index[gi] >= len(spec.waypoints) - 1
+        f = 1.0 if last else spec.pass_factor
+        ok = within_tolerance(
+            params[gi : gi + 1], rates[gi : gi + 1], targets[gi : gi + 1],
+            spec.position_tol * f, spec.angle_tol * f, spec.shape_tol * f,
+            spec.abstraction_gains.max_speed * 0.1 if last or spec.hold > 0 else None,
+        )[0]  # fmt: skip
+        if not ok:
+            continue
+        if hold_left[gi] > 0:
+            hold_left[gi] -= sim.config.dt
+            continue
+        if last:
+            arrived[gi] = True
+        else:
+            index[gi] += 1
+            hold_left[gi] = spec.hold
+
+
+def test_vectorised_waypoints_match_a_per_group_loop(rng):
+    g = 60
+    specs = []
+    for gi in range(g):
+        w = int(rng.integers(1, 5))
+        specs.append(GroupSpec(
+            f"g{gi}", np.zeros(5), rng.normal(scale=0.3, size=(w, 5)) + np.array([0, 0, 0, 2, 2]),
+            abstraction_gains=AbstractionGains(max_speed=float(rng.uniform(0.1, 1))),
+            hold=float(rng.choice([0.0, 0.05, 0.2])), position_tol=float(rng.uniform(0.05, 0.5)),
+            angle_tol=float(rng.uniform(0.05, 0.5)), shape_tol=float(rng.uniform(0.05, 0.5)),
+            pass_factor=float(rng.uniform(1, 6)),
+        ))  # fmt: skip
+    empty = SwarmState(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0),
+                       np.zeros((g, 5)), np.zeros((g, 5)))  # fmt: skip
+    for engine in ("numba", "reference"):
+        sim = Simulator(_copy_state(empty), specs, SimConfig(dt=0.05, engine=engine))
+        index, hold, arrived = sim.waypoint_index.copy(), sim.hold_left.copy(), sim.arrived.copy()
+        for _ in range(40):
+            # Configurations near the current targets, some within tolerance, some not.
+            t = sim.current_targets()
+            sim.state.params = t + rng.normal(scale=0.15, size=t.shape)
+            sim.state.rates = rng.normal(scale=0.05, size=t.shape)
+            p, r = sim.state.params.copy(), sim.state.rates.copy()
+            sim._advance_waypoints()
+            _advance_waypoints_loop(sim, p, r, index, hold, arrived)
+            np.testing.assert_array_equal(sim.waypoint_index, index)
+            np.testing.assert_array_equal(sim.hold_left, hold)
+            np.testing.assert_array_equal(sim.arrived, arrived)
+        assert index.max() > 0 and arrived.any()
+
+
+def test_compiled_group_step_equals_the_numpy_one():
+    state, specs = _small_swarm(seed=7, n=60, groups=12)
+    specs = [replace(s, hold=0.1 * (i % 3)) for i, s in enumerate(specs)]
+    a = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+    b = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine="reference"))
+    k3 = np.full(state.n_groups, 2.0)
+    for sim in (a, b):
+        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+    for _ in range(200):
+        a._group_step_compiled()
+        b._group_step_numpy()
+        np.testing.assert_array_equal(a.state.params, b.state.params)
+        np.testing.assert_array_equal(a.state.rates, b.state.rates)
+        np.testing.assert_array_equal(a.waypoint_index, b.waypoint_index)
+        np.testing.assert_array_equal(a.hold_left, b.hold_left)
+        np.testing.assert_array_equal(a.arrived, b.arrived)
+    assert a.waypoint_index.max() > 0
+
+
+def test_streaming_recorder_reads_back_the_in_memory_recording(tmp_path):
+    state, specs = _small_swarm(seed=8, n=90)
+    sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+    mem = Recorder(stride=3)
+    with StreamingRecorder(tmp_path / "run", stride=3, chunk=4) as disk:
+        for rec in (mem, disk):
+            rec.maybe_record(sim, force=True)
+        for _ in range(50):
+            sim.step()
+            for rec in (mem, disk):
+                rec.maybe_record(sim)
+            assert disk.buffered < 4  # a full chunk goes to disk at once
+        for rec in (mem, disk):
+            rec.maybe_record(sim, force=True)
+    a, b = mem.arrays(sim), load_recording(tmp_path / "run")
+    assert set(a) == set(b)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    chunks = list(iter_chunks(tmp_path / "run"))
+    assert len(chunks) == math.ceil(len(mem.steps) / 4)
+    assert all(len(c["steps"]) <= 4 for c in chunks)
+
+
+def test_streaming_recorder_sizes_its_chunk_by_bytes(tmp_path):
+    state, specs = bench_state(5000, 1)
+    sim = Simulator(state, specs, SimConfig(dt=0.05))
+    rec = StreamingRecorder(tmp_path / "big", stride=1, chunk_bytes=1_000_000)
+    for _ in range(12):
+        rec.maybe_record(sim)
+        sim.step()
+        assert rec.buffered * 5000 * 32 <= 1_000_000
+    rec.close()
+    assert rec.chunk == 1_000_000 // (5000 * 32 + 40)
+    assert len(load_recording(tmp_path / "big")["steps"]) == 12
+
+
+def test_state_and_index_take_at_most_256_bytes_per_robot():
+    for groups in (1, 100):
+        state, specs = bench_state(100_000, groups)
+        sim = Simulator(state, specs, SimConfig(dt=0.05))
+        for _ in range(2):
+            sim.step()
+        mem = sim.memory_bytes()
+        # The figure is a sum over the real arrays: check it against them.
+        robots = sum(a.nbytes for b in (sim._cur, sim._nxt) for a in b.arrays())
+        cells = sim._cell.nbytes + sim._order.nbytes + sim._start.nbytes
+        assert mem["engine"] == robots and mem["cells"] == cells
+        assert mem["state"] >= 48 * 100_000
+        assert mem["bytes_per_robot"] <= 256, mem
+
+
+def test_bench_reports_the_fields_the_cli_prints():
+    r = bench_once(3000, 4, 2)
+    for key in ("engine", "robots", "groups", "steps", "robot_steps_per_s", "peak_rss_mb",
+                "bytes_per_robot", "threads"):  # fmt: skip
+        assert key in r
+    assert r["robots"] == 3000 and r["groups"] == 4 and r["bytes_per_robot"] <= 256
+    pytest.importorskip("pyrvo")
+    from swarmnav.experiments.bench import bench_rvo2
+
+    r = bench_rvo2(500, 2, 2)
+    assert r["engine"] == "rvo2" and r["robots"] == 500 and r["robot_steps_per_s"] > 0
