@@ -175,6 +175,9 @@ def bench(
     groups: Annotated[int, typer.Option(help="Number of groups.", min=1)] = 1,
     steps: Annotated[int, typer.Option(help="Timed steps per size.", min=1)] = 50,
     engine: Annotated[str, typer.Option(help="numba or reference.")] = "numba",
+    compare: Annotated[
+        str | None, typer.Option(help="Also run each size through another simulator: rvo2.")
+    ] = None,
 ) -> None:
     """Measure simulator throughput; print one JSON object per line."""
     from swarmnav.experiments.bench import run_bench
@@ -187,7 +190,14 @@ def bench(
         fail("--robots: give at least one positive count")
     if engine not in ("numba", "reference"):
         fail(f"--engine: unknown engine {engine!r} (numba or reference)")
-    for line in run_bench(sizes, groups, steps, engine):
+    if compare not in (None, "rvo2"):
+        fail(f"--compare: unknown simulator {compare!r} (rvo2)")
+    if compare == "rvo2":
+        try:
+            import pyrvo  # noqa: F401
+        except ImportError:
+            fail("--compare: rvo2 needs the pyrvo package (pip install 'swarmnav[bench]')")
+    for line in run_bench(sizes, groups, steps, engine, compare=compare):
         print(json.dumps(line), flush=True)
 
 
