@@ -92,6 +92,11 @@ def test_bad_scenarios_give_one_line_and_exit_2(tmp_path, case):
     assert not (tmp_path / "o" / "metrics.json").exists()
 
 
+def test_bench_rejects_an_unknown_comparison():
+    r = swarmnav("bench", "--robots", "100", "--compare", "gazebo")
+    assert r.returncode == 2 and r.stderr.startswith("error: --compare")
+
+
 def test_missing_file_and_bad_options(tmp_path):
     r = swarmnav("run", str(tmp_path / "nope.yaml"))
     assert r.returncode == 2 and r.stderr.startswith(f"error: {tmp_path / 'nope.yaml'}: (file)")
