@@ -244,7 +244,7 @@ def test_store_under_concurrent_writers(tmp_path):
 def test_kill_and_resume(tiny, pool_db, tmp_path):
     db = tmp_path / "resume.sqlite"
     cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "2"]
-    # Own session: killing its process group kills the pool's workers too.
+    # A new POSIX session: killing its process group kills the pool workers too.
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)  # fmt: skip
     try:

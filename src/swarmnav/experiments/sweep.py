@@ -428,7 +428,7 @@ def run_sweep(
     ``scheduler`` (``tcp://host:port``; its workers need swarmnav installed and one thread each)
     or a ``LocalCluster`` of ``dask_local`` single-threaded worker processes.
     ``progress(done, total, eta_seconds)``: ``done`` counts runs already stored; the ETA
-    (None until a run has finished) comes from this session's throughput.
+    (None until a run has finished) comes from this sweep's throughput so far.
     Raises ``ValueError`` on bad input before running anything, ``SweepError`` at the end if
     some runs raised (the others are stored).
     """

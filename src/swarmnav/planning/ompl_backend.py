@@ -8,7 +8,7 @@ OMPL's compound distance is a weighted SUM of the parts' distances (not the proj
 combination), with the same weights; it is never smaller than the project's metric, so OMPL's
 motion-check step, set to ``resolution`` in its metric, is at most ``resolution`` in ours.
 
-Facts this relies on are in ``/work/shared/notes/ompl.md`` (2.0.1 nanobind bindings): no
+Facts of the OMPL 2.0.1 (nanobind) bindings this relies on: no
 ScopedState (``si.allocState()``), the validity callback must return a Python bool and must not
 raise; seeding: see ``seed_ompl``.
 """
