@@ -23,7 +23,7 @@ def test_quick_paper_report(tmp_path):
               for c in s["claims"]}  # fmt: skip
     gain = next(c for k, c in claims.items() if k.startswith("gain at 100 robots"))
     assert gain["paper"].startswith("67%")
-    assert re.fullmatch(r"\d+%", gain["measured"])
+    assert re.fullmatch(r"\d+(\.\d)?%", gain["measured"])
     # Resumable: a second run finds the sweep in its store; every run is there exactly once.
     section_scalability(tmp_path, quick=True, workers=2, progress=None)
     sizes, seeds = QUICK_SWEEP

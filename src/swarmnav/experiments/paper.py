@@ -35,7 +35,9 @@ class Section:
 
 
 def _pct(x: float | None) -> str:
-    return "n/a" if x is None else f"{100 * x:.0f}%"
+    if x is None:
+        return "n/a"
+    return f"{100 * x:.1f}%" if abs(x) < 0.1 and x != 0 else f"{100 * x:.0f}%"
 
 
 def _run(name: str, out: Path, method: str | None = None, render: bool = False) -> RunResult:
