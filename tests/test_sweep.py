@@ -248,11 +248,10 @@ def test_kill_and_resume(tiny, pool_db, tmp_path):
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)  # fmt: skip
     try:
-        deadline = time.monotonic() + 120
-        while count_rows(db) < 1:
-            assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "no run was stored in time"
+        # Wait for the first stored run, or for the sweep to end (it has bounded work).
+        while count_rows(db) < 1 and proc.poll() is None:
             time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read().decode()
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)

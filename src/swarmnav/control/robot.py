@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import CHUNK, build_cell_list, cell_index, n_chunks
+from swarmnav.geometry.cells import CHUNK, build_cell_list, cell_index, n_chunks, neighbourhood
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -220,12 +220,8 @@ def _neighbour_terms(
     acc = (0.0, 0.0, np.inf, np.inf)
     cap = buf.shape[0]
     m = 0
-    cy = ci // nx
-    cx = ci - cy * nx
-    x0 = max(cx - 1, 0)
-    x1 = min(cx + 2, nx)
-    for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
-        # The row's cells x0..x1-1 are consecutive: so are their robots in ``order``.
+    y0, y1, x0, x1 = neighbourhood(ci, nx, ny)
+    for oy in range(y0, y1):
         for k in range(start[oy * nx + x0], start[oy * nx + x1]):
             j = order[k]
             dx = px - positions[j, 0]
@@ -265,6 +261,26 @@ def _control_cells(
         cgap_other[c] = best_other
 
 
+@numba.njit(cache=True, inline="always")
+def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no cover - compiled
+    """Semi-implicit Euler's new velocity: ``|u|`` limited to ``max_accel``, then ``v + u dt``
+    limited to ``max_speed`` (a limit <= 0 means none). The squared tests, a little below the
+    limits, only spare the slow exact test (hypot) far from them."""
+    if max_accel > 0.0 and ux * ux + uy * uy > max_accel * max_accel * (1.0 - 1e-12):
+        a = math.hypot(ux, uy)
+        if a > max_accel:
+            ux *= max_accel / a
+            uy *= max_accel / a
+    vx = vx + ux * dt
+    vy = vy + uy * dt
+    if max_speed > 0.0 and vx * vx + vy * vy > max_speed * max_speed * (1.0 - 1e-12):
+        v = math.hypot(vx, vy)
+        if v > max_speed:
+            vx *= max_speed / v
+            vy *= max_speed / v
+    return vx, vy
+
+
 @numba.njit(cache=True, parallel=True)
 def control_step(
     pos, vel, grp, rad, ids, order, start, nx, ny, table, extra, has_extra, dt, max_speed,
@@ -275,7 +291,7 @@ def control_step(
 
     Output slot ``k`` holds the ``k``-th robot of the cell list (``order[k]``), so every step
     leaves the arrays sorted by cell (neighbours close in memory) at no extra pass; ``ids``
-    follows the robots. The arithmetic is that of ``robot_control`` then ``physics.integrate``
+    follows the robots. The arithmetic is that of ``robot_control`` then ``limited_velocity``
     (``extra`` ``(N, 2)``, indexed by robot id, is added to the control when ``has_extra``).
     Also, per output slot: its cell on the next step's grid (``gx, gy, gsize, gnx, gny``) in
     ``cell_o``; ``flag`` = 1 where the robot may overlap another after the move, assuming no
@@ -287,10 +303,6 @@ def control_step(
     """
     n = pos.shape[0]
     ginv = 1.0 / gsize
-    # Squared limits, a little below: the exact test (hypot, as in physics.integrate) decides
-    # near the limit; elsewhere hypot (slow) is not needed.
-    accel2 = max_accel * max_accel * (1.0 - 1e-12)
-    speed2 = max_speed * max_speed * (1.0 - 1e-12)
     for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
         best_other = np.inf
@@ -319,20 +331,7 @@ def control_step(
             if has_extra:
                 ux += extra[ids[j], 0]
                 uy += extra[ids[j], 1]
-            if max_accel > 0.0 and ux * ux + uy * uy > accel2:
-                a = math.hypot(ux, uy)
-                if a > max_accel:
-                    ux *= max_accel / a
-                    uy *= max_accel / a
-            vx = vel[j, 0] + ux * dt
-            vy = vel[j, 1] + uy * dt
-            v2 = vx * vx + vy * vy
-            if max_speed > 0.0 and v2 > speed2:
-                v = math.hypot(vx, vy)
-                if v > max_speed:
-                    vx *= max_speed / v
-                    vy *= max_speed / v
-                    v2 = vx * vx + vy * vy
+            vx, vy = limited_velocity(vel[j, 0], vel[j, 1], ux, uy, dt, max_speed, max_accel)
             px = pos[j, 0] + vx * dt
             py = pos[j, 1] + vy * dt
             vel_o[k, 0] = vx
@@ -345,7 +344,7 @@ def control_step(
             ids_o[k] = ids[j]
             cell_o[k] = cell_index(px, py, gx, gy, ginv, gnx, gny)
             # Displacement: bounded by d_bound under a speed limit, else measured.
-            disp = d_bound if max_speed > 0.0 else math.sqrt(v2) * dt
+            disp = d_bound if max_speed > 0.0 else math.hypot(vx, vy) * dt
             dmax = max(dmax, disp)
             reach = (ri + r_max + disp + d_bound) * (1.0 + 1e-9)
             # The nearest neighbour within delta stands for the nearest candidate as long as

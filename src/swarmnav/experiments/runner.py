@@ -7,6 +7,7 @@ Outputs of ``run_to_dir`` in the output folder: ``metrics.json``, ``trajectory.n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -76,13 +77,7 @@ def group_specs(scenario: Scenario) -> list[GroupSpec]:
                 waypoints=np.asarray([g.ellipse] if uncoordinated else g.path(), dtype=float),
                 robot_gains=RobotGains(**gains),
                 abstraction_gains=AbstractionGains(
-                    kp=c.kp,
-                    kd=c.kd,
-                    max_speed=c.max_speed,
-                    max_accel=c.max_accel,
-                    max_group_accel=c.max_group_accel,
-                    max_angular_speed=c.max_angular_speed,
-                    max_shape_rate=c.max_shape_rate,
+                    **{f.name: getattr(c, f.name) for f in dataclasses.fields(AbstractionGains)}
                 ),
                 hold=c.hold,
                 position_tol=c.position_tol,
@@ -166,10 +161,10 @@ def build_simulator(
     return sim, outside
 
 
-def in_goal(sim: Simulator, goals: np.ndarray) -> np.ndarray:
-    """Which robots are inside their group's goal region."""
-    e = goals[sim.state.group]
-    return contains(sim.state.positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+def in_goal(positions: np.ndarray, robot_goals: np.ndarray) -> np.ndarray:
+    """Which robots are inside their goal region (``robot_goals``: ``(N, 5)``, one per robot)."""
+    e = robot_goals
+    return contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
 
 
 def coherence(positions: np.ndarray, group: np.ndarray) -> float:
@@ -218,7 +213,8 @@ def run_scenario(
     keys = ("time", "cohesion", "coherence", "mean_speed", "at_goal", "congested")
     series: dict[str, list[float]] = {k: [] for k in keys}
     completion_step: int | None = None
-    goals = goal_regions(scenario)
+    group = sim.state.group.copy()  # fixed for the whole run (METHOD.md §3)
+    robot_goals = goal_regions(scenario)[group]
     n_groups = sim.state.n_groups
     group_done: list[int | None] = [None] * n_groups
     congestion = 0
@@ -232,18 +228,21 @@ def run_scenario(
             obstacle_contacts += resolve_obstacle_contacts(field, st.positions, st.velocities,
                                                            st.radius)  # fmt: skip
         rec.maybe_record(sim)
-        at_goal = in_goal(sim, goals)
+        positions = sim.state.positions
+        at_goal = in_goal(positions, robot_goals)
         v = sim.state.velocities
         speed = np.hypot(v[:, 0], v[:, 1])
         congested = (speed < slow) & ~at_goal
         congestion += int(congested.sum())
-        for gi in range(n_groups):
-            if group_done[gi] is None and at_goal[sim.state.group == gi].all():
+        # A group is done at the first step none of its robots is outside its goal region.
+        missing = np.bincount(group, weights=~at_goal, minlength=n_groups)
+        for gi in np.flatnonzero(missing == 0):
+            if group_done[gi] is None:
                 group_done[gi] = sim.step_count
         if sim.step_count % cfg.record_stride == 0:
             series["time"].append(sim.step_count * cfg.dt)
             series["cohesion"].append(sim.cohesion())
-            series["coherence"].append(coherence(sim.state.positions, sim.state.group))
+            series["coherence"].append(coherence(positions, group))
             series["mean_speed"].append(float(speed.mean()) if len(speed) else 0.0)
             series["at_goal"].append(float(at_goal.mean()) if len(at_goal) else 1.0)
             series["congested"].append(float(congested.mean()) if len(congested) else 0.0)

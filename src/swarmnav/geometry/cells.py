@@ -178,33 +178,24 @@ def build_cell_list(
     return CellGrid(len(pos), max_cells_per_robot).build(pos, cutoff)
 
 
-@numba.njit(cache=True)
-def _count_pairs(positions, cutoff, order, start, cell, nx, ny):  # pragma: no cover - compiled
-    n = positions.shape[0]
-    total = 0
-    c2 = cutoff * cutoff
-    for i in range(n):
-        ci = cell[i]
-        cx = ci % nx
-        cy = ci // nx
-        for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for ox in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = oy * nx + ox
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j <= i:
-                        continue
-                    dx = positions[i, 0] - positions[j, 0]
-                    dy = positions[i, 1] - positions[j, 1]
-                    if dx * dx + dy * dy < c2:
-                        total += 1
-    return total
+@numba.njit(cache=True, inline="always")
+def neighbourhood(ci, nx, ny):  # pragma: no cover - compiled
+    """The 3 x 3 block of cells around cell ``ci``, clipped to the grid: ``(y0, y1, x0, x1)``.
+
+    Rows ``y0 .. y1 - 1``; in each row ``oy`` the cells ``oy * nx + x0 .. oy * nx + x1 - 1`` are
+    consecutive, so are their robots: ``start[oy * nx + x0] .. start[oy * nx + x1]``.
+    """
+    cy = ci // nx
+    cx = ci - cy * nx
+    return max(cy - 1, 0), min(cy + 2, ny), max(cx - 1, 0), min(cx + 2, nx)
 
 
 @numba.njit(cache=True)
-def _fill_pairs(positions, cutoff, order, start, cell, nx, ny, out):  # pragma: no cover
+def _scan_pairs(positions, cutoff, order, start, cell, nx, ny, out):  # pragma: no cover
+    """Count the pairs closer than ``cutoff``; also write them into ``out`` if it has room."""
     n = positions.shape[0]
     m = 0
+    fill = out.shape[0] > 0
     c2 = cutoff * cutoff
     for i in range(n):
         ci = cell[i]
@@ -220,9 +211,11 @@ def _fill_pairs(positions, cutoff, order, start, cell, nx, ny, out):  # pragma: 
                     dx = positions[i, 0] - positions[j, 0]
                     dy = positions[i, 1] - positions[j, 1]
                     if dx * dx + dy * dy < c2:
-                        out[m, 0] = i
-                        out[m, 1] = j
+                        if fill:
+                            out[m, 0] = i
+                            out[m, 1] = j
                         m += 1
+    return m
 
 
 def neighbour_pairs(positions: NDArray[np.float64], cutoff: float) -> NDArray[np.int64]:
@@ -230,8 +223,9 @@ def neighbour_pairs(positions: NDArray[np.float64], cutoff: float) -> NDArray[np
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     cl = build_cell_list(pos, cutoff)
     args = (pos, float(cutoff), cl.order, cl.start, cl.cell, cl.nx, cl.ny)
-    out = np.empty((_count_pairs(*args), 2), dtype=np.int64)
-    _fill_pairs(*args, out)
+    # Two passes: count, then fill an array of exactly that size.
+    out = np.empty((_scan_pairs(*args, np.empty((0, 2), dtype=np.int64)), 2), dtype=np.int64)
     if len(out):
+        _scan_pairs(*args, out)
         out = out[np.lexsort((out[:, 1], out[:, 0]))]
     return out

@@ -14,7 +14,8 @@ import math
 import numba
 import numpy as np
 
-from swarmnav.geometry.cells import CellList, _counting_sort, _grid, cell_index
+from swarmnav.control.robot import limited_velocity
+from swarmnav.geometry.cells import CellList, _counting_sort, _grid, cell_index, neighbourhood
 
 #: Two discs touch when closer than ``(r_i + r_j) * (1 - CONTACT_RTOL)``: the tolerance absorbs
 #: the rounding of a pair just separated by the contact pass.
@@ -29,20 +30,9 @@ def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no
     """In place. ``max_speed`` / ``max_accel`` <= 0 mean unlimited."""
     n = positions.shape[0]
     for i in numba.prange(n):
-        ux = u[i, 0]
-        uy = u[i, 1]
-        if max_accel > 0.0:
-            a = math.hypot(ux, uy)
-            if a > max_accel:
-                ux *= max_accel / a
-                uy *= max_accel / a
-        vx = velocities[i, 0] + ux * dt
-        vy = velocities[i, 1] + uy * dt
-        if max_speed > 0.0:
-            v = math.hypot(vx, vy)
-            if v > max_speed:
-                vx *= max_speed / v
-                vy *= max_speed / v
+        vx, vy = limited_velocity(
+            velocities[i, 0], velocities[i, 1], u[i, 0], u[i, 1], dt, max_speed, max_accel
+        )
         velocities[i, 0] = vx
         velocities[i, 1] = vy
         positions[i, 0] += vx * dt
@@ -72,12 +62,8 @@ def _contact_terms(
     cvy = 0.0
     m = 0
     hit = False
-    ci = _slot_cell(i, identity, start, cellof)
-    cy = ci // nx
-    cx = ci - cy * nx
-    x0 = max(cx - 1, 0)
-    x1 = min(cx + 2, nx)
-    for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
+    y0, y1, x0, x1 = neighbourhood(_slot_cell(i, identity, start, cellof), nx, ny)
+    for oy in range(y0, y1):
         for k in range(start[oy * nx + x0], start[oy * nx + x1]):
             j = k if identity else order[k]
             if j == i:
@@ -112,6 +98,23 @@ def _contact_terms(
     return cxp, cyp, cvx, cvy, m, hit
 
 
+@numba.njit(cache=True, inline="always")
+def _sweep_slot(
+    q, lst, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
+    dpos, dvel, hit,
+):  # fmt: skip  # pragma: no cover - compiled
+    # One listed robot's Jacobi correction into slot q; returns its overlapping pairs (j > i).
+    cxp, cyp, cvx, cvy, m, h = _contact_terms(
+        lst[q], positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix
+    )
+    dpos[q, 0] = cxp
+    dpos[q, 1] = cyp
+    dvel[q, 0] = cvx
+    dvel[q, 1] = cvy
+    hit[q] = h
+    return m
+
+
 @numba.njit(cache=True, parallel=True)
 def _sweep_parallel(
     lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
@@ -120,16 +123,10 @@ def _sweep_parallel(
     for c in numba.prange((nl + chunk - 1) // chunk):
         m = 0
         for q in range(c * chunk, min(nl, (c + 1) * chunk)):
-            cxp, cyp, cvx, cvy, mi, h = _contact_terms(
-                lst[q], positions, velocities, radius, ids, order, identity, start, cellof, nx,
-                ny, fix,
+            m += _sweep_slot(
+                q, lst, positions, velocities, radius, ids, order, identity, start, cellof, nx,
+                ny, fix, dpos, dvel, hit,
             )  # fmt: skip
-            dpos[q, 0] = cxp
-            dpos[q, 1] = cyp
-            dvel[q, 0] = cvx
-            dvel[q, 1] = cvy
-            hit[q] = h
-            m += mi
         ccount[c] = m
 
 
@@ -209,12 +206,8 @@ def resolve_listed(
                     nl2 += 1
                 px = positions[i, 0]
                 py = positions[i, 1]
-                ci = _slot_cell(i, identity, start, cellof)
-                cy = ci // nx
-                cx = ci - cy * nx
-                x0 = max(cx - 1, 0)
-                x1 = min(cx + 2, nx)
-                for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                y0, y1, x0, x1 = neighbourhood(_slot_cell(i, identity, start, cellof), nx, ny)
+                for oy in range(y0, y1):
                     for k in range(start[oy * nx + x0], start[oy * nx + x1]):
                         j = k if identity else order[k]
                         dx = px - positions[j, 0]
@@ -239,16 +232,10 @@ def resolve_listed(
                 found += ccount[c]
         else:
             for q in range(nl):
-                cxp, cyp, cvx, cvy, mi, h = _contact_terms(
-                    lst[q], positions, velocities, radius, ids, order, identity, start, cellof,
-                    nx, ny, fix,
+                found += _sweep_slot(
+                    q, lst, positions, velocities, radius, ids, order, identity, start, cellof,
+                    nx, ny, fix, dpos, dvel, hit,
                 )  # fmt: skip
-                dpos[q, 0] = cxp
-                dpos[q, 1] = cyp
-                dvel[q, 0] = cvx
-                dvel[q, 1] = cvy
-                hit[q] = h
-                found += mi
         if sweep == 0:
             contacts = found
         if found == 0 or sweep == max_sweeps:
