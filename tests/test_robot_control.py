@@ -148,3 +148,34 @@ def test_integration_respects_the_limits(rng):
     assert np.hypot(*vel.T).max() <= 0.8 * (1 + 1e-12)
     np.testing.assert_allclose(pos, vel * 0.05)  # semi-implicit: the new speed moves the robot
     assert math.isclose(np.hypot(*(vel - (ref_vel)).T).max(), 0.0, abs_tol=1e-15)
+
+
+def test_the_gradient_skipped_deep_inside_or_far_outside_is_negligible(rng):
+    # The compiled kernels return 0 where rho alone guarantees gamma phi^2 >= NEGLIGIBLE_ARG;
+    # the exact gradient there (just past the threshold, where it is largest) is negligible.
+    from swarmnav.control.robot import NEGLIGIBLE_ARG
+
+    worst = 0.0
+    for _ in range(40):
+        s, t = rng.uniform(0.5, 20.0, 2)
+        gamma = rng.uniform(0.5, 50.0)
+        m = math.sqrt(NEGLIGIBLE_ARG / gamma)
+        e = np.array([[rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3, 3), s, t]])
+        ang = rng.uniform(0, 2 * np.pi, 400)
+        rho = np.concatenate((
+            rng.uniform(0.9, 1.0, 200) * max(min(s, t) - m, 0.0),
+            (max(s, t) + m) * rng.uniform(1.0, 1.1, 200),
+        ))  # fmt: skip
+        c, sn = math.cos(e[0, 2]), math.sin(e[0, 2])
+        lx, ly = rho * np.cos(ang), rho * np.sin(ang)
+        pos = np.column_stack((e[0, 0] + c * lx - sn * ly, e[0, 1] + sn * lx + c * ly))
+        n = len(pos)
+        zeros = np.zeros(1)
+        u, _, _ = robot_control(
+            pos, np.zeros((n, 2)), np.zeros(n, np.int64), np.full(n, 0.01), e, np.ones(1),
+            zeros, np.full(1, gamma), np.full(1, 0.05), zeros,
+        )  # fmt: skip
+        exact = -potential_grad(pos, *e[0], gamma)
+        peak = math.sqrt(2 * gamma / math.e)
+        worst = max(worst, float(np.abs(u - exact).max()) / peak)
+    assert worst < 1e-17

@@ -99,7 +99,7 @@ def test_fast_engine_is_bit_for_bit_deterministic_whatever_the_threads():
                 np.testing.assert_array_equal(x, y)
 
 
-def test_unlimited_speed_falls_back_to_a_fresh_contact_list():
+def test_unlimited_speed_falls_back_to_a_fresh_contact_list(rng):
     # No speed limit and a big time step: robots move farther than the cell list allows for,
     # so the contact pass must bin them afresh, and still agree with the reference.
     state, specs = _small_swarm(seed=5, squeeze=0.7)
@@ -108,9 +108,16 @@ def test_unlimited_speed_falls_back_to_a_fresh_contact_list():
     fast, a = _run(state, specs, "numba", 20, hooks=False, **kw)
     slow, b = _run(state, specs, "reference", 20, hooks=False, **kw)
     assert fast.contacts == slow.contacts > 0
-    for (pa, va, _), (pb, vb, _) in zip(a, b, strict=True):
-        np.testing.assert_allclose(pa, pb, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
+    # So many contacts make the case chaotic: the reference itself, started a few ulps away,
+    # drifts by up to ~1e-8 in 20 steps. Rounding differences may grow as fast, no faster.
+    nudged = _copy_state(state)
+    nudged.positions = nudged.positions + rng.uniform(-4e-15, 4e-15, nudged.positions.shape)
+    _, c = _run(nudged, specs, "reference", 20, hooks=False, **kw)
+    envelope = 0.0
+    for (pa, va, _), (pb, vb, _), (pc, vc, _) in zip(a, b, c, strict=True):
+        envelope = max(envelope, np.abs(pc - pb).max(), np.abs(vc - vb).max())
+        assert max(np.abs(pa - pb).max(), np.abs(va - vb).max()) <= 10 * envelope + 1e-12
+    assert envelope < 1e-6  # the nudge stayed a perturbation: the comparison means something
 
 
 def test_changes_made_through_sim_state_are_taken_back():

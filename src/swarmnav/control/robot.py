@@ -12,8 +12,10 @@ It grows without bound as the discs close (the gap is floored at ``GAP_FLOOR * r
 force stays finite) and vanishes with its derivative's first factor at ``delta``.
 
 Implementations: ``robot_control_reference`` (NumPy and a ``scipy.spatial.cKDTree``, easy to
-read), ``robot_control`` (numba over cell lists, parallel over robots) and ``control_step``
-(the same law fused with the integration and the reorder by cell: the simulator's hot loop).
+read) and ``robot_control`` (numba over cell lists, parallel): ``pair_forces`` sums F_r with
+each pair computed once, for both robots, then each robot adds its own terms. The simulator's
+hot loop is ``pair_forces`` then ``control_step`` (the own terms fused with the integration
+and the reorder by cell).
 The compiled ones agree with the reference to rounding (``sqrt`` for ``hypot``, reciprocals
 for divisions, exact shortcuts where a term is exactly zero). Group parameters are given per
 group and gathered per robot, so each robot is only ever evaluated against its own group's
@@ -29,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import CHUNK, build_cell_list, cell_index, n_chunks, neighbourhood
+from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, cell_index, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -91,9 +93,12 @@ def robot_control_reference(
     return u, min_d, min_gap_other
 
 
-#: Beyond this squared distance ``phi`` from the boundary, ``gamma phi^2 >= 750``: U's exp
-#: underflows to exactly 0 (below -745.2) and so does the gradient.
-ZERO_ARG = 750.0
+#: U = exp(-gamma phi^2) is taken as 0 where ``gamma phi^2 >= NEGLIGIBLE_ARG``: U is below
+#: e^-50 ~ 2e-22 there, and ``|grad U| = 2 gamma |phi| U |grad phi|`` some 20 orders of
+#: magnitude below its peak ``sqrt(2 gamma / e)`` for any reasonable gain and shape (a test
+#: bounds it against the exact gradient). The compiled kernels skip the arithmetic for every
+#: robot that deep inside (or far outside) its ellipse: most robots of a large group.
+NEGLIGIBLE_ARG = 50.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -104,10 +109,10 @@ def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no co
     multiplications by two reciprocals instead of nine divisions: the same values to a few
     ulps, which the tests against the NumPy reference bound.
 
-    Since ``min(s, t) <= s t / D <= max(s, t)``, ``|phi| >= sqrt(ZERO_ARG / gamma)`` wherever
-    ``rho`` is below ``r_in = min(s, t) - sqrt(ZERO_ARG / gamma)`` or above ``r_out``: there U
-    underflows to 0 and the gradient is exactly 0 (to the sign of zero), so it is returned
-    at once. Most robots of a large group sit that deep inside.
+    Since ``min(s, t) <= s t / D <= max(s, t)``, ``|phi| >= sqrt(NEGLIGIBLE_ARG / gamma)``
+    wherever ``rho`` is below ``r_in = min(s, t) - sqrt(NEGLIGIBLE_ARG / gamma)`` or above
+    ``r_out``: there U is negligible (see ``NEGLIGIBLE_ARG``) and 0 is returned at once. Most
+    robots of a large group sit that deep inside.
     """
     dx = px - ex
     dy = py - ey
@@ -147,39 +152,6 @@ def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no co
     return c * gx - sn * gy, sn * gx + c * gy
 
 
-#: Capacity of the per-thread buffer of a robot's neighbours within delta (flushed when full,
-#: so any number of neighbours is handled, in the same order).
-NEIGHBOUR_BUFFER = 64
-
-
-@numba.njit(cache=True, inline="always")
-def _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group, radius, acc):
-    # F_r of the buffered neighbours, in buffer order, added to acc = (fx, fy, nearest d^2,
-    # smallest gap to another group); returns the new acc.
-    fx, fy, best2, best_other = acc
-    floor = GAP_FLOOR * ri
-    for q in range(m):
-        j = buf[q]
-        dx = px - positions[j, 0]
-        dy = py - positions[j, 1]
-        d2 = dx * dx + dy * dy
-        best2 = min(best2, d2)
-        d = math.sqrt(d2)
-        rj = radius[j]
-        gap = d - ri - rj
-        if group[j] != g:
-            best_other = min(best_other, gap)
-        # d < delta, hence gap <= gap0 = delta - ri - rj: F_r is on (0 at equality).
-        gap0 = delta - ri - rj
-        gg = max(gap, floor)
-        if d > 0.0:
-            # |F_r| / d = k_rep (1/gg - 1/gap0) / gg^2 / d, with one division instead of four.
-            w = k_rep * (gap0 - gg) / (gg * gg * gg * gap0 * d)
-            fx += dx * w
-            fy += dy * w
-    return fx, fy, best2, best_other
-
-
 @numba.njit(cache=True, inline="always")
 def _own_terms(i, positions, velocities, group, table):  # pragma: no cover - compiled
     # Eq. 4's terms of robot i alone: -k1 grad U (its own group's ellipse) - k2 v.
@@ -202,63 +174,149 @@ def _own_terms(i, positions, velocities, group, table):  # pragma: no cover - co
 
 
 @numba.njit(cache=True, inline="always")
-def _neighbour_terms(
-    i, ci, positions, group, radius, table, order, start, nx, ny, buf
-):  # pragma: no cover - compiled
-    # Sum of F_r on robot i, in cell ci: (fx, fy, squared distance to the nearest neighbour
-    # within delta, smallest gap to another group within delta). Neighbours are visited row of
-    # cells by row, in cell-list order: a fixed summation order. The candidates within delta
-    # are first gathered without a branch (which of a robot's ~9 candidates are that close is
-    # unpredictable), then their forces summed in that order.
-    g = group[i]
-    px = positions[i, 0]
-    py = positions[i, 1]
+def _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor):  # pragma: no cover - compiled
+    # |F_r| / d for a pair closer than delta (so gap <= gap0 and F_r is on, 0 at equality):
+    # k_rep (1/gg - 1/gap0) / gg^2 / d, with one division instead of four.
+    gap0 = delta - ri - rj
+    gg = max(gap, floor)
+    return k_rep * (gap0 - gg) / (gg * gg * gg * gap0 * d)
+
+
+@numba.njit(cache=True, inline="always")
+def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pragma: no cover
+    # F_r on the robot of slot k (group g, radius ri) from a robot at (dx, dy) = its offset
+    # from the other, with its own group's delta and k_rep; True if within its delta.
     delta = table[g, 9]
+    if d2 >= delta * delta:
+        return False
+    best2[k] = min(best2[k], d2)
+    if d > 0.0:
+        w = sign * _repulsion_weight(d, gap, delta, ri, rj, table[g, 10], GAP_FLOOR * ri)
+        acc[k, 0] += dx * w
+        acc[k, 1] += dy * w
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _pairs_of_slot(
+    k, lo, hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
+):  # pragma: no cover - compiled
+    # The pairs of slot k with slots lo .. hi - 1 closer than sqrt(cut2): F_r added to both
+    # robots (Newton's third law: each pair once), their nearest squared distances updated;
+    # returns the smallest gap seen between robots of different groups.
+    i = order[k]
+    px = pos[i, 0]
+    py = pos[i, 1]
+    gi = grp[i]
+    ri = rad[i]
+    delta = table[gi, 9]
     delta2 = delta * delta
-    k_rep = table[g, 10]
-    ri = radius[i]
-    acc = (0.0, 0.0, np.inf, np.inf)
-    cap = buf.shape[0]
-    m = 0
-    y0, y1, x0, x1 = neighbourhood(ci, nx, ny)
-    for oy in range(y0, y1):
-        for k in range(start[oy * nx + x0], start[oy * nx + x1]):
-            j = order[k]
-            dx = px - positions[j, 0]
-            dy = py - positions[j, 1]
-            d2 = dx * dx + dy * dy
-            buf[m] = j
-            m += 1 if (d2 < delta2) & (j != i) else 0
-            if m == cap:
-                acc = _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group,
-                                   radius, acc)  # fmt: skip
-                m = 0
-    acc = _pair_forces(m, buf, px, py, g, ri, delta, k_rep, positions, group, radius, acc)
-    return acc[0], acc[1], acc[2], acc[3]
+    k_rep = table[gi, 10]
+    floor = GAP_FLOOR * ri
+    for kk in range(lo, hi):
+        j = order[kk]
+        dx = px - pos[j, 0]
+        dy = py - pos[j, 1]
+        d2 = dx * dx + dy * dy
+        if d2 >= cut2:
+            continue
+        gj = grp[j]
+        rj = rad[j]
+        d = math.sqrt(d2)
+        gap = d - ri - rj
+        if gj == gi and rj == ri:
+            # The common case: the same gains and radii, so the same force both ways.
+            if d2 < delta2:
+                best2[k] = min(best2[k], d2)
+                best2[kk] = min(best2[kk], d2)
+                if d > 0.0:
+                    w = _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor)
+                    fx = dx * w
+                    fy = dy * w
+                    acc[k, 0] += fx
+                    acc[k, 1] += fy
+                    acc[kk, 0] -= fx
+                    acc[kk, 1] -= fy
+        else:
+            # Each robot feels the other within its own delta, with its own gains.
+            near_i = _one_side(k, d2, dx, dy, d, gap, ri, rj, gi, table, acc, best2, 1.0)
+            near_j = _one_side(kk, d2, dx, dy, d, gap, rj, ri, gj, table, acc, best2, -1.0)
+            if (near_i or near_j) and gj != gi:
+                gap_other = min(gap_other, gap)
+    return gap_other
 
 
 @numba.njit(cache=True, parallel=True)
-def _control_cells(
-    positions, velocities, group, radius, table, order, start, cell, nx, ny, u, cmin_d,
-    cgap_other, chunk,
-):  # fmt: skip  # pragma: no cover - compiled
-    # Chunked so that the minima are reduced per chunk: no (N,) scratch for them.
+def _pair_rows(
+    pos, grp, rad, order, start, nx, ny, table, cut2, acc, best2, row_gap, parity
+):  # pragma: no cover - compiled
+    # Every pair closer than sqrt(cut2) whose first robot is in a row of cells of this parity.
+    # A robot meets the rest of its cell, the next cell of its row and the three cells below
+    # it: each pair of adjacent cells once. A row writes only to itself and to the row below,
+    # so rows of one parity never write to the same slots: they run in parallel, each in
+    # order, and every slot's sum is built in the same order whatever the number of threads.
+    for r in numba.prange((ny - parity + 1) // 2):
+        cy = 2 * r + parity
+        row = cy * nx
+        below = cy + 1 < ny
+        gap_other = np.inf
+        for cx in range(nx):
+            c = row + cx
+            same_hi = start[row + min(cx + 2, nx)]
+            lo = start[row + nx + max(cx - 1, 0)] if below else 0
+            hi = start[row + nx + min(cx + 2, nx)] if below else 0
+            for k in range(start[c], start[c + 1]):
+                gap_other = _pairs_of_slot(
+                    k, k + 1, same_hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
+                )
+                gap_other = _pairs_of_slot(
+                    k, lo, hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
+                )
+        row_gap[cy] = gap_other
+
+
+def pair_forces(
+    positions: FloatArray,
+    group: NDArray[np.int64],
+    radius: FloatArray,
+    cells: CellList,
+    table: FloatArray,
+    acc: FloatArray,
+    best2: FloatArray,
+) -> float:
+    """Sum of F_r on every robot over the cell list, each pair computed once (numba, parallel).
+
+    Slot ``k`` of the cell list (robot ``cells.order[k]``) gets its sum added to ``acc[k]``
+    ``(N, 2)`` and its squared distance to its nearest neighbour within its delta min-ed into
+    ``best2[k]``; returns the smallest gap between robots of different groups within the delta
+    of either (``inf`` if none). ``table`` is ``group_table``'s; cells of side >= every delta.
+    Deterministic: the sums do not depend on the number of threads.
+    """
+    cut2 = float(table[:, 9].max(initial=0.0)) ** 2
+    row_gap = np.full(cells.ny, np.inf)
+    for parity in (0, 1):
+        _pair_rows(
+            positions, group, radius, cells.order, cells.start, cells.nx, cells.ny, table,
+            cut2, acc, best2, row_gap, parity,
+        )  # fmt: skip
+    return float(row_gap.min(initial=np.inf))
+
+
+@numba.njit(cache=True, parallel=True)
+def _add_own_terms(
+    positions, velocities, group, table, order, acc, best2, u, cmin_d, chunk
+):  # pragma: no cover - compiled
+    # u[order[k]] = own terms + acc[k]; per chunk the nearest neighbour distance.
     n = positions.shape[0]
     for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
-        best_other = np.inf
-        buf = np.empty(NEIGHBOUR_BUFFER, dtype=np.int64)
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+        for k in range(c * chunk, min(n, (c + 1) * chunk)):
+            i = order[k]
             ox, oy = _own_terms(i, positions, velocities, group, table)
-            fx, fy, b2, bo = _neighbour_terms(
-                i, cell[i], positions, group, radius, table, order, start, nx, ny, buf
-            )
-            u[i, 0] = ox + fx
-            u[i, 1] = oy + fy
-            best = min(best, b2)
-            best_other = min(best_other, bo)
+            u[i, 0] = ox + acc[k, 0]
+            u[i, 1] = oy + acc[k, 1]
+            best = min(best, best2[k])
         cmin_d[c] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
-        cgap_other[c] = best_other
 
 
 @numba.njit(cache=True, inline="always")
@@ -283,51 +341,46 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
 
 @numba.njit(cache=True, parallel=True)
 def control_step(
-    pos, vel, grp, rad, ids, order, start, nx, ny, table, extra, has_extra, dt, max_speed,
+    pos, vel, grp, rad, ids, order, acc, best2, table, extra, has_extra, dt, max_speed,
     max_accel, r_max, d_bound, gx, gy, gsize, gnx, gny, pos_o, vel_o, grp_o, rad_o, ids_o,
-    cell_o, flag, cmin_d, cgap_other, cmax_disp, cflag, cbox, chunk,
+    cell_o, flag, cmin_d, cmax_disp, cflag, cbox, chunk,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """The simulator's one parallel pass: eq. 4, the integration, and the reorder by cell.
+    """The simulator's pass after ``pair_forces``: eq. 4, the integration, the reorder by cell.
 
     Output slot ``k`` holds the ``k``-th robot of the cell list (``order[k]``), so every step
     leaves the arrays sorted by cell (neighbours close in memory) at no extra pass; ``ids``
-    follows the robots. The arithmetic is that of ``robot_control`` then ``limited_velocity``
-    (``extra`` ``(N, 2)``, indexed by robot id, is added to the control when ``has_extra``).
-    Also, per output slot: its cell on the next step's grid (``gx, gy, gsize, gnx, gny``) in
-    ``cell_o``; ``flag`` = 1 where the robot may overlap another after the move, assuming no
-    robot moves more than ``d_bound`` (its nearest candidate is closer than
-    ``r + r_max + 2 d_bound``, or than ``+ own displacement + d_bound`` without a speed limit;
-    an overlapping pair has both its robots flagged).
-    Per chunk ``c``: minima as in ``robot_control``, the largest displacement, the number
-    flagged and the box ``(xmin, ymin, xmax, ymax)`` of the new positions.
+    follows the robots. The control is the robot's own terms plus ``acc[k]`` (F_r summed by
+    ``pair_forces``; ``acc`` and ``best2`` are reset for the next step as they are read), then
+    ``limited_velocity`` (``extra`` ``(N, 2)``, indexed by robot id, is added to the control
+    when ``has_extra``). Also, per output slot: its cell on the next step's grid
+    (``gx, gy, gsize, gnx, gny``) in ``cell_o``; ``flag`` = 1 where the robot may overlap
+    another after the move, assuming no robot moves more than ``d_bound`` (its nearest
+    neighbour within delta, ``best2[k]``, is closer than ``r + r_max + 2 d_bound``, or than
+    ``+ own displacement + d_bound`` without a speed limit; an overlapping pair has both its
+    robots flagged). Per chunk ``c``: the nearest neighbour distance, the largest
+    displacement, the number flagged and the box ``(xmin, ymin, xmax, ymax)`` of the new
+    positions.
     """
     n = pos.shape[0]
     ginv = 1.0 / gsize
     for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
-        best_other = np.inf
         dmax = 0.0
         nflag = 0
         x0 = np.inf
         y0 = np.inf
         x1 = -np.inf
         y1 = -np.inf
-        buf = np.empty(NEIGHBOUR_BUFFER, dtype=np.int64)
-        lo = c * chunk
-        hi = min(n, lo + chunk)
-        cc = np.searchsorted(start, lo, side="right") - 1  # the cell of sorted position lo
-        for k in range(lo, hi):
-            while start[cc + 1] <= k:
-                cc += 1
+        for k in range(c * chunk, min(n, (c + 1) * chunk)):
             j = order[k]
             ox, oy = _own_terms(j, pos, vel, grp, table)
-            fx, fy, b2, bo = _neighbour_terms(
-                j, cc, pos, grp, rad, table, order, start, nx, ny, buf
-            )
-            ux = ox + fx
-            uy = oy + fy
+            ux = ox + acc[k, 0]
+            uy = oy + acc[k, 1]
+            b2 = best2[k]
+            acc[k, 0] = 0.0
+            acc[k, 1] = 0.0
+            best2[k] = np.inf
             best = min(best, b2)
-            best_other = min(best_other, bo)
             if has_extra:
                 ux += extra[ids[j], 0]
                 uy += extra[ids[j], 1]
@@ -359,7 +412,6 @@ def control_step(
             y0 = min(y0, py)
             y1 = max(y1, py)
         cmin_d[c] = math.sqrt(best)
-        cgap_other[c] = best_other
         cmax_disp[c] = dmax
         cflag[c] = nflag
         cbox[c, 0] = x0
@@ -380,7 +432,7 @@ def group_table(
     """Pack per-group parameters into the ``(G, 13)`` table the compiled kernels read.
 
     Columns: x, y, cos theta, sin theta, s, t, gamma, k1, k2, delta, k_rep, and the squared
-    radii inside / outside which grad U is exactly 0 (see ``_grad_u``). With ``out`` (a table
+    radii inside / outside which grad U is negligible (see ``_grad_u``). With ``out`` (a table
     made earlier with the same gains) only the ellipse's columns are rewritten, in place.
     """
     e = np.asarray(ellipses, dtype=float)
@@ -399,7 +451,7 @@ def group_table(
     out[:, 5] = e[:, 4]
     g = out[:, 6]
     with np.errstate(divide="ignore", invalid="ignore"):
-        m = np.where(g > 0, np.sqrt(ZERO_ARG / np.where(g > 0, g, 1.0)), np.inf)
+        m = np.where(g > 0, np.sqrt(NEGLIGIBLE_ARG / np.where(g > 0, g, 1.0)), np.inf)
     inner = np.minimum(e[:, 3], e[:, 4]) - m
     out[:, 11] = np.where(inner > 0, inner * inner, -1.0)
     out[:, 12] = (np.maximum(e[:, 3], e[:, 4]) + m) ** 2
@@ -422,18 +474,22 @@ def robot_control(
     """Eq. 4 for every robot over cell lists (numba, parallel). Same contract as the reference."""
     table = group_table(ellipses, k1, k2, gamma, delta, k_rep)
     positions = np.ascontiguousarray(positions, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    n = len(positions)
     cl = build_cell_list(positions, float(np.max(delta)))
     u = np.empty_like(positions) if out is None else out
-    nc = n_chunks(len(positions))
-    cmin_d = np.full(nc, np.inf)
-    cgap = np.full(nc, np.inf)
-    _control_cells(
-        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, radius, table,
-        cl.order, cl.start, cl.cell, cl.nx, cl.ny, u, cmin_d, cgap, CHUNK,
+    acc = np.zeros((n, 2))
+    best2 = np.full(n, np.inf)
+    gap_other = pair_forces(positions, group, radius, cl, table, acc, best2)
+    cmin_d = np.full(n_chunks(n), np.inf)
+    _add_own_terms(
+        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, table, cl.order,
+        acc, best2, u, cmin_d, CHUNK,
     )  # fmt: skip
-    if len(positions) == 0:
+    if n == 0:
         return u, math.inf, math.inf
-    return u, float(cmin_d.min()), float(cgap.min())
+    return u, float(cmin_d.min()), gap_other
 
 
 def goal_seeking(

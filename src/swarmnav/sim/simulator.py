@@ -29,8 +29,22 @@ from swarmnav.control.abstraction import (
     integrate_abstraction,
     pd_accel,
 )
-from swarmnav.control.robot import ZERO_ARG, control_step, group_table, robot_control_reference
-from swarmnav.geometry.cells import CHUNK, _assign, _bounds, _counting_sort, _grid, n_chunks
+from swarmnav.control.robot import (
+    NEGLIGIBLE_ARG,
+    control_step,
+    group_table,
+    pair_forces,
+    robot_control_reference,
+)
+from swarmnav.geometry.cells import (
+    CHUNK,
+    CellList,
+    _assign,
+    _bounds,
+    _counting_sort,
+    _grid,
+    n_chunks,
+)
 from swarmnav.geometry.ellipse import contains
 from swarmnav.sim import physics
 
@@ -162,13 +176,13 @@ def _scatter(src, idx, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _reduce_chunks(cmin, cgap, cdisp, cflag, cbox, box):  # pragma: no cover - compiled
+def _reduce_chunks(cmin, cdisp, cflag, cbox, box):  # pragma: no cover - compiled
     # The per-chunk results of robot.control_step, reduced (exact: min, max, integer sum).
     box[0] = cbox[:, 0].min()
     box[1] = cbox[:, 1].min()
     box[2] = cbox[:, 2].max()
     box[3] = cbox[:, 3].max()
-    return cmin.min(), cgap.min(), cdisp.max(), cflag.sum()
+    return cmin.min(), cdisp.max(), cflag.sum()
 
 
 @numba.njit(cache=True)
@@ -184,7 +198,7 @@ def _ellipse_columns(params, table):  # pragma: no cover - compiled
         table[g, 4] = s
         table[g, 5] = t
         gamma = table[g, 6]
-        m = math.sqrt(ZERO_ARG / gamma) if gamma > 0 else np.inf
+        m = math.sqrt(NEGLIGIBLE_ARG / gamma) if gamma > 0 else np.inf
         inner = min(s, t) - m
         table[g, 11] = inner * inner if inner > 0 else -1.0
         outer = max(s, t) + m
@@ -332,17 +346,19 @@ class Simulator:
 
     1. a stable counting sort of the robots by cell (side ``max(delta, 2 r_max)``; the cells
        were assigned during the previous step);
-    2. one parallel pass (``robot.control_step``): eq. 4 over the cell list, the integration,
-       each robot's cell on the next step's grid, the contact flags; robots are written out in
+    2. the repulsion (``robot.pair_forces``): every pair within delta once, its force added
+       to both robots (two parallel passes over alternate rows of cells);
+    3. one parallel pass (``robot.control_step``): the rest of eq. 4, the integration, each
+       robot's cell on the next step's grid, the contact flags; robots are written out in
        cell order, so the arrays stay sorted by cell (memory locality) at no extra cost;
-    3. the contact pass (``physics.resolve_listed``) on the same cell list, visiting only the
+    4. the contact pass (``physics.resolve_listed``) on the same cell list, visiting only the
        flagged robots (usually none or few). That list holds every overlapping pair after the
        move as long as ``2 r_max + 2 * (largest displacement) <= cell side``: with the
        defaults (side 0.6 m, r = 0.2 m, speed <= 1 m/s, dt <= 0.05 s) 0.5 <= 0.6. It is checked
        every step and every sweep, and the pass bins the robots afresh when it fails;
-    4. every group's abstraction and waypoints, in one compiled loop over groups.
+    5. every group's abstraction and waypoints, in one compiled loop over groups.
 
-    Each robot sums its neighbours in cell-list order, a fixed order: the same seed gives the
+    Every robot's forces are summed in an order fixed by the cell list: the same seed gives the
     same trajectory bit for bit, whatever the number of threads; it matches the NumPy
     reference (engine ``"reference"``) to rounding.
 
@@ -448,7 +464,9 @@ class Simulator:
         self._extra = np.zeros((0, 2))
         nc = n_chunks(n)
         self._cmin = np.full(nc, np.inf)
-        self._cgap = np.full(nc, np.inf)
+        # F_r summed per cell-list slot by robot.pair_forces (reset as they are read).
+        self._acc = np.zeros((n, 2))
+        self._best2 = np.full(n, np.inf)
         self._cdisp = np.zeros(nc)
         self._cflag = np.zeros(nc, dtype=np.int64)
         self._cbox = np.zeros((nc, 4))
@@ -535,7 +553,7 @@ class Simulator:
         """Bytes held, per part: the state handed out, the engine's robot arrays (two buffers),
         the cell list, and the scratch of a step (group-level arrays, O(G), included);
         ``bytes_per_robot`` is their sum over the number of robots. Nothing else is
-        allocated per step except O(G) and O(N / 1024) arrays."""
+        allocated per step except O(G), O(N / 1024) and O(rows of cells) arrays."""
         st = self._view
         out: dict[str, int | float] = {
             "state": sum(_SLOT[f].__get__(st).nbytes for f in _ROBOT_FIELDS)
@@ -548,8 +566,9 @@ class Simulator:
         if self.config.engine == "numba":
             out["engine"] = sum(a.nbytes for b in (self._cur, self._nxt) for a in b.arrays())
             out["cells"] = self._cell.nbytes + self._order.nbytes + self._start.nbytes
-            scratch = [self._flag, self._hit, self._extra, self._cmin, self._cgap, self._cdisp,
-                       self._cflag, self._cbox, self._table, self._p_out, self._r_out]  # fmt: skip
+            scratch = [self._acc, self._best2, self._flag, self._hit, self._extra, self._cmin,
+                       self._cdisp, self._cflag, self._cbox, self._table, self._p_out,
+                       self._r_out]  # fmt: skip
             out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes for a in (self._wp, self.waypoint_index, self.hold_left, self.arrived)
@@ -673,12 +692,14 @@ class Simulator:
         d_bound = cfg.max_speed * cfg.dt * (1.0 + 1e-9) if cfg.max_speed > 0 else math.inf
         grid_next = self._choose_grid(self._box, d_bound if cfg.max_speed > 0 else 0.0)
         gx, gy, gsize, gnx, gny = grid_next
+        cells = CellList(self._order, start, self._cell, nx, ny, 0.0, 0.0, size)
+        gap = pair_forces(cur.pos, cur.grp, cur.rad, cells, self._table, self._acc, self._best2)
+        self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
         control_step(
-            cur.pos, cur.vel, cur.grp, cur.rad, cur.ids, self._order, start, nx, ny,
+            cur.pos, cur.vel, cur.grp, cur.rad, cur.ids, self._order, self._acc, self._best2,
             self._table, extra, has_extra, cfg.dt, cfg.max_speed, cfg.max_accel, self._r_max,
             d_bound, gx, gy, gsize, gnx, gny, nxt.pos, nxt.vel, nxt.grp, nxt.rad, nxt.ids,
-            self._cell, self._flag, self._cmin, self._cgap, self._cdisp, self._cflag,
-            self._cbox, CHUNK,
+            self._cell, self._flag, self._cmin, self._cdisp, self._cflag, self._cbox, CHUNK,
         )  # fmt: skip
         t0 = self._lap("control", t0)
         self._cur, self._nxt = nxt, cur
@@ -689,11 +710,10 @@ class Simulator:
         moved = 0.0
         nflag = 0
         if self._n:
-            min_d, gap, moved, nflag = _reduce_chunks(
-                self._cmin, self._cgap, self._cdisp, self._cflag, self._cbox, self._box
+            min_d, moved, nflag = _reduce_chunks(
+                self._cmin, self._cdisp, self._cflag, self._cbox, self._box
             )
             self.min_pair_distance = min(self.min_pair_distance, min_d)
-            self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
         flagged = moved <= d_bound
         stale = 2.0 * (self._r_max + moved) > size * (1.0 - 1e-9)
         if self._n and (stale or not flagged or nflag > 0):
