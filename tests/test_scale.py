@@ -332,3 +332,24 @@ def test_bench_reports_the_fields_the_cli_prints():
 
     r = bench_rvo2(500, 2, 2)
     assert r["engine"] == "rvo2" and r["robots"] == 500 and r["robot_steps_per_s"] > 0
+
+
+def test_rvo2_runs_the_same_held_workload_and_the_ratio_is_reported():
+    pytest.importorskip("pyrvo")
+    from swarmnav.experiments.bench import run_bench, rvo2_workload
+
+    # Held by their circles, RVO2's agents keep the start's density (as the robots do): they
+    # spread a little where the lattice's jitter overlaps them, and do not pack to the centre.
+    sim, set_preferred, state = rvo2_workload(2000, 1)
+    start = state.positions
+    for _ in range(40):
+        set_preferred()
+        sim.do_step()
+    pos = np.array([[p.x, p.y] for p in (sim.get_agent_position(i) for i in range(2000))])
+    centre, hold = state.params[0, :2], state.params[0, 3]
+    assert np.hypot(*(pos - centre).T).max() <= hold + 0.3
+    assert np.median(np.hypot(*(pos - start).T)) < 0.1
+    ours, theirs = run_bench([400], 1, 3, compare="rvo2")
+    assert (ours["engine"], theirs["engine"]) == ("swarmnav", "rvo2")
+    ratio = ours["robot_steps_per_s"] / theirs["robot_steps_per_s"]
+    assert theirs["swarmnav_over_rvo2"] == pytest.approx(ratio, rel=1e-2)

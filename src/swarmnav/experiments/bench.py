@@ -9,10 +9,14 @@ own; the first steps (numba compilation, caches) are not timed.
 
 ``--compare rvo2`` runs the same workload through RVO2 (the ``pyrvo`` bindings of the C++
 library): the agents at the same positions, ``neighborDist = delta``, ``maxNeighbors = 10``,
-time horizons 0.5 s, radius 0.2 m, max speed 1 m/s, the same time step, and each agent's
-preferred velocity towards its group's centre (aggregation), at most the max speed. Only
-``doStep()`` is timed; the per-agent Python loop that sets the preferred velocities (part of any
-RVO2 user's cost, as the bindings have no batch call) is reported apart, as ``python_loop_s``.
+time horizons 0.5 s, radius 0.2 m, max speed 1 m/s, the same time step, and each agent held by
+its group's circle as the ellipse holds the robots: preferred velocity 0 inside, towards the
+centre (at most the max speed) outside, so the density stays that of the start, as in the
+swarmnav run. (Sending every agent towards the centre instead packs them ever tighter, and RVO2
+slows down step after step: not the same workload.) Only ``doStep()`` is timed; the per-agent
+Python loop that sets the preferred velocities (part of any RVO2 user's cost, as the bindings
+have no batch call) is reported apart, as ``python_loop_s``. ``run_bench`` adds
+``swarmnav_over_rvo2``, the ratio of the two throughputs, to RVO2's line.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -134,18 +138,19 @@ def bench_once(
     return out
 
 
-def bench_rvo2(n: int, groups: int, steps: int) -> dict[str, Any]:
-    """The same workload through RVO2 (``pyrvo``): see the module docstring."""
+def rvo2_workload(n: int, groups: int) -> tuple[Any, Callable[[], None], SwarmState]:
+    """The benchmark's workload in RVO2: ``(simulator, set_preferred, initial state)``.
+
+    ``set_preferred()`` sets every agent's preferred velocity (see the module docstring).
+    """
     import pyrvo
 
     state, _ = bench_state(n, groups)
-    delta = RobotGains().delta
-    t0 = time.perf_counter()
-    sim = pyrvo.RVOSimulator(DT, delta, 10, 0.5, 0.5, RADIUS, MAX_SPEED)
+    sim = pyrvo.RVOSimulator(DT, RobotGains().delta, 10, 0.5, 0.5, RADIUS, MAX_SPEED)
     for p in state.positions:
         sim.add_agent((float(p[0]), float(p[1])))
-    setup = time.perf_counter() - t0
     centres = state.params[state.group, :2]
+    holds = state.params[state.group, 3]  # the groups' circles' radii
     m = state.n_robots
 
     def set_preferred() -> None:
@@ -153,9 +158,19 @@ def bench_rvo2(n: int, groups: int, steps: int) -> dict[str, Any]:
             p = sim.get_agent_position(i)
             dx, dy = centres[i, 0] - p.x, centres[i, 1] - p.y
             d = math.hypot(dx, dy)
-            s = min(MAX_SPEED, d) / d if d > 0 else 0.0
+            s = min(MAX_SPEED, d - holds[i]) / d if d > holds[i] else 0.0
             sim.set_agent_pref_velocity(i, (dx * s, dy * s))
 
+    return sim, set_preferred, state
+
+
+def bench_rvo2(n: int, groups: int, steps: int) -> dict[str, Any]:
+    """The same workload through RVO2 (``pyrvo``): see the module docstring."""
+    delta = RobotGains().delta
+    t0 = time.perf_counter()
+    sim, set_preferred, state = rvo2_workload(n, groups)
+    setup = time.perf_counter() - t0
+    m = state.n_robots
     for _ in range(3):
         set_preferred()
         sim.do_step()
@@ -180,6 +195,7 @@ def bench_rvo2(n: int, groups: int, steps: int) -> dict[str, Any]:
         "python_loop_s": round(loop, 4),
         "setup_s": round(setup, 4),
         "peak_rss_mb": _peak_rss_mb(),
+        "preferred_velocity": "held by the group's circle",
         "neighbor_dist": delta,
         "max_neighbors": 10,
         "time_horizon": 0.5,
@@ -215,9 +231,14 @@ def run_bench(
     if compare not in (None, "rvo2"):
         raise ValueError(f"unknown comparison {compare!r} (rvo2)")
     for n in robots:
-        yield _run_child(n, groups, steps, engine)
+        ours = _run_child(n, groups, steps, engine)
+        yield ours
         if compare is not None:
-            yield _run_child(n, groups, steps, compare)
+            theirs = _run_child(n, groups, steps, compare)
+            theirs["swarmnav_over_rvo2"] = round(
+                ours["robot_steps_per_s"] / theirs["robot_steps_per_s"], 2
+            )
+            yield theirs
 
 
 if __name__ == "__main__":
