@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, cell_index, n_chunks
+from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, half_stencil, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -198,51 +198,61 @@ def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pra
 
 
 @numba.njit(cache=True, inline="always")
+def _pair_terms(
+    k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2, gap_other
+):  # pragma: no cover - compiled
+    # One pair closer than the largest delta: slot k (group gi, radius ri, delta, k_rep) and
+    # slot kk (robot j), (dx, dy) from j to k. F_r is added to both robots (Newton's third
+    # law: each pair once) and their nearest squared distances updated; returns the smallest
+    # gap seen between robots of different groups.
+    gj = grp[j]
+    rj = rad[j]
+    d = math.sqrt(d2)
+    gap = d - ri - rj
+    if gj == gi and rj == ri:
+        # The common case: the same gains and radii, so the same force both ways.
+        if d2 < delta * delta:
+            best2[k] = min(best2[k], d2)
+            best2[kk] = min(best2[kk], d2)
+            if d > 0.0:
+                w = _repulsion_weight(d, gap, delta, ri, rj, k_rep, GAP_FLOOR * ri)
+                fx = dx * w
+                fy = dy * w
+                acc[k, 0] += fx
+                acc[k, 1] += fy
+                acc[kk, 0] -= fx
+                acc[kk, 1] -= fy
+    else:
+        # Each robot feels the other within its own delta, with its own gains.
+        near_i = _one_side(k, d2, dx, dy, d, gap, ri, rj, gi, table, acc, best2, 1.0)
+        near_j = _one_side(kk, d2, dx, dy, d, gap, rj, ri, gj, table, acc, best2, -1.0)
+        if (near_i or near_j) and gj != gi:
+            gap_other = min(gap_other, gap)
+    return gap_other
+
+
+@numba.njit(cache=True, inline="always")
 def _pairs_of_slot(
     k, lo, hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
 ):  # pragma: no cover - compiled
-    # The pairs of slot k with slots lo .. hi - 1 closer than sqrt(cut2): F_r added to both
-    # robots (Newton's third law: each pair once), their nearest squared distances updated;
-    # returns the smallest gap seen between robots of different groups.
+    # The pairs of slot k with slots lo .. hi - 1 (robots order[.]) closer than sqrt(cut2).
     i = order[k]
     px = pos[i, 0]
     py = pos[i, 1]
     gi = grp[i]
     ri = rad[i]
     delta = table[gi, 9]
-    delta2 = delta * delta
     k_rep = table[gi, 10]
-    floor = GAP_FLOOR * ri
     for kk in range(lo, hi):
         j = order[kk]
         dx = px - pos[j, 0]
         dy = py - pos[j, 1]
         d2 = dx * dx + dy * dy
-        if d2 >= cut2:
-            continue
-        gj = grp[j]
-        rj = rad[j]
-        d = math.sqrt(d2)
-        gap = d - ri - rj
-        if gj == gi and rj == ri:
-            # The common case: the same gains and radii, so the same force both ways.
-            if d2 < delta2:
-                best2[k] = min(best2[k], d2)
-                best2[kk] = min(best2[kk], d2)
-                if d > 0.0:
-                    w = _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor)
-                    fx = dx * w
-                    fy = dy * w
-                    acc[k, 0] += fx
-                    acc[k, 1] += fy
-                    acc[kk, 0] -= fx
-                    acc[kk, 1] -= fy
-        else:
-            # Each robot feels the other within its own delta, with its own gains.
-            near_i = _one_side(k, d2, dx, dy, d, gap, ri, rj, gi, table, acc, best2, 1.0)
-            near_j = _one_side(kk, d2, dx, dy, d, gap, rj, ri, gj, table, acc, best2, -1.0)
-            if (near_i or near_j) and gj != gi:
-                gap_other = min(gap_other, gap)
+        if d2 < cut2:
+            gap_other = _pair_terms(
+                k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2,
+                gap_other,
+            )  # fmt: skip
     return gap_other
 
 
@@ -258,14 +268,10 @@ def _pair_rows(
     for r in numba.prange((ny - parity + 1) // 2):
         cy = 2 * r + parity
         row = cy * nx
-        below = cy + 1 < ny
         gap_other = np.inf
         for cx in range(nx):
-            c = row + cx
-            same_hi = start[row + min(cx + 2, nx)]
-            lo = start[row + nx + max(cx - 1, 0)] if below else 0
-            hi = start[row + nx + min(cx + 2, nx)] if below else 0
-            for k in range(start[c], start[c + 1]):
+            for k in range(start[row + cx], start[row + cx + 1]):
+                same_hi, lo, hi = half_stencil(k, cx, row, nx, ny, start)
                 gap_other = _pairs_of_slot(
                     k, k + 1, same_hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
                 )
@@ -300,6 +306,37 @@ def pair_forces(
             cut2, acc, best2, row_gap, parity,
         )  # fmt: skip
     return float(row_gap.min(initial=np.inf))
+
+
+@numba.njit(cache=True, parallel=True)
+def listed_pair_forces(
+    pos, grp, rad, start, nx, ny, offsets, partners, table, cut2, acc, best2, row_gap, parity
+):  # pragma: no cover - compiled
+    """``_pair_rows`` over a Verlet list (``geometry.cells.partner_list``) of robots stored
+    sorted by cell: slot ``k``'s candidates are ``partners[offsets[k]:offsets[k + 1]]``, all in
+    its own row of cells or the next. Rows of one parity in parallel; ``row_gap[row]`` gets the
+    row's smallest gap between robots of different groups."""
+    for r in numba.prange((ny - parity + 1) // 2):
+        cy = 2 * r + parity
+        gap_other = np.inf
+        for k in range(start[cy * nx], start[(cy + 1) * nx]):
+            px = pos[k, 0]
+            py = pos[k, 1]
+            gi = grp[k]
+            ri = rad[k]
+            delta = table[gi, 9]
+            k_rep = table[gi, 10]
+            for q in range(offsets[k], offsets[k + 1]):
+                kk = partners[q]
+                dx = px - pos[kk, 0]
+                dy = py - pos[kk, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < cut2:
+                    gap_other = _pair_terms(
+                        k, kk, kk, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc,
+                        best2, gap_other,
+                    )  # fmt: skip
+        row_gap[cy] = gap_other
 
 
 @numba.njit(cache=True, parallel=True)
@@ -341,39 +378,30 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
 
 @numba.njit(cache=True, parallel=True)
 def control_step(
-    pos, vel, grp, rad, ids, order, acc, best2, table, extra, has_extra, dt, max_speed,
-    max_accel, r_max, d_bound, gx, gy, gsize, gnx, gny, pos_o, vel_o, grp_o, rad_o, ids_o,
-    cell_o, flag, cmin_d, cmax_disp, cflag, cbox, chunk,
+    pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
+    r_max, d_bound, pos_built, flag, chunks, chunk,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """The simulator's pass after ``pair_forces``: eq. 4, the integration, the reorder by cell.
+    """The simulator's pass after the pair passes: the rest of eq. 4 and the integration, in
+    place, robot by robot (slot ``k`` is robot ``ids[k]``).
 
-    Output slot ``k`` holds the ``k``-th robot of the cell list (``order[k]``), so every step
-    leaves the arrays sorted by cell (neighbours close in memory) at no extra pass; ``ids``
-    follows the robots. The control is the robot's own terms plus ``acc[k]`` (F_r summed by
-    ``pair_forces``; ``acc`` and ``best2`` are reset for the next step as they are read), then
-    ``limited_velocity`` (``extra`` ``(N, 2)``, indexed by robot id, is added to the control
-    when ``has_extra``). Also, per output slot: its cell on the next step's grid
-    (``gx, gy, gsize, gnx, gny``) in ``cell_o``; ``flag`` = 1 where the robot may overlap
-    another after the move, assuming no robot moves more than ``d_bound`` (its nearest
-    neighbour within delta, ``best2[k]``, is closer than ``r + r_max + 2 d_bound``, or than
-    ``+ own displacement + d_bound`` without a speed limit; an overlapping pair has both its
-    robots flagged). Per chunk ``c``: the nearest neighbour distance, the largest
-    displacement, the number flagged and the box ``(xmin, ymin, xmax, ymax)`` of the new
-    positions.
+    The control is the robot's own terms plus ``acc[k]`` (F_r, summed by the pair passes;
+    ``acc`` and ``best2`` are reset for the next step as they are read), plus ``extra[ids[k]]``
+    when ``has_extra``, then ``limited_velocity``. ``flag[k]`` = 1 where the robot may overlap
+    another after the move, assuming no robot moves more than ``d_bound`` this step (its
+    nearest neighbour within delta, ``best2[k]``, is closer than ``r + r_max + 2 d_bound``, or
+    than ``+ own displacement + d_bound`` without a speed limit; an overlapping pair has both
+    its robots flagged). Per chunk ``c`` of ``chunk`` slots, ``chunks[c]``: the nearest
+    neighbour distance, the largest displacement this step, the number flagged, and the
+    largest distance from ``pos_built`` (the positions the Verlet list was built on).
     """
     n = pos.shape[0]
-    ginv = 1.0 / gsize
-    for c in numba.prange(cmin_d.shape[0]):
+    for c in numba.prange(chunks.shape[0]):
         best = np.inf
         dmax = 0.0
         nflag = 0
-        x0 = np.inf
-        y0 = np.inf
-        x1 = -np.inf
-        y1 = -np.inf
+        far2 = 0.0
         for k in range(c * chunk, min(n, (c + 1) * chunk)):
-            j = order[k]
-            ox, oy = _own_terms(j, pos, vel, grp, table)
+            ox, oy = _own_terms(k, pos, vel, grp, table)
             ux = ox + acc[k, 0]
             uy = oy + acc[k, 1]
             b2 = best2[k]
@@ -382,42 +410,33 @@ def control_step(
             best2[k] = np.inf
             best = min(best, b2)
             if has_extra:
-                ux += extra[ids[j], 0]
-                uy += extra[ids[j], 1]
-            vx, vy = limited_velocity(vel[j, 0], vel[j, 1], ux, uy, dt, max_speed, max_accel)
-            px = pos[j, 0] + vx * dt
-            py = pos[j, 1] + vy * dt
-            vel_o[k, 0] = vx
-            vel_o[k, 1] = vy
-            pos_o[k, 0] = px
-            pos_o[k, 1] = py
-            ri = rad[j]
-            grp_o[k] = grp[j]
-            rad_o[k] = ri
-            ids_o[k] = ids[j]
-            cell_o[k] = cell_index(px, py, gx, gy, ginv, gnx, gny)
+                ux += extra[ids[k], 0]
+                uy += extra[ids[k], 1]
+            vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
+            px = pos[k, 0] + vx * dt
+            py = pos[k, 1] + vy * dt
+            vel[k, 0] = vx
+            vel[k, 1] = vy
+            pos[k, 0] = px
+            pos[k, 1] = py
+            ex = px - pos_built[k, 0]
+            ey = py - pos_built[k, 1]
+            far2 = max(far2, ex * ex + ey * ey)
             # Displacement: bounded by d_bound under a speed limit, else measured.
             disp = d_bound if max_speed > 0.0 else math.hypot(vx, vy) * dt
             dmax = max(dmax, disp)
-            reach = (ri + r_max + disp + d_bound) * (1.0 + 1e-9)
+            reach = (rad[k] + r_max + disp + d_bound) * (1.0 + 1e-9)
             # The nearest neighbour within delta stands for the nearest candidate as long as
             # reach <= delta; otherwise the robot is flagged anyway.
-            if reach > table[grp[j], 9] or b2 < reach * reach:
+            if reach > table[grp[k], 9] or b2 < reach * reach:
                 flag[k] = 1
                 nflag += 1
             else:
                 flag[k] = 0
-            x0 = min(x0, px)
-            x1 = max(x1, px)
-            y0 = min(y0, py)
-            y1 = max(y1, py)
-        cmin_d[c] = math.sqrt(best)
-        cmax_disp[c] = dmax
-        cflag[c] = nflag
-        cbox[c, 0] = x0
-        cbox[c, 1] = y0
-        cbox[c, 2] = x1
-        cbox[c, 3] = y1
+        chunks[c, 0] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
+        chunks[c, 1] = dmax
+        chunks[c, 2] = nflag
+        chunks[c, 3] = math.sqrt(far2)
 
 
 def group_table(

@@ -115,6 +115,7 @@ def bench_once(
         sim.step()
     times = []
     sim.phase_times = {}
+    rebuilds = sim.rebuilds
     t0 = time.perf_counter()
     for _ in range(steps):
         t = time.perf_counter()
@@ -133,6 +134,7 @@ def bench_once(
         "peak_rss_mb": _peak_rss_mb(),
         "bytes_per_robot": round(float(mem["bytes_per_robot"]), 1),
         "contacts": sim.contacts,
+        "list_rebuilds": sim.rebuilds - rebuilds,
         "group_forces": bool(group_forces and g > 1),
     }
     return out

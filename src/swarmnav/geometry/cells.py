@@ -229,3 +229,74 @@ def neighbour_pairs(positions: NDArray[np.float64], cutoff: float) -> NDArray[np
         _scan_pairs(*args, out)
         out = out[np.lexsort((out[:, 1], out[:, 0]))]
     return out
+
+
+@numba.njit(cache=True, inline="always")
+def half_stencil(k, cx, row, nx, ny, start):  # pragma: no cover - compiled
+    """The slots slot ``k`` (in cell ``row + cx`` of a cell list sorted by cell) meets once:
+    ``(same_hi, lo, hi)``, the rest of its cell and the next one, ``k + 1 .. same_hi - 1``,
+    and the three cells below, ``lo .. hi - 1``. Over every slot, each pair of robots in the
+    same or adjacent cells comes up exactly once, always as (earlier slot, later slot)."""
+    same_hi = start[row + min(cx + 2, nx)]
+    if row // nx + 1 < ny:
+        return same_hi, start[row + nx + max(cx - 1, 0)], start[row + nx + min(cx + 2, nx)]
+    return same_hi, 0, 0
+
+
+@numba.njit(cache=True, parallel=True)
+def _partner_rows(
+    positions, start, nx, ny, reach2, offsets, partners, fill
+):  # pragma: no cover - compiled
+    # Per slot, the later slots closer than sqrt(reach2): counted into offsets[k + 1], or
+    # (fill) written at partners[offsets[k]:]. Rows are independent: one per task.
+    for cy in numba.prange(ny):
+        row = cy * nx
+        for cx in range(nx):
+            for k in range(start[row + cx], start[row + cx + 1]):
+                same_hi, lo, hi = half_stencil(k, cx, row, nx, ny, start)
+                px = positions[k, 0]
+                py = positions[k, 1]
+                m = offsets[k] if fill else 0
+                for kk in range(k + 1, same_hi):
+                    dx = px - positions[kk, 0]
+                    dy = py - positions[kk, 1]
+                    if dx * dx + dy * dy < reach2:
+                        if fill:
+                            partners[m] = kk
+                        m += 1
+                for kk in range(lo, hi):
+                    dx = px - positions[kk, 0]
+                    dy = py - positions[kk, 1]
+                    if dx * dx + dy * dy < reach2:
+                        if fill:
+                            partners[m] = kk
+                        m += 1
+                if not fill:
+                    offsets[k + 1] = m
+
+
+def partner_list(
+    positions: NDArray[np.float64],
+    start: NDArray[np.int64],
+    nx: int,
+    ny: int,
+    reach: float,
+    offsets: NDArray[np.int64],
+    partners: NDArray[np.int32] | None = None,
+) -> NDArray[np.int32]:
+    """A Verlet list: for robots stored sorted by cell (cells of side >= ``reach``, robots of
+    cell ``c`` at slots ``start[c]:start[c + 1]``), each slot's later partners closer than
+    ``reach``, once per pair: slot ``k``'s are ``partners[offsets[k]:offsets[k + 1]]``, in a
+    fixed order. ``offsets`` (N + 1) is filled in place; ``partners`` is reused if big enough,
+    else a new array (some headroom added) is returned.
+    """
+    n = len(positions)
+    offsets[0] = 0
+    empty = np.zeros(0, dtype=np.int32)
+    _partner_rows(positions, start, nx, ny, reach * reach, offsets, empty, False)
+    np.cumsum(offsets[1 : n + 1], out=offsets[1 : n + 1])
+    total = int(offsets[n])
+    if partners is None or len(partners) < total:
+        partners = np.empty(total + total // 4 + 16, dtype=np.int32)
+    _partner_rows(positions, start, nx, ny, reach * reach, offsets, partners, True)
+    return partners

@@ -153,7 +153,8 @@ def resolve_listed(
     it may miss an overlapping pair, and a fresh one is built. ``lst, lst2`` (int, N),
     ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. With
     ``recell``, a pushed robot's ``cell_next`` is recomputed on ``grid = (x, y, size, nx, ny)``
-    and ``box`` (xmin, ymin, xmax, ymax) widened. Returns ``(contacts, unresolved)``.
+    and ``box`` (xmin, ymin, xmax, ymax) widened. Returns ``(contacts, unresolved, rebinned)``:
+    ``rebinned`` when a fresh list was built (into ``order``, ``start``: the given list is gone).
     """
     n = positions.shape[0]
     ccount = np.zeros((n + 1023) // 1024 + 1, dtype=np.int64)
@@ -171,8 +172,10 @@ def resolve_listed(
             flag[i] = 0
         nl = n
     contacts = 0
+    rebinned = False
     for sweep in range(max_sweeps + 1):
         if fresh or 2.0 * (r_max + moved) > size * (1.0 - 1e-9):
+            rebinned = True
             # The list may miss a pair now: bin the current positions afresh.
             b = _box(positions)
             gnx, gny, gx, gy, gs = _grid(b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), 4)
@@ -239,7 +242,7 @@ def resolve_listed(
         if sweep == 0:
             contacts = found
         if found == 0 or sweep == max_sweeps:
-            return contacts, found
+            return contacts, found, rebinned
         pmax = 0.0
         for q in range(nl):
             if not hit[q]:
@@ -262,7 +265,7 @@ def resolve_listed(
                 box[2] = max(box[2], px)
                 box[3] = max(box[3], py)
         moved += pmax * (1.0 + 1e-9)
-    return contacts, 0
+    return contacts, 0, rebinned
 
 
 @numba.njit(cache=True)
@@ -296,7 +299,7 @@ def resolve_contacts(
     n = len(positions)
     r_max = float(np.max(radius, initial=0.0))
     start = np.array(cells.start, dtype=np.int64)  # (a copy: a fresh list would overwrite it)
-    return resolve_listed(
+    contacts, unresolved, _ = resolve_listed(
         positions, velocities, radius, np.arange(n, dtype=np.int64),
         np.array(cells.order, dtype=np.int64), False, start, cells.cell, cells.nx, cells.ny,
         cells.size, np.zeros(n, dtype=np.uint8), False, r_max, 0.0, max_sweeps,
@@ -304,6 +307,7 @@ def resolve_contacts(
         np.empty((n, 2)), np.empty(n, dtype=np.bool_), False, np.zeros(0, dtype=np.int64),
         np.zeros(5), np.zeros(4),
     )  # fmt: skip
+    return contacts, unresolved
 
 
 # -- the straightforward NumPy versions, the reference the compiled ones are tested against ----

@@ -33,17 +33,17 @@ from swarmnav.control.robot import (
     NEGLIGIBLE_ARG,
     control_step,
     group_table,
-    pair_forces,
+    listed_pair_forces,
     robot_control_reference,
 )
 from swarmnav.geometry.cells import (
     CHUNK,
-    CellList,
     _assign,
     _bounds,
     _counting_sort,
     _grid,
     n_chunks,
+    partner_list,
 )
 from swarmnav.geometry.ellipse import contains
 from swarmnav.sim import physics
@@ -108,6 +108,11 @@ class SwarmState:
 
 
 _ROBOT_FIELDS = ("positions", "velocities", "group", "radius")
+#: The Verlet list's skin, as a fraction of the cutoff: the list holds the pairs closer than
+#: (1 + VERLET_SKIN) x cutoff and is rebuilt once a robot has moved half the skin.
+VERLET_SKIN = 0.5
+_NO_GRID = np.zeros(5)
+_NO_BOX = np.zeros(4)
 _SLOT = {name: SwarmState.__dict__[name] for name in _ROBOT_FIELDS}
 
 
@@ -176,13 +181,27 @@ def _scatter(src, idx, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _reduce_chunks(cmin, cdisp, cflag, cbox, box):  # pragma: no cover - compiled
-    # The per-chunk results of robot.control_step, reduced (exact: min, max, integer sum).
-    box[0] = cbox[:, 0].min()
-    box[1] = cbox[:, 1].min()
-    box[2] = cbox[:, 2].max()
-    box[3] = cbox[:, 3].max()
-    return cmin.min(), cdisp.max(), cflag.sum()
+def _reduce_chunks(chunks, row_gap):  # pragma: no cover - compiled
+    # The per-chunk results of robot.control_step and the rows' gaps, reduced (exact: min,
+    # max, integer sum).
+    return (chunks[:, 0].min(), row_gap.min(), chunks[:, 1].max(), int(chunks[:, 2].sum()),
+            chunks[:, 3].max())  # fmt: skip
+
+
+@numba.njit(cache=True, parallel=True)
+def _max_distance(a, b):  # pragma: no cover - compiled
+    # max_k |a[k] - b[k]| over (N, 2) arrays.
+    n = a.shape[0]
+    nc = (n + CHUNK - 1) // CHUNK
+    out = np.zeros(max(nc, 1))
+    for c in numba.prange(nc):
+        m = 0.0
+        for k in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            dx = a[k, 0] - b[k, 0]
+            dy = a[k, 1] - b[k, 1]
+            m = max(m, dx * dx + dy * dy)
+        out[c] = m
+    return math.sqrt(out.max())
 
 
 @numba.njit(cache=True)
@@ -321,7 +340,7 @@ def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[
 
 
 class _Robots:
-    """One buffer of the compiled engine's robot arrays, in its (cell-sorted) slot order."""
+    """The compiled engine's robot arrays, in slot order (sorted by cell at each rebuild)."""
 
     __slots__ = ("grp", "ids", "pos", "rad", "vel")
 
@@ -344,21 +363,25 @@ class Simulator:
 
     The compiled step (engine ``"numba"``), with no Python loop over robots, pairs or groups:
 
-    1. a stable counting sort of the robots by cell (side ``max(delta, 2 r_max)``; the cells
-       were assigned during the previous step);
-    2. the repulsion (``robot.pair_forces``): every pair within delta once, its force added
-       to both robots (two parallel passes over alternate rows of cells);
-    3. one parallel pass (``robot.control_step``): the rest of eq. 4, the integration, each
-       robot's cell on the next step's grid, the contact flags; robots are written out in
-       cell order, so the arrays stay sorted by cell (memory locality) at no extra cost;
-    4. the contact pass (``physics.resolve_listed``) on the same cell list, visiting only the
-       flagged robots (usually none or few). That list holds every overlapping pair after the
-       move as long as ``2 r_max + 2 * (largest displacement) <= cell side``: with the
-       defaults (side 0.6 m, r = 0.2 m, speed <= 1 m/s, dt <= 0.05 s) 0.5 <= 0.6. It is checked
-       every step and every sweep, and the pass bins the robots afresh when it fails;
+    1. when needed, a rebuild: a stable counting sort of the robots by cell (side
+       ``(1 + VERLET_SKIN) * max(delta, 2 r_max)``), the robots' arrays permuted into that
+       order (memory locality), and a Verlet list of the pairs closer than that side
+       (``geometry.cells.partner_list``). It is needed on the first step, after positions
+       were changed from outside, and once a robot has moved half the skin from where it was
+       at the last rebuild (every pair now within delta was then within delta + skin);
+    2. the repulsion (``robot.listed_pair_forces``): every listed pair within delta once, its
+       force added to both robots (two parallel passes over alternate rows of cells);
+    3. one parallel pass (``robot.control_step``): the rest of eq. 4, the integration in
+       place, the contact flags, each robot's distance from its rebuild position;
+    4. the contact pass (``physics.resolve_listed``) on the rebuild's cell list, visiting
+       only the flagged robots (usually none or few). That list holds every overlapping pair
+       as long as ``2 (r_max + largest distance from the rebuild positions) <= cell side``:
+       with the defaults (side 0.9 m, r = 0.2 m) while that distance is <= 0.25 m, and it is
+       rebuilt by 0.15 m. It is checked every sweep; the pass bins the robots afresh when it
+       fails, and the lists are rebuilt on the next step;
     5. every group's abstraction and waypoints, in one compiled loop over groups.
 
-    Every robot's forces are summed in an order fixed by the cell list: the same seed gives the
+    Every robot's forces are summed in an order fixed by the lists: the same seed gives the
     same trajectory bit for bit, whatever the number of threads; it matches the NumPy
     reference (engine ``"reference"``) to rounding.
 
@@ -420,6 +443,7 @@ class Simulator:
         self._r_out = np.empty((len(g), 5))
         self._no_hook = np.zeros((len(g), 2))
         # Accumulated measurements.
+        self.rebuilds = 0  # of the compiled engine's cell and Verlet lists
         self.contacts = 0
         self.unresolved_overlaps = 0
         self.min_pair_distance = math.inf
@@ -448,42 +472,51 @@ class Simulator:
         if self.config.engine != "numba":
             return
         self._ensure_layout(state)
-        # Two buffers of robot arrays: a step reads one and writes the other.
-        self._cur, self._nxt = _Robots(n), _Robots(n)
+        # The robots' arrays, in the order of the cell list of the last rebuild (see the class
+        # docstring), and the positions they had then.
+        self._cur = _Robots(n)
         c = self._cur
         c.pos[:] = state.positions
         c.vel[:] = state.velocities
         c.grp[:] = state.group
         c.rad[:] = state.radius
         c.ids[:] = np.arange(n)
+        self._pos_built = np.zeros((n, 2))
+        # The cell list and the Verlet list of the last rebuild.
         self._cell = np.zeros(n, dtype=np.int64)
         self._order = np.zeros(n, dtype=np.int64)
         self._start = np.zeros(2, dtype=np.int64)
-        self._flag = np.zeros(n, dtype=np.uint8)
-        self._hit = np.zeros(n, dtype=np.bool_)
-        self._extra = np.zeros((0, 2))
-        nc = n_chunks(n)
-        self._cmin = np.full(nc, np.inf)
-        # F_r summed per cell-list slot by robot.pair_forces (reset as they are read).
+        self._offsets = np.zeros(n + 1, dtype=np.int64)
+        self._partners = np.zeros(0, dtype=np.int32)
+        self._grid: tuple[float, float, float, int, int] = (0.0, 0.0, 1.0, 1, 1)
+        self._far = 0.0  # largest distance of a robot from where it was at the last rebuild
+        self._list_valid = False
+        # F_r summed per slot by the pair passes (reset as they are read); scratch.
         self._acc = np.zeros((n, 2))
         self._best2 = np.full(n, np.inf)
-        self._cdisp = np.zeros(nc)
-        self._cflag = np.zeros(nc, dtype=np.int64)
-        self._cbox = np.zeros((nc, 4))
-        self._box = np.zeros(4)
-        self._grid: tuple[float, float, float, int, int] = (0.0, 0.0, 1.0, 1, 1)
-        self._cells_valid = False
+        self._flag = np.zeros(n, dtype=np.uint8)
+        self._hit = np.zeros(n, dtype=np.bool_)
+        self._lst2 = np.zeros(n, dtype=np.int64)
+        self._dpos = np.zeros((n, 2))
+        self._dvel = np.zeros((n, 2))
+        self._extra = np.zeros((0, 2))
+        self._chunks = np.zeros((n_chunks(n), 4))
+        self._row_gap = np.zeros(1)
         self._view = _SyncedState(self, state)
         self._fresh = set(_ROBOT_FIELDS)  # user-order arrays up to date
         self._handed: set[str] = set()  # user-order arrays read since the last step
 
     def _set_radius(self, radius: FloatArray) -> None:
         self._r_max = float(np.max(radius, initial=0))
-        # One cell side for the control law (>= delta) and the contact pass (>= 2 r_max).
+        # The pair passes look at pairs closer than the largest delta; the Verlet list holds
+        # the pairs closer than that plus the skin, and so does the cell list it is built on
+        # (which the contact pass needs >= 2 r_max + twice the robots' displacement).
+        self._cut2 = float(self._delta.max(initial=0)) ** 2
         cutoff = max(float(self._delta.max(initial=0)), 2.0 * self._r_max) or 1.0
         if cutoff != getattr(self, "_cell_cutoff", None):
             self._cell_cutoff = cutoff
-            self._cells_valid = False
+            self._skin = VERLET_SKIN * cutoff
+            self._list_valid = False
 
     @staticmethod
     def _ensure_layout(state: SwarmState) -> None:
@@ -524,36 +557,49 @@ class Simulator:
                 raise ValueError(f"state.{name} changed shape; build a new Simulator")
             _gather(np.ascontiguousarray(user, dtype=mine.dtype), self._cur.ids, mine)
             if name == "positions":
-                self._cells_valid = False
+                self._list_valid = False
             elif name == "radius":
                 self._set_radius(self._cur.rad)
         self._handed.clear()
 
-    def _choose_grid(self, box: FloatArray, margin: float) -> tuple[float, float, float, int, int]:
-        """Cells over ``box`` widened by ``margin``; ``start`` grown to hold them."""
-        nx, ny, x0, y0, size = _grid(
-            box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin, self._n,
-            self._cell_cutoff, 4,
-        )  # fmt: skip
+    def _rebuild(self) -> None:
+        """Sort the robots by cell (in place: the arrays are permuted) and build the Verlet
+        list on their positions (first step, after the positions were changed from outside,
+        or once a robot has moved half the skin since the last rebuild)."""
+        c = self._cur
+        n = self._n
+        reach = self._cell_cutoff + self._skin
+        nx, ny, x0, y0, size = _grid(*_bounds(c.pos, CHUNK), n, reach, 4)
         if len(self._start) < nx * ny + 1:
             self._start = np.zeros(max(nx * ny + 1, int(1.25 * len(self._start))), np.int64)
-        return float(x0), float(y0), float(size), int(nx), int(ny)
-
-    def _init_cells(self) -> None:
-        """Cells of the current positions, on a grid fitted to them (first step, or after the
-        positions were changed from outside)."""
-        c = self._cur
-        self._box[:] = _bounds(c.pos, CHUNK)
-        self._grid = self._choose_grid(self._box, 0.0)
-        x0, y0, size, nx, ny = self._grid
+        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
         _assign(c.pos, x0, y0, size, nx, ny, self._cell)
-        self._cells_valid = True
+        _counting_sort(self._cell, nx * ny, start, self._order)
+        # Permute every robot array by the scratch of its type (acc and best2 are at rest).
+        order = self._order
+        _gather(c.pos, order, self._pos_built)
+        c.pos[:] = self._pos_built
+        _gather(c.vel, order, self._dvel)
+        c.vel[:] = self._dvel
+        for a in (c.grp, c.ids):
+            _gather(a, order, self._lst2)
+            a[:] = self._lst2
+        _gather(c.rad, order, self._best2)
+        c.rad[:] = self._best2
+        self._best2[:] = np.inf
+        self._partners = partner_list(c.pos, start, nx, ny, reach, self._offsets, self._partners)
+        self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
+        if len(self._row_gap) < ny:
+            self._row_gap = np.zeros(max(ny, int(1.25 * len(self._row_gap))))
+        self._far = 0.0
+        self._list_valid = True
+        self.rebuilds += 1
 
     def memory_bytes(self) -> dict[str, int | float]:
-        """Bytes held, per part: the state handed out, the engine's robot arrays (two buffers),
-        the cell list, and the scratch of a step (group-level arrays, O(G), included);
-        ``bytes_per_robot`` is their sum over the number of robots. Nothing else is
-        allocated per step except O(G), O(N / 1024) and O(rows of cells) arrays."""
+        """Bytes held, per part: the state handed out, the engine's robot arrays (and the
+        positions of the last rebuild), the cell and Verlet lists, and the scratch of a step
+        (group-level arrays, O(G), included); ``bytes_per_robot`` is their sum over the number
+        of robots. Nothing else is allocated per step except O(G) arrays."""
         st = self._view
         out: dict[str, int | float] = {
             "state": sum(_SLOT[f].__get__(st).nbytes for f in _ROBOT_FIELDS)
@@ -564,11 +610,12 @@ class Simulator:
             "scratch": 0,
         }
         if self.config.engine == "numba":
-            out["engine"] = sum(a.nbytes for b in (self._cur, self._nxt) for a in b.arrays())
-            out["cells"] = self._cell.nbytes + self._order.nbytes + self._start.nbytes
-            scratch = [self._acc, self._best2, self._flag, self._hit, self._extra, self._cmin,
-                       self._cdisp, self._cflag, self._cbox, self._table, self._p_out,
-                       self._r_out]  # fmt: skip
+            out["engine"] = sum(a.nbytes for a in self._cur.arrays()) + self._pos_built.nbytes
+            out["cells"] = sum(a.nbytes for a in (self._cell, self._order, self._start,
+                                                   self._offsets, self._partners))  # fmt: skip
+            scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
+                       self._dvel, self._extra, self._chunks, self._row_gap, self._table,
+                       self._p_out, self._r_out]  # fmt: skip
             out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes for a in (self._wp, self.waypoint_index, self.hold_left, self.arrived)
@@ -678,55 +725,57 @@ class Simulator:
             )
             has_extra = True
         _ellipse_columns(np.ascontiguousarray(self._view.params, dtype=float), self._table)
-        if not self._cells_valid:
-            self._init_cells()
         t0 = self._lap("hook", t0)
-        cur, nxt = self._cur, self._nxt
+        if not self._list_valid or self._far > 0.5 * self._skin:
+            # A pair now within delta was within delta + skin at the rebuild while no robot
+            # has moved more than half the skin since.
+            self._rebuild()
+        t0 = self._lap("rebuild", t0)
+        c = self._cur
         _, _, size, nx, ny = self._grid
-        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
-        _counting_sort(self._cell, nx * ny, start, self._order)
-        t0 = self._lap("sort", t0)
-        # No robot moves more than max_speed * dt: the next grid gets that margin (a robot
-        # outside it anyway is clamped to the border, still correct) and the contact flags
-        # assume it.
+        start = self._start[: nx * ny + 1]
+        row_gap = self._row_gap[:ny]
+        for parity in (0, 1):
+            listed_pair_forces(
+                c.pos, c.grp, c.rad, start, nx, ny, self._offsets, self._partners, self._table,
+                self._cut2, self._acc, self._best2, row_gap, parity,
+            )  # fmt: skip
+        # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = cfg.max_speed * cfg.dt * (1.0 + 1e-9) if cfg.max_speed > 0 else math.inf
-        grid_next = self._choose_grid(self._box, d_bound if cfg.max_speed > 0 else 0.0)
-        gx, gy, gsize, gnx, gny = grid_next
-        cells = CellList(self._order, start, self._cell, nx, ny, 0.0, 0.0, size)
-        gap = pair_forces(cur.pos, cur.grp, cur.rad, cells, self._table, self._acc, self._best2)
-        self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
         control_step(
-            cur.pos, cur.vel, cur.grp, cur.rad, cur.ids, self._order, self._acc, self._best2,
-            self._table, extra, has_extra, cfg.dt, cfg.max_speed, cfg.max_accel, self._r_max,
-            d_bound, gx, gy, gsize, gnx, gny, nxt.pos, nxt.vel, nxt.grp, nxt.rad, nxt.ids,
-            self._cell, self._flag, self._cmin, self._cdisp, self._cflag, self._cbox, CHUNK,
+            c.pos, c.vel, c.grp, c.rad, c.ids, self._acc, self._best2, self._table, extra,
+            has_extra, cfg.dt, cfg.max_speed, cfg.max_accel, self._r_max, d_bound,
+            self._pos_built, self._flag, self._chunks, CHUNK,
         )  # fmt: skip
         t0 = self._lap("control", t0)
-        self._cur, self._nxt = nxt, cur
         # The handed-out positions and velocities are out of date now (a hook may have read
         # them during the step): they are gathered again when read, and not taken back.
         self._fresh.difference_update(("positions", "velocities"))
         self._handed.difference_update(("positions", "velocities"))
-        moved = 0.0
-        nflag = 0
-        if self._n:
-            min_d, moved, nflag = _reduce_chunks(
-                self._cmin, self._cdisp, self._cflag, self._cbox, self._box
-            )
-            self.min_pair_distance = min(self.min_pair_distance, min_d)
+        if not self._n:
+            return
+        min_d, gap, moved, nflag, self._far = _reduce_chunks(self._chunks, row_gap)
+        self.min_pair_distance = min(self.min_pair_distance, min_d)
+        self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
+        # The contact pass runs on the rebuild's cell list (robots still in its order). That
+        # list holds every overlapping pair as long as 2 (r_max + far) <= cell side (with the
+        # defaults 0.5 <= 0.72 while far <= half the skin); the pass checks it every sweep
+        # and bins the robots afresh when it fails, which spends the list: rebuild then.
         flagged = moved <= d_bound
-        stale = 2.0 * (self._r_max + moved) > size * (1.0 - 1e-9)
-        if self._n and (stale or not flagged or nflag > 0):
-            # The old buffer (cur) is free: it is the contact pass's scratch.
-            c, left = physics.resolve_listed(
-                nxt.pos, nxt.vel, nxt.rad, nxt.ids, self._order, True, start,
-                self._cell, nx, ny, size, self._flag, flagged, self._r_max, moved,
-                cfg.contact_sweeps, cur.grp, cur.ids, cur.pos, cur.vel, self._hit, True,
-                self._cell, np.array(grid_next), self._box,
+        stale = 2.0 * (self._r_max + self._far) > size * (1.0 - 1e-9)
+        if stale or not flagged or nflag > 0:
+            contacts, left, rebinned = physics.resolve_listed(
+                c.pos, c.vel, c.rad, c.ids, self._order, True, start, self._cell, nx, ny, size,
+                self._flag, flagged, self._r_max, self._far, cfg.contact_sweeps, self._cell,
+                self._lst2, self._dpos, self._dvel, self._hit, False, self._cell, _NO_GRID,
+                _NO_BOX,
             )  # fmt: skip
-            self.contacts += c
+            self.contacts += contacts
             self.unresolved_overlaps += left
-        self._grid = grid_next
+            if rebinned:
+                self._list_valid = False
+            elif contacts:
+                self._far = _max_distance(c.pos, self._pos_built)
         self._lap("contacts", t0)
 
     def _advance_waypoints(self) -> None:
