@@ -50,6 +50,23 @@ def test_neighbour_pairs_match_brute_force(rng):
         np.testing.assert_array_equal(pairs, np.column_stack((i, j)))
 
 
+def test_partner_list_holds_each_close_pair_once(rng):
+    from swarmnav.geometry.cells import partner_list
+
+    for spread, reach in ((2.0, 0.9), (10.0, 0.9), (300.0, 5.0)):
+        pos = rng.uniform(-spread, spread, (900, 2))
+        cl = build_cell_list(pos, reach)
+        srt = np.ascontiguousarray(pos[cl.order])  # robots stored sorted by cell
+        offsets = np.zeros(len(pos) + 1, dtype=np.int64)
+        partners = partner_list(srt, cl.start, cl.nx, cl.ny, reach, offsets)
+        k = np.repeat(np.arange(len(pos)), np.diff(offsets))
+        listed = np.column_stack((k, partners[: offsets[-1]]))
+        assert np.all(listed[:, 0] < listed[:, 1])  # each as (earlier slot, later slot)
+        d = squareform(pdist(srt))
+        i, j = np.nonzero(np.triu(d < reach, k=1))
+        np.testing.assert_array_equal(listed[np.lexsort(listed.T[::-1])], np.column_stack((i, j)))
+
+
 def test_cell_list_holds_every_robot_once(rng):
     pos = rng.normal(size=(1000, 2)) * 5
     cl = build_cell_list(pos, 0.6)

@@ -353,3 +353,29 @@ def test_rvo2_runs_the_same_held_workload_and_the_ratio_is_reported():
     assert (ours["engine"], theirs["engine"]) == ("swarmnav", "rvo2")
     ratio = ours["robot_steps_per_s"] / theirs["robot_steps_per_s"]
     assert theirs["swarmnav_over_rvo2"] == pytest.approx(ratio, rel=1e-2)
+
+
+def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
+    state, specs = _small_swarm(seed=7)
+    sims = [Simulator(_copy_state(state), specs, SimConfig(dt=0.05)) for _ in range(3)]
+    counts = np.zeros((3, 12), dtype=int)
+    for k in range(12):
+        for i, sim in enumerate(sims):
+            if i > 0:
+                _ = sim.state.positions  # read, not written
+            if i == 2 and k == 8:
+                sim.state.positions[0] += 2.0  # a jump far beyond half the skin
+            sim.step()
+            counts[i, k] = sim.rebuilds
+    # Reads change nothing, not even when the lists are rebuilt; the jump forces a rebuild.
+    np.testing.assert_array_equal(sims[0].state.positions, sims[1].state.positions)
+    np.testing.assert_array_equal(counts[0], counts[1])
+    assert counts[1, -1] < 12
+    np.testing.assert_array_equal(counts[2, :8], counts[1, :8])
+    assert counts[2, 8] == counts[2, 7] + 1
+    ref = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine="reference"))
+    for k in range(12):
+        if k == 8:
+            ref.state.positions[0] += 2.0
+        ref.step()
+    np.testing.assert_allclose(sims[2].state.positions, ref.state.positions, rtol=0, atol=1e-9)

@@ -168,6 +168,20 @@ def _gather(src, idx, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, parallel=True)
+def _gather_changes(src, idx, out):  # pragma: no cover - compiled
+    # out[k] = src[idx[k]] for (N, 2) arrays; returns how many rows changed.
+    changed = 0
+    for k in numba.prange(idx.shape[0]):
+        j = idx[k]
+        x = src[j, 0]
+        y = src[j, 1]
+        changed += 1 if (x != out[k, 0]) | (y != out[k, 1]) else 0
+        out[k, 0] = x
+        out[k, 1] = y
+    return changed
+
+
+@numba.njit(cache=True, parallel=True)
 def _scatter(src, idx, out):  # pragma: no cover - compiled
     # out[idx[k]] = src[k]
     if src.ndim == 1:
@@ -555,10 +569,15 @@ class Simulator:
             mine = self._internal(name)
             if np.shape(user) != mine.shape:
                 raise ValueError(f"state.{name} changed shape; build a new Simulator")
-            _gather(np.ascontiguousarray(user, dtype=mine.dtype), self._cur.ids, mine)
+            user = np.ascontiguousarray(user, dtype=mine.dtype)
             if name == "positions":
-                self._list_valid = False
-            elif name == "radius":
+                # Reading is not writing: only robots moved away from their rebuild positions
+                # can spend the lists (the usual half-skin rule then decides).
+                if _gather_changes(user, self._cur.ids, mine) and self._list_valid:
+                    self._far = _max_distance(mine, self._pos_built)
+                continue
+            _gather(user, self._cur.ids, mine)
+            if name == "radius":
                 self._set_radius(self._cur.rad)
         self._handed.clear()
 
