@@ -177,6 +177,19 @@ def _per_pair_deviation_forces(params, k3):
     return out * np.asarray(k3, dtype=float)[:, None]
 
 
+def test_candidate_pairs_are_the_groups_whose_bounding_circles_overlap(rng):
+    for g, side in ((2, 1.0), (60, 20.0), (400, 40.0), (50, 5000.0)):
+        params = np.column_stack(
+            (rng.uniform(0, side, g), rng.uniform(0, side, g), rng.uniform(-3, 3, g),
+             rng.uniform(0.3, 3, g), rng.uniform(0.3, 3, g))
+        )  # fmt: skip
+        r = params[:, 3:].max(axis=1)
+        d = np.hypot(*(params[:, None, :2] - params[None, :, :2]).T).T
+        i, j = np.nonzero(np.triu(d <= r[:, None] + r[None, :], k=1))
+        got = candidate_pairs(params)
+        np.testing.assert_array_equal(got[np.lexsort(got.T[::-1])], np.column_stack((i, j)))
+
+
 def test_vectorised_group_forces_equal_the_per_pair_version(rng):
     for g in (2, 7, 40, 300):
         side = math.sqrt(g) * 3.0

@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
+from swarmnav.geometry.cells import neighbour_pairs
 from swarmnav.geometry.ellipse import Ellipse, contains, phi
 from swarmnav.geometry.intersection import ellipse_intersection_many, intersection_centroid
 
@@ -96,8 +96,9 @@ def candidate_pairs(params: FloatArray) -> NDArray[np.int64]:
     if g < 2:
         return np.zeros((0, 2), dtype=np.int64)
     radius = np.maximum(params[:, 3], params[:, 4])
-    tree = cKDTree(params[:, :2])
-    pairs = tree.query_pairs(2.0 * float(radius.max()), output_type="ndarray")
+    # Centres closer than twice the largest radius (a little more: the test below decides),
+    # over compiled cell lists: O(G), and cheap for a few groups too.
+    pairs = neighbour_pairs(params[:, :2], 2.0 * float(radius.max()) * (1.0 + 1e-9))
     if len(pairs) == 0:
         return np.zeros((0, 2), dtype=np.int64)
     d = np.hypot(*(params[pairs[:, 0], :2] - params[pairs[:, 1], :2]).T)

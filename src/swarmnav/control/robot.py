@@ -106,8 +106,8 @@ def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no co
     """grad U at one point: geometry.ellipse.potential_grad's formula, arranged for speed.
 
     ``sqrt(x*x + y*y)`` instead of ``hypot`` (4x cheaper; no overflow at robot scales) and
-    multiplications by two reciprocals instead of nine divisions: the same values to a few
-    ulps, which the tests against the NumPy reference bound.
+    multiplications by reciprocals (both from one division) instead of nine divisions: the
+    same values to a few ulps, which the tests against the NumPy reference bound.
 
     Since ``min(s, t) <= s t / D <= max(s, t)``, ``|phi| >= sqrt(NEGLIGIBLE_ARG / gamma)``
     wherever ``rho`` is below ``r_in = min(s, t) - sqrt(NEGLIGIBLE_ARG / gamma)`` or above
@@ -124,13 +124,14 @@ def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no co
     rho = math.sqrt(r2)
     if rho == 0.0:
         return 0.0, 0.0
-    inv_rho = 1.0 / rho
+    # D = |(t cos u, s sin u)| = q / rho with q = |(t lx, s ly)|: both reciprocals from one
+    # division.
+    q = math.sqrt(lx * lx * t * t + ly * ly * s * s)
+    inv_rq = 1.0 / (rho * q)
+    inv_rho = q * inv_rq
+    inv_dh = r2 * inv_rq
     ux = lx * inv_rho
     uy = ly * inv_rho
-    wx = ux * t
-    wy = uy * s
-    dh = math.sqrt(wx * wx + wy * wy)
-    inv_dh = 1.0 / dh
     st = s * t
     ph = rho - st * inv_dh
     # exp underflows to exactly 0 below -745.2, where libm takes a slow path (errno): skip it.
