@@ -101,77 +101,110 @@ def robot_control_reference(
 NEGLIGIBLE_ARG = 50.0
 
 
+#: Robots whose grad U is computed together: their square roots and divisions in SIMD lanes.
+GRAD_BATCH = 128
+#: Rows of the scratch a batch needs (see _own_terms_batch).
+_GRAD_ROWS = 14
+
+
 @numba.njit(cache=True, inline="always")
-def _grad_u(px, py, ex, ey, c, sn, s, t, gamma, r_in2, r_out2):  # pragma: no cover - compiled
-    """grad U at one point: geometry.ellipse.potential_grad's formula, arranged for speed.
+def _grad_u_batch(m, sc):  # pragma: no cover - compiled
+    """grad U for the ``m`` points of a batch: geometry.ellipse.potential_grad's formula,
+    arranged for speed, in loops without a branch but the exponential's (so that the compiler
+    puts them in SIMD lanes).
 
-    ``sqrt(x*x + y*y)`` instead of ``hypot`` (4x cheaper; no overflow at robot scales) and
-    multiplications by reciprocals (both from one division) instead of nine divisions: the
-    same values to a few ulps, which the tests against the NumPy reference bound.
-
-    Since ``min(s, t) <= s t / D <= max(s, t)``, ``|phi| >= sqrt(NEGLIGIBLE_ARG / gamma)``
-    wherever ``rho`` is below ``r_in = min(s, t) - sqrt(NEGLIGIBLE_ARG / gamma)`` or above
-    ``r_out``: there U is negligible (see ``NEGLIGIBLE_ARG``) and 0 is returned at once. Most
-    robots of a large group sit that deep inside.
+    ``sc`` rows: 0-1 the points in their ellipse's frame (lx, ly), 2 s, 3 t, 4 gamma, 5 cos
+    theta, 6 sin theta; results in rows 7-8 (gx, gy); 9-13 scratch. ``sqrt(x*x + y*y)`` instead
+    of ``hypot`` (4x cheaper; no overflow at robot scales), and reciprocals (both from one
+    division) instead of nine divisions: the same values to a few ulps, which the tests
+    against the NumPy reference bound. Only points with ``0 < rho`` are given (see
+    ``_own_terms_batch``).
     """
-    dx = px - ex
-    dy = py - ey
-    lx = c * dx + sn * dy
-    ly = -sn * dx + c * dy
-    r2 = lx * lx + ly * ly
-    if r2 < r_in2 or r2 > r_out2:
-        return 0.0, 0.0
-    rho = math.sqrt(r2)
-    if rho == 0.0:
-        return 0.0, 0.0
-    # D = |(t cos u, s sin u)| = q / rho with q = |(t lx, s ly)|: both reciprocals from one
-    # division.
-    q = math.sqrt(lx * lx * t * t + ly * ly * s * s)
-    inv_rq = 1.0 / (rho * q)
-    inv_rho = q * inv_rq
-    inv_dh = r2 * inv_rq
-    ux = lx * inv_rho
-    uy = ly * inv_rho
-    st = s * t
-    ph = rho - st * inv_dh
-    # exp underflows to exactly 0 below -745.2, where libm takes a slow path (errno): skip it.
-    arg = -gamma * ph * ph
-    u = math.exp(arg) if arg > -746.0 else 0.0
-    inv_dh3 = inv_dh * inv_dh * inv_dh
-    ax = ux * inv_dh - ux * t * t * inv_dh3
-    ay = uy * inv_dh - uy * s * s * inv_dh3
-    cutoff = CENTRE_CUTOFF * min(s, t)
-    scale = -2.0 * gamma * ph * u
-    if rho < cutoff:
-        # The linear scale-down near the centre, with 1/rho frozen at the cutoff.
-        scale *= rho / cutoff
-        inv = 1.0 / cutoff
-    else:
-        inv = inv_rho
-    gx = scale * (ux - st * ax * inv)
-    gy = scale * (uy - st * ay * inv)
-    return c * gx - sn * gy, sn * gx + c * gy
+    lx, ly, s, t, gamma, c, sn = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6]
+    gx, gy, rho_, ph_, u_, inv_rho_, inv_dh_ = sc[7], sc[8], sc[9], sc[10], sc[11], sc[12], sc[13]
+    for q in range(m):
+        r2 = lx[q] * lx[q] + ly[q] * ly[q]
+        rho = math.sqrt(r2)
+        # D = |(t cos u, s sin u)| = w / rho with w = |(t lx, s ly)|: 1 / rho and 1 / D from
+        # one division.
+        w = math.sqrt(lx[q] * lx[q] * t[q] * t[q] + ly[q] * ly[q] * s[q] * s[q])
+        inv_rw = 1.0 / (rho * w)
+        inv_dh = r2 * inv_rw
+        ph = rho - s[q] * t[q] * inv_dh
+        rho_[q] = rho
+        ph_[q] = ph
+        u_[q] = -gamma[q] * ph * ph
+        inv_rho_[q] = w * inv_rw
+        inv_dh_[q] = inv_dh
+    for q in range(m):
+        # exp underflows to exactly 0 below -745.2, where libm takes a slow path: skip it.
+        u_[q] = math.exp(u_[q]) if u_[q] > -746.0 else 0.0
+    for q in range(m):
+        rho = rho_[q]
+        ph = ph_[q]
+        st = s[q] * t[q]
+        inv_rho = inv_rho_[q]
+        inv_dh = inv_dh_[q]
+        ux = lx[q] * inv_rho
+        uy = ly[q] * inv_rho
+        inv_dh3 = inv_dh * inv_dh * inv_dh
+        ax = ux * inv_dh - ux * t[q] * t[q] * inv_dh3
+        ay = uy * inv_dh - uy * s[q] * s[q] * inv_dh3
+        cutoff = CENTRE_CUTOFF * min(s[q], t[q])
+        scale = -2.0 * gamma[q] * ph * u_[q]
+        # Within the cutoff, the linear scale-down near the centre, 1/rho frozen there.
+        near = rho < cutoff
+        scale = scale * (rho / cutoff) if near else scale
+        inv = (1.0 / cutoff) if near else inv_rho
+        gxl = scale * (ux - st * ax * inv)
+        gyl = scale * (uy - st * ay * inv)
+        gx[q] = c[q] * gxl - sn[q] * gyl
+        gy[q] = sn[q] * gxl + c[q] * gyl
 
 
 @numba.njit(cache=True, inline="always")
-def _own_terms(i, positions, velocities, group, table):  # pragma: no cover - compiled
-    # Eq. 4's terms of robot i alone: -k1 grad U (its own group's ellipse) - k2 v.
-    # table columns: x, y, cos, sin, s, t, gamma, k1, k2, delta, k_rep
-    g = group[i]
-    k1 = table[g, 7]
-    ux = 0.0
-    uy = 0.0
-    if k1 != 0.0:
-        gx, gy = _grad_u(
-            positions[i, 0], positions[i, 1], table[g, 0], table[g, 1], table[g, 2],
-            table[g, 3], table[g, 4], table[g, 5], table[g, 6], table[g, 11], table[g, 12],
-        )  # fmt: skip
-        ux = -k1 * gx
-        uy = -k1 * gy
-    k2 = table[g, 8]
-    ux -= k2 * velocities[i, 0]
-    uy -= k2 * velocities[i, 1]
-    return ux, uy
+def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
+    # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
+    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (2, GRAD_BATCH) and sc are
+    # scratch. table columns: x, y, cos, sin, s, t,
+    # gamma, k1, k2, delta, k_rep, and the squared radii inside / outside which U is
+    # negligible (NEGLIGIBLE_ARG): most robots of a large group skip grad U altogether.
+    m = 0
+    for k in range(b0, b1):
+        g = grp[k]
+        dx = pos[k, 0] - table[g, 0]
+        dy = pos[k, 1] - table[g, 1]
+        c = table[g, 2]
+        sn = table[g, 3]
+        lx = c * dx + sn * dy
+        ly = -sn * dx + c * dy
+        r2 = lx * lx + ly * ly
+        # Gathered without a branch: which robots need grad U is unpredictable.
+        idx[0, m] = k - b0
+        idx[1, m] = g
+        sc[0, m] = lx
+        sc[1, m] = ly
+        need = (table[g, 7] != 0.0) & (r2 > 0.0) & (r2 >= table[g, 11]) & (r2 <= table[g, 12])
+        m += 1 if need else 0
+        ox[k - b0] = 0.0
+        oy[k - b0] = 0.0
+    for q in range(m):
+        g = idx[1, q]
+        sc[2, q] = table[g, 4]
+        sc[3, q] = table[g, 5]
+        sc[4, q] = table[g, 6]
+        sc[5, q] = table[g, 2]
+        sc[6, q] = table[g, 3]
+    _grad_u_batch(m, sc)
+    for q in range(m):
+        ox[idx[0, q]] = sc[7, q]
+        oy[idx[0, q]] = sc[8, q]
+    for k in range(b0, b1):
+        g = grp[k]
+        k1 = table[g, 7]
+        k2 = table[g, 8]
+        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0]
+        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
 
 
 @numba.njit(cache=True, inline="always")
@@ -342,18 +375,25 @@ def listed_pair_forces(
 
 @numba.njit(cache=True, parallel=True)
 def _add_own_terms(
-    positions, velocities, group, table, order, acc, best2, u, cmin_d, chunk
+    positions, velocities, group, table, slot_of, acc, best2, u, cmin_d, chunk
 ):  # pragma: no cover - compiled
-    # u[order[k]] = own terms + acc[k]; per chunk the nearest neighbour distance.
+    # u[i] = own terms + acc[slot_of[i]]; per chunk the nearest neighbour distance.
     n = positions.shape[0]
     for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
-        for k in range(c * chunk, min(n, (c + 1) * chunk)):
-            i = order[k]
-            ox, oy = _own_terms(i, positions, velocities, group, table)
-            u[i, 0] = ox + acc[k, 0]
-            u[i, 1] = oy + acc[k, 1]
-            best = min(best, best2[k])
+        idx = np.empty((2, GRAD_BATCH), dtype=np.int64)
+        sc = np.empty((_GRAD_ROWS, GRAD_BATCH))
+        ox = np.empty(GRAD_BATCH)
+        oy = np.empty(GRAD_BATCH)
+        hi = min(n, (c + 1) * chunk)
+        for b0 in range(c * chunk, hi, GRAD_BATCH):
+            b1 = min(hi, b0 + GRAD_BATCH)
+            _own_terms_batch(b0, b1, positions, velocities, group, table, idx, sc, ox, oy)
+            for i in range(b0, b1):
+                k = slot_of[i]
+                u[i, 0] = ox[i - b0] + acc[k, 0]
+                u[i, 1] = oy[i - b0] + acc[k, 1]
+                best = min(best, best2[k])
         cmin_d[c] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
 
 
@@ -401,39 +441,46 @@ def control_step(
         dmax = 0.0
         nflag = 0
         far2 = 0.0
-        for k in range(c * chunk, min(n, (c + 1) * chunk)):
-            ox, oy = _own_terms(k, pos, vel, grp, table)
-            ux = ox + acc[k, 0]
-            uy = oy + acc[k, 1]
-            b2 = best2[k]
-            acc[k, 0] = 0.0
-            acc[k, 1] = 0.0
-            best2[k] = np.inf
-            best = min(best, b2)
-            if has_extra:
-                ux += extra[ids[k], 0]
-                uy += extra[ids[k], 1]
-            vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
-            px = pos[k, 0] + vx * dt
-            py = pos[k, 1] + vy * dt
-            vel[k, 0] = vx
-            vel[k, 1] = vy
-            pos[k, 0] = px
-            pos[k, 1] = py
-            ex = px - pos_built[k, 0]
-            ey = py - pos_built[k, 1]
-            far2 = max(far2, ex * ex + ey * ey)
-            # Displacement: bounded by d_bound under a speed limit, else measured.
-            disp = d_bound if max_speed > 0.0 else math.hypot(vx, vy) * dt
-            dmax = max(dmax, disp)
-            reach = (rad[k] + r_max + disp + d_bound) * (1.0 + 1e-9)
-            # The nearest neighbour within delta stands for the nearest candidate as long as
-            # reach <= delta; otherwise the robot is flagged anyway.
-            if reach > table[grp[k], 9] or b2 < reach * reach:
-                flag[k] = 1
-                nflag += 1
-            else:
-                flag[k] = 0
+        idx = np.empty((2, GRAD_BATCH), dtype=np.int64)
+        sc = np.empty((_GRAD_ROWS, GRAD_BATCH))
+        ox = np.empty(GRAD_BATCH)
+        oy = np.empty(GRAD_BATCH)
+        hi = min(n, (c + 1) * chunk)
+        for b0 in range(c * chunk, hi, GRAD_BATCH):
+            b1 = min(hi, b0 + GRAD_BATCH)
+            _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy)
+            for k in range(b0, b1):
+                ux = ox[k - b0] + acc[k, 0]
+                uy = oy[k - b0] + acc[k, 1]
+                b2 = best2[k]
+                acc[k, 0] = 0.0
+                acc[k, 1] = 0.0
+                best2[k] = np.inf
+                best = min(best, b2)
+                if has_extra:
+                    ux += extra[ids[k], 0]
+                    uy += extra[ids[k], 1]
+                vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
+                px = pos[k, 0] + vx * dt
+                py = pos[k, 1] + vy * dt
+                vel[k, 0] = vx
+                vel[k, 1] = vy
+                pos[k, 0] = px
+                pos[k, 1] = py
+                ex = px - pos_built[k, 0]
+                ey = py - pos_built[k, 1]
+                far2 = max(far2, ex * ex + ey * ey)
+                # Displacement: bounded by d_bound under a speed limit, else measured.
+                disp = d_bound if max_speed > 0.0 else math.hypot(vx, vy) * dt
+                dmax = max(dmax, disp)
+                reach = (rad[k] + r_max + disp + d_bound) * (1.0 + 1e-9)
+                # The nearest neighbour within delta stands for the nearest candidate as long as
+                # reach <= delta; otherwise the robot is flagged anyway.
+                if reach > table[grp[k], 9] or b2 < reach * reach:
+                    flag[k] = 1
+                    nflag += 1
+                else:
+                    flag[k] = 0
         chunks[c, 0] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
         chunks[c, 1] = dmax
         chunks[c, 2] = nflag
@@ -452,8 +499,8 @@ def group_table(
     """Pack per-group parameters into the ``(G, 13)`` table the compiled kernels read.
 
     Columns: x, y, cos theta, sin theta, s, t, gamma, k1, k2, delta, k_rep, and the squared
-    radii inside / outside which grad U is negligible (see ``_grad_u``). With ``out`` (a table
-    made earlier with the same gains) only the ellipse's columns are rewritten, in place.
+    radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``). With ``out`` (a
+    table made earlier with the same gains) only the ellipse's columns are rewritten, in place.
     """
     e = np.asarray(ellipses, dtype=float)
     if out is None:
@@ -503,8 +550,10 @@ def robot_control(
     best2 = np.full(n, np.inf)
     gap_other = pair_forces(positions, group, radius, cl, table, acc, best2)
     cmin_d = np.full(n_chunks(n), np.inf)
+    slot_of = np.empty(n, dtype=np.int64)
+    slot_of[cl.order] = np.arange(n)
     _add_own_terms(
-        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, table, cl.order,
+        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, table, slot_of,
         acc, best2, u, cmin_d, CHUNK,
     )  # fmt: skip
     if n == 0:
