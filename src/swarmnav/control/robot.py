@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, half_stencil, n_chunks
+from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, n_chunks, partner_list
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -163,6 +163,13 @@ def _grad_u_batch(m, sc):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
+def _batch_scratch():  # pragma: no cover - compiled
+    # The scratch of _own_terms_batch, one per task: (idx, sc, ox, oy).
+    return (np.empty((2, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
+            np.empty(GRAD_BATCH), np.empty(GRAD_BATCH))  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
 def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
     # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (2, GRAD_BATCH) and sc are
@@ -265,56 +272,6 @@ def _pair_terms(
     return gap_other
 
 
-@numba.njit(cache=True, inline="always")
-def _pairs_of_slot(
-    k, lo, hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
-):  # pragma: no cover - compiled
-    # The pairs of slot k with slots lo .. hi - 1 (robots order[.]) closer than sqrt(cut2).
-    i = order[k]
-    px = pos[i, 0]
-    py = pos[i, 1]
-    gi = grp[i]
-    ri = rad[i]
-    delta = table[gi, 9]
-    k_rep = table[gi, 10]
-    for kk in range(lo, hi):
-        j = order[kk]
-        dx = px - pos[j, 0]
-        dy = py - pos[j, 1]
-        d2 = dx * dx + dy * dy
-        if d2 < cut2:
-            gap_other = _pair_terms(
-                k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2,
-                gap_other,
-            )  # fmt: skip
-    return gap_other
-
-
-@numba.njit(cache=True, parallel=True)
-def _pair_rows(
-    pos, grp, rad, order, start, nx, ny, table, cut2, acc, best2, row_gap, parity
-):  # pragma: no cover - compiled
-    # Every pair closer than sqrt(cut2) whose first robot is in a row of cells of this parity.
-    # A robot meets the rest of its cell, the next cell of its row and the three cells below
-    # it: each pair of adjacent cells once. A row writes only to itself and to the row below,
-    # so rows of one parity never write to the same slots: they run in parallel, each in
-    # order, and every slot's sum is built in the same order whatever the number of threads.
-    for r in numba.prange((ny - parity + 1) // 2):
-        cy = 2 * r + parity
-        row = cy * nx
-        gap_other = np.inf
-        for cx in range(nx):
-            for k in range(start[row + cx], start[row + cx + 1]):
-                same_hi, lo, hi = half_stencil(k, cx, row, nx, ny, start)
-                gap_other = _pairs_of_slot(
-                    k, k + 1, same_hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
-                )
-                gap_other = _pairs_of_slot(
-                    k, lo, hi, pos, grp, rad, order, table, cut2, acc, best2, gap_other
-                )
-        row_gap[cy] = gap_other
-
-
 def pair_forces(
     positions: FloatArray,
     group: NDArray[np.int64],
@@ -330,14 +287,21 @@ def pair_forces(
     ``(N, 2)`` and its squared distance to its nearest neighbour within its delta min-ed into
     ``best2[k]``; returns the smallest gap between robots of different groups within the delta
     of either (``inf`` if none). ``table`` is ``group_table``'s; cells of side >= every delta.
-    Deterministic: the sums do not depend on the number of threads.
+    The simulator's pass: the robots copied in cell order, a Verlet list of the pairs within
+    the largest delta, ``listed_pair_forces``. Deterministic: the sums do not depend on the
+    number of threads.
     """
-    cut2 = float(table[:, 9].max(initial=0.0)) ** 2
+    order = cells.order
+    pos = np.ascontiguousarray(positions[order], dtype=np.float64)
+    reach = float(table[:, 9].max(initial=0.0))
+    offsets = np.zeros(len(pos) + 1, dtype=np.int64)
+    partners = partner_list(pos, cells.start, cells.nx, cells.ny, reach, offsets)
     row_gap = np.full(cells.ny, np.inf)
     for parity in (0, 1):
-        _pair_rows(
-            positions, group, radius, cells.order, cells.start, cells.nx, cells.ny, table,
-            cut2, acc, best2, row_gap, parity,
+        listed_pair_forces(
+            pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
+            cells.start, cells.nx, cells.ny, offsets, partners, table, reach * reach, acc,
+            best2, row_gap, parity,
         )  # fmt: skip
     return float(row_gap.min(initial=np.inf))
 
@@ -346,10 +310,16 @@ def pair_forces(
 def listed_pair_forces(
     pos, grp, rad, start, nx, ny, offsets, partners, table, cut2, acc, best2, row_gap, parity
 ):  # pragma: no cover - compiled
-    """``_pair_rows`` over a Verlet list (``geometry.cells.partner_list``) of robots stored
-    sorted by cell: slot ``k``'s candidates are ``partners[offsets[k]:offsets[k + 1]]``, all in
-    its own row of cells or the next. Rows of one parity in parallel; ``row_gap[row]`` gets the
-    row's smallest gap between robots of different groups."""
+    """Sum of F_r over a Verlet list (``geometry.cells.partner_list``) of robots stored sorted
+    by cell, each pair within the largest delta (``cut2`` its square) once, its force added to
+    both robots (Newton's third law): slot ``k``'s candidates are
+    ``partners[offsets[k]:offsets[k + 1]]``, all in its own row of cells or the next.
+
+    A call takes the rows of one ``parity``: a row writes only to its own slots and to the next
+    row's, so rows of one parity never write to the same slots and run in parallel, each in
+    order: every slot's sum is built in the same order whatever the number of threads.
+    ``row_gap[row]`` gets the row's smallest gap between robots of different groups.
+    """
     for r in numba.prange((ny - parity + 1) // 2):
         cy = 2 * r + parity
         gap_other = np.inf
@@ -381,10 +351,7 @@ def _add_own_terms(
     n = positions.shape[0]
     for c in numba.prange(cmin_d.shape[0]):
         best = np.inf
-        idx = np.empty((2, GRAD_BATCH), dtype=np.int64)
-        sc = np.empty((_GRAD_ROWS, GRAD_BATCH))
-        ox = np.empty(GRAD_BATCH)
-        oy = np.empty(GRAD_BATCH)
+        idx, sc, ox, oy = _batch_scratch()
         hi = min(n, (c + 1) * chunk)
         for b0 in range(c * chunk, hi, GRAD_BATCH):
             b1 = min(hi, b0 + GRAD_BATCH)
@@ -441,10 +408,7 @@ def control_step(
         dmax = 0.0
         nflag = 0
         far2 = 0.0
-        idx = np.empty((2, GRAD_BATCH), dtype=np.int64)
-        sc = np.empty((_GRAD_ROWS, GRAD_BATCH))
-        ox = np.empty(GRAD_BATCH)
-        oy = np.empty(GRAD_BATCH)
+        idx, sc, ox, oy = _batch_scratch()
         hi = min(n, (c + 1) * chunk)
         for b0 in range(c * chunk, hi, GRAD_BATCH):
             b1 = min(hi, b0 + GRAD_BATCH)

@@ -243,6 +243,19 @@ def half_stencil(k, cx, row, nx, ny, start):  # pragma: no cover - compiled
     return same_hi, 0, 0
 
 
+@numba.njit(cache=True, inline="always")
+def _partners_in(k, lo, hi, px, py, positions, reach2, m, partners, fill):  # pragma: no cover
+    # Slots lo .. hi - 1 closer than sqrt(reach2) to (px, py): counted, or written from m.
+    for kk in range(lo, hi):
+        dx = px - positions[kk, 0]
+        dy = py - positions[kk, 1]
+        if dx * dx + dy * dy < reach2:
+            if fill:
+                partners[m] = kk
+            m += 1
+    return m
+
+
 @numba.njit(cache=True, parallel=True)
 def _partner_rows(
     positions, start, nx, ny, reach2, offsets, partners, fill
@@ -257,20 +270,8 @@ def _partner_rows(
                 px = positions[k, 0]
                 py = positions[k, 1]
                 m = offsets[k] if fill else 0
-                for kk in range(k + 1, same_hi):
-                    dx = px - positions[kk, 0]
-                    dy = py - positions[kk, 1]
-                    if dx * dx + dy * dy < reach2:
-                        if fill:
-                            partners[m] = kk
-                        m += 1
-                for kk in range(lo, hi):
-                    dx = px - positions[kk, 0]
-                    dy = py - positions[kk, 1]
-                    if dx * dx + dy * dy < reach2:
-                        if fill:
-                            partners[m] = kk
-                        m += 1
+                m = _partners_in(k, k + 1, same_hi, px, py, positions, reach2, m, partners, fill)
+                m = _partners_in(k, lo, hi, px, py, positions, reach2, m, partners, fill)
                 if not fill:
                     offsets[k + 1] = m
 
