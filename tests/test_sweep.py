@@ -18,6 +18,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import traceback
 from pathlib import Path
 
 import pytest
@@ -212,8 +213,8 @@ def _writer(db: str, worker: int, start, results) -> None:
             won += store.insert("h", 10 + k % 3, k, "coordinated", m)
         store.close()
         results.put((worker, won, None))
-    except Exception as exc:
-        results.put((worker, 0, repr(exc)))
+    except Exception:
+        results.put((worker, 0, traceback.format_exc()))  # where it failed, not only what
 
 
 def test_store_under_concurrent_writers(tmp_path):

@@ -131,6 +131,23 @@ CREATE TABLE IF NOT EXISTS scenarios (
 Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
 
 
+def _retry_locked(action: Callable[[], object], timeout_s: float) -> None:
+    """Run ``action``, again after a short wait while SQLite says the file is locked or busy,
+    for at most ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    wait = 0.005
+    while True:
+        try:
+            action()
+            return
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or time.monotonic() > deadline:
+                raise
+        time.sleep(wait)
+        wait = min(2 * wait, 0.2)
+
+
 class ResultStore:
     """Runs of sweeps in an SQLite file, one row per ``(scenario_hash, robots, seed, method)``.
 
@@ -145,7 +162,12 @@ class ResultStore:
         # isolation_level=None: no implicit transactions; we open them explicitly.
         self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
         self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
-        self.conn.execute("PRAGMA journal_mode = WAL")
+        # Switching a new file to WAL needs an exclusive lock, and SQLite may answer "locked"
+        # at once, without its busy handler, while another writer opens the same file: retry.
+        _retry_locked(lambda: self.conn.execute("PRAGMA journal_mode = WAL"), timeout_s)
+        _retry_locked(self._create_schema, timeout_s)
+
+    def _create_schema(self) -> None:
         with self.transaction():
             for stmt in _SCHEMA.split(";"):
                 if stmt.strip():
