@@ -349,3 +349,32 @@ def test_metrics_json_is_stored_whole(pool_db):
         assert m["method"] == r["method"] and m["completion_step"] == r["completion_step"]
         assert "group_completion_steps" in m and "min_pair_distance" in m
         json.dumps(m)
+
+
+def test_a_locked_file_is_retried_and_other_errors_are_not():
+    from swarmnav.experiments.sweep import _retry_locked
+
+    calls = []
+
+    def flaky():
+        calls.append(1)
+        if len(calls) < 3:
+            raise sqlite3.OperationalError("database is locked")
+
+    _retry_locked(flaky, 5.0)
+    assert len(calls) == 3
+
+    def broken():
+        calls.append(1)
+        raise sqlite3.OperationalError("no such table: runs")
+
+    calls.clear()
+    with pytest.raises(sqlite3.OperationalError, match="no such table"):
+        _retry_locked(broken, 5.0)
+    assert len(calls) == 1
+
+    def always_locked():
+        raise sqlite3.OperationalError("database is locked")
+
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        _retry_locked(always_locked, 0.05)
