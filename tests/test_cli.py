@@ -102,3 +102,18 @@ def test_missing_file_and_bad_options(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith(f"error: {tmp_path / 'nope.yaml'}: (file)")
     r = swarmnav("run", "aggregation", "--steps", "0")
     assert r.returncode == 2 and "--steps" in r.stderr
+
+
+def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    from swarmnav.experiments.scenario import ScenarioError, bundled_path, load_scenario
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "arc").mkdir()  # e.g. the results of an earlier `swarmnav run arc --out arc`
+    scenario, path = load_scenario("arc")
+    assert path == bundled_path("arc") and scenario.name == "arc"
+    (tmp_path / "mine").mkdir()  # a folder that is no bundled name is still an error
+    with pytest.raises(ScenarioError, match="is a directory"):
+        load_scenario("mine")
+    (tmp_path / "aggregation").write_text("name: [unclosed\n")  # a file of that name wins
+    with pytest.raises(ScenarioError, match="aggregation"):
+        load_scenario("aggregation")

@@ -222,13 +222,16 @@ def paper(
         def progress(done: int, total: int, eta: float | None = None) -> None:
             bar.update(task, completed=done, total=total)
 
-        report = run_paper(
-            out_dir,
-            quick=quick,
-            workers=workers,
-            log=lambda msg: err.print(msg, markup=False),
-            progress=progress,
-        )
+        try:
+            report = run_paper(
+                out_dir,
+                quick=quick,
+                workers=workers,
+                log=lambda msg: err.print(msg, markup=False),
+                progress=progress,
+            )
+        except ScenarioError as exc:
+            fail(str(exc))
     out.print(f"report: {report}")
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmnav.experiments.runner import RunResult, run_scenario, write_results
-from swarmnav.experiments.scenario import load_scenario
+from swarmnav.experiments.scenario import bundled_path, load_scenario
 from swarmnav.io import atomic_write_json, atomic_write_text
 
 #: Sizes and seeds of the scalability sweep (paper Fig. 8: 10 to 110 robots, 10 runs each).
@@ -41,7 +41,7 @@ def _pct(x: float | None) -> str:
 
 
 def _run(name: str, out: Path, method: str | None = None, render: bool = False) -> RunResult:
-    sc, _ = load_scenario(name)
+    sc, _ = load_scenario(bundled_path(name))  # the bundled one, whatever the working folder holds
     res = run_scenario(sc.with_overrides(method=method))
     write_results(res, out, render=render)
     return res
@@ -164,7 +164,7 @@ def section_scalability(
     from swarmnav.viz.sweep_plot import plot_sweep
 
     robots, seeds = QUICK_SWEEP if quick else FULL_SWEEP
-    sc, _ = load_scenario("deviation-2groups")
+    sc, _ = load_scenario(bundled_path("deviation-2groups"))
     db = out / "sweep.sqlite"
     t0 = time.perf_counter()
     run_sweep(

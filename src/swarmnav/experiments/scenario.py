@@ -349,9 +349,12 @@ def parse_scenario(data: Any, file: str) -> Scenario:
 
 
 def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
-    """Load a scenario from a file, or a bundled one by name. Returns it and its path."""
+    """Load a scenario from a file, or a bundled one by name. Returns it and its path.
+
+    A file of that name wins over a bundled scenario; a folder of that name (``results/arc``
+    from an earlier run, say) does not, since it cannot be a scenario."""
     path = Path(spec)
-    if not path.exists() and str(spec) in bundled_names():
+    if not path.is_file() and str(spec) in bundled_names():
         path = bundled_path(str(spec))
     name = str(spec)
     if not path.exists():
