@@ -377,4 +377,4 @@ def test_a_locked_file_is_retried_and_other_errors_are_not():
         raise sqlite3.OperationalError("database is locked")
 
     with pytest.raises(sqlite3.OperationalError, match="locked"):
-        _retry_locked(always_locked, 0.05)
+        _retry_locked(always_locked, 0.0)  # no time to wait: the first refusal is final

@@ -451,6 +451,26 @@ def control_step(
         chunks[c, 3] = math.sqrt(far2)
 
 
+@numba.njit(cache=True)
+def ellipse_columns(params, table):  # pragma: no cover - compiled
+    """``group_table``'s ellipse-dependent columns from ``params`` ``(G, 5)``, in place."""
+    for g in range(params.shape[0]):
+        s = params[g, 3]
+        t = params[g, 4]
+        table[g, 0] = params[g, 0]
+        table[g, 1] = params[g, 1]
+        table[g, 2] = math.cos(params[g, 2])
+        table[g, 3] = math.sin(params[g, 2])
+        table[g, 4] = s
+        table[g, 5] = t
+        gamma = table[g, 6]
+        m = math.sqrt(NEGLIGIBLE_ARG / gamma) if gamma > 0 else np.inf
+        inner = min(s, t) - m
+        table[g, 11] = inner * inner if inner > 0 else -1.0
+        outer = max(s, t) + m
+        table[g, 12] = outer * outer
+
+
 def group_table(
     ellipses: FloatArray,
     k1: FloatArray,
@@ -474,18 +494,7 @@ def group_table(
         out[:, 8] = k2
         out[:, 9] = delta
         out[:, 10] = k_rep
-    out[:, 0] = e[:, 0]
-    out[:, 1] = e[:, 1]
-    np.cos(e[:, 2], out=out[:, 2])
-    np.sin(e[:, 2], out=out[:, 3])
-    out[:, 4] = e[:, 3]
-    out[:, 5] = e[:, 4]
-    g = out[:, 6]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        m = np.where(g > 0, np.sqrt(NEGLIGIBLE_ARG / np.where(g > 0, g, 1.0)), np.inf)
-    inner = np.minimum(e[:, 3], e[:, 4]) - m
-    out[:, 11] = np.where(inner > 0, inner * inner, -1.0)
-    out[:, 12] = (np.maximum(e[:, 3], e[:, 4]) + m) ** 2
+    ellipse_columns(np.ascontiguousarray(e.reshape(-1, 5)), out)
     return out
 
 

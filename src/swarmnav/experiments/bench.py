@@ -217,6 +217,11 @@ def _run_child(n: int, groups: int, steps: int, engine: str) -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def speedup(ours: dict[str, Any], theirs: dict[str, Any]) -> float:
+    """How many times ``ours``'s throughput is ``theirs``'s (two result lines), to 2 decimals."""
+    return round(ours["robot_steps_per_s"] / theirs["robot_steps_per_s"], 2)
+
+
 def run_bench(
     robots: list[int],
     groups: int,
@@ -237,9 +242,7 @@ def run_bench(
         yield ours
         if compare is not None:
             theirs = _run_child(n, groups, steps, compare)
-            theirs["swarmnav_over_rvo2"] = round(
-                ours["robot_steps_per_s"] / theirs["robot_steps_per_s"], 2
-            )
+            theirs["swarmnav_over_rvo2"] = speedup(ours, theirs)
             yield theirs
 
 

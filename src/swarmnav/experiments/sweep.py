@@ -142,7 +142,7 @@ def _retry_locked(action: Callable[[], object], timeout_s: float) -> None:
             return
         except sqlite3.OperationalError as exc:
             text = str(exc).lower()
-            if ("locked" not in text and "busy" not in text) or time.monotonic() > deadline:
+            if ("locked" not in text and "busy" not in text) or time.monotonic() >= deadline:
                 raise
         time.sleep(wait)
         wait = min(2 * wait, 0.2)

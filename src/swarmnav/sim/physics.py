@@ -137,7 +137,7 @@ PARALLEL_SWEEP_MIN = 4096
 @numba.njit(cache=True)
 def resolve_listed(
     positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
-    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit, recell, cell_next, grid, box,
+    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit,
 ):  # fmt: skip  # pragma: no cover - compiled
     """The contact pass: Jacobi sweeps, visiting only the robots that can overlap.
 
@@ -151,9 +151,8 @@ def resolve_listed(
     is the identity, cells found by bisection of ``start``), built on positions from which no
     robot has moved more than ``moved``. Whenever ``2 (r_max + moved)`` exceeds the cell side
     it may miss an overlapping pair, and a fresh one is built. ``lst, lst2`` (int, N),
-    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. With
-    ``recell``, a pushed robot's ``cell_next`` is recomputed on ``grid = (x, y, size, nx, ny)``
-    and ``box`` (xmin, ymin, xmax, ymax) widened. Returns ``(contacts, unresolved, rebinned)``:
+    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. Returns
+    ``(contacts, unresolved, rebinned)``:
     ``rebinned`` when a fresh list was built (into ``order``, ``start``: the given list is gone).
     """
     n = positions.shape[0]
@@ -254,16 +253,6 @@ def resolve_listed(
                 velocities[i, 0] += dvel[q, 0]
                 velocities[i, 1] += dvel[q, 1]
             pmax = max(pmax, math.sqrt(dpos[q, 0] ** 2 + dpos[q, 1] ** 2))
-            if recell:
-                px = positions[i, 0]
-                py = positions[i, 1]
-                cell_next[i] = cell_index(
-                    px, py, grid[0], grid[1], 1.0 / grid[2], int(grid[3]), int(grid[4])
-                )
-                box[0] = min(box[0], px)
-                box[1] = min(box[1], py)
-                box[2] = max(box[2], px)
-                box[3] = max(box[3], py)
         moved += pmax * (1.0 + 1e-9)
     return contacts, 0, rebinned
 
@@ -304,8 +293,7 @@ def resolve_contacts(
         np.array(cells.order, dtype=np.int64), False, start, cells.cell, cells.nx, cells.ny,
         cells.size, np.zeros(n, dtype=np.uint8), False, r_max, 0.0, max_sweeps,
         np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
-        np.empty((n, 2)), np.empty(n, dtype=np.bool_), False, np.zeros(0, dtype=np.int64),
-        np.zeros(5), np.zeros(4),
+        np.empty((n, 2)), np.empty(n, dtype=np.bool_),
     )  # fmt: skip
     return contacts, unresolved
 

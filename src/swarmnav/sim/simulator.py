@@ -30,8 +30,8 @@ from swarmnav.control.abstraction import (
     pd_accel,
 )
 from swarmnav.control.robot import (
-    NEGLIGIBLE_ARG,
     control_step,
+    ellipse_columns,
     group_table,
     listed_pair_forces,
     robot_control_reference,
@@ -111,8 +111,6 @@ _ROBOT_FIELDS = ("positions", "velocities", "group", "radius")
 #: The Verlet list's skin, as a fraction of the cutoff: the list holds the pairs closer than
 #: (1 + VERLET_SKIN) x cutoff and is rebuilt once a robot has moved half the skin.
 VERLET_SKIN = 0.5
-_NO_GRID = np.zeros(5)
-_NO_BOX = np.zeros(4)
 _SLOT = {name: SwarmState.__dict__[name] for name in _ROBOT_FIELDS}
 
 
@@ -216,26 +214,6 @@ def _max_distance(a, b):  # pragma: no cover - compiled
             m = max(m, dx * dx + dy * dy)
         out[c] = m
     return math.sqrt(out.max())
-
-
-@numba.njit(cache=True)
-def _ellipse_columns(params, table):  # pragma: no cover - compiled
-    # robot.group_table's ellipse-dependent columns, in place (once a step, one call).
-    for g in range(params.shape[0]):
-        s = params[g, 3]
-        t = params[g, 4]
-        table[g, 0] = params[g, 0]
-        table[g, 1] = params[g, 1]
-        table[g, 2] = math.cos(params[g, 2])
-        table[g, 3] = math.sin(params[g, 2])
-        table[g, 4] = s
-        table[g, 5] = t
-        gamma = table[g, 6]
-        m = math.sqrt(NEGLIGIBLE_ARG / gamma) if gamma > 0 else np.inf
-        inner = min(s, t) - m
-        table[g, 11] = inner * inner if inner > 0 else -1.0
-        outer = max(s, t) + m
-        table[g, 12] = outer * outer
 
 
 @numba.njit(cache=True, inline="always")
@@ -743,7 +721,7 @@ class Simulator:
                 np.broadcast_to(self.robot_hook(self), (self._n, 2)), dtype=np.float64
             )
             has_extra = True
-        _ellipse_columns(np.ascontiguousarray(self._view.params, dtype=float), self._table)
+        ellipse_columns(np.ascontiguousarray(self._view.params, dtype=float), self._table)
         t0 = self._lap("hook", t0)
         if not self._list_valid or self._far > 0.5 * self._skin:
             # A pair now within delta was within delta + skin at the rebuild while no robot
@@ -786,8 +764,7 @@ class Simulator:
             contacts, left, rebinned = physics.resolve_listed(
                 c.pos, c.vel, c.rad, c.ids, self._order, True, start, self._cell, nx, ny, size,
                 self._flag, flagged, self._r_max, self._far, cfg.contact_sweeps, self._cell,
-                self._lst2, self._dpos, self._dvel, self._hit, False, self._cell, _NO_GRID,
-                _NO_BOX,
+                self._lst2, self._dpos, self._dvel, self._hit,
             )  # fmt: skip
             self.contacts += contacts
             self.unresolved_overlaps += left

@@ -174,25 +174,6 @@ def save_animation(
     return path
 
 
-def plot_series(
-    series: dict[str, dict[str, list[float]]], path: Path, keys: tuple[str, ...]
-) -> Path:
-    """Line plots of time series, one panel per key, one line per label."""
-    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.6))
-    axes = np.atleast_1d(axes)
-    for ax, key in zip(axes, keys, strict=True):
-        for label, s in series.items():
-            ax.plot(s["time"], s[key], label=label)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel(key.replace("_", " "))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return path
-
-
 def save_comparison(results: dict[str, Any], path: Path, panels: int = 4) -> Path:
     """Snapshots of several runs of one scenario side by side, one row per method, at the same
     times (paper Figs. 6 and 7). Without an abstraction, the goal regions are drawn instead."""
