@@ -54,7 +54,7 @@ def _run(state, specs, engine, steps, hooks=True, **cfg):
         k3 = np.full(state.n_groups, 1.5)
         goals = state.params + np.array([3.0, 0.0, 0.0, 0.0, 0.0])
         speed, k2 = np.full(state.n_groups, 0.3), np.ones(state.n_groups)
-        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        sim.congestion_gain = k3
         sim.robot_hook = lambda sm: 0.2 * goal_seeking(sm.state.positions, sm.state.group,
                                                        goals, speed, k2)  # fmt: skip
     frames = []
@@ -264,15 +264,24 @@ def test_vectorised_waypoints_match_a_per_group_loop(rng):
         assert index.max() > 0 and arrived.any()
 
 
-def test_compiled_group_step_equals_the_numpy_one():
+@pytest.mark.parametrize("forces", ["hook", "built-in", "both"])
+def test_compiled_group_step_equals_the_numpy_one(forces):
     state, specs = _small_swarm(seed=7, n=60, groups=12)
     specs = [replace(s, hold=0.1 * (i % 3)) for i, s in enumerate(specs)]
     a = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
     b = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine="reference"))
     k3 = np.full(state.n_groups, 2.0)
+    push = np.linspace(-0.3, 0.3, 2 * state.n_groups).reshape(-1, 2)
     for sim in (a, b):
-        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        if forces in ("hook", "both"):
+            sim.group_hook = lambda sm: (
+                deviation_forces(sm.state.params, k3) + (push if forces == "both" else 0.0)
+            )
+        if forces in ("built-in", "both"):
+            sim.congestion_gain = k3
+    pushed = 0
     for _ in range(200):
+        pushed += bool(deviation_forces(a.state.params, k3).any())
         a._group_step_compiled()
         b._group_step_numpy()
         np.testing.assert_array_equal(a.state.params, b.state.params)
@@ -280,7 +289,32 @@ def test_compiled_group_step_equals_the_numpy_one():
         np.testing.assert_array_equal(a.waypoint_index, b.waypoint_index)
         np.testing.assert_array_equal(a.hold_left, b.hold_left)
         np.testing.assert_array_equal(a.arrived, b.arrived)
-    assert a.waypoint_index.max() > 0
+    assert a.waypoint_index.max() > 0 and pushed > 0
+
+
+def test_built_in_congestion_term_equals_the_hook_bit_for_bit():
+    # congestion_gain computes eq. 7's term inside the compiled group step; a group_hook
+    # calling deviation_forces is the form it replaces. Same trajectory, bit for bit.
+    state, specs = _small_swarm(seed=3, n=80, groups=8)
+    k3 = np.linspace(0.5, 2.0, state.n_groups)
+    runs = []
+    for built_in in (True, False):
+        sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+        if built_in:
+            sim.congestion_gain = k3
+        else:
+            sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        for _ in range(150):
+            sim.step()
+        runs.append((sim.state.positions.copy(), sim.state.params.copy()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    moved = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+    for _ in range(150):
+        moved.step()
+    assert np.abs(moved.state.params - runs[0][1]).max() > 1e-3  # the term did act
+    with pytest.raises(ValueError, match="one k3 per group"):
+        moved.congestion_gain = np.ones(state.n_groups + 1)
 
 
 def test_streaming_recorder_reads_back_the_in_memory_recording(tmp_path):

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from swarmnav.geometry.cells import neighbour_pairs
-from swarmnav.geometry.ellipse import Ellipse, contains, phi
-from swarmnav.geometry.intersection import ellipse_intersection_many, intersection_centroid
+from swarmnav.geometry.cells import overlapping_circle_pairs, overlapping_circles
+from swarmnav.geometry.ellipse import Ellipse, phi
+from swarmnav.geometry.intersection import ellipse_intersection_into, intersection_centroid
 
 FloatArray = NDArray[np.float64]
 
@@ -92,113 +93,136 @@ def deviation_force(m: Ellipse, n: Ellipse, m_first: bool = True) -> FloatArray:
 
 def candidate_pairs(params: FloatArray) -> NDArray[np.int64]:
     """Pairs of groups whose bounding circles overlap: the only ones that can interact."""
-    g = len(params)
-    if g < 2:
-        return np.zeros((0, 2), dtype=np.int64)
-    radius = np.maximum(params[:, 3], params[:, 4])
-    # Centres closer than twice the largest radius (a little more: the test below decides),
-    # over compiled cell lists: O(G), and cheap for a few groups too.
-    pairs = neighbour_pairs(params[:, :2], 2.0 * float(radius.max()) * (1.0 + 1e-9))
-    if len(pairs) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    d = np.hypot(*(params[pairs[:, 0], :2] - params[pairs[:, 1], :2]).T)
-    keep = d <= radius[pairs[:, 0]] + radius[pairs[:, 1]]
-    return pairs[keep]
+    params = np.asarray(params, dtype=float).reshape(-1, 5)
+    return overlapping_circles(params[:, :2], np.maximum(params[:, 3], params[:, 4]))
 
 
-def _directed_deviation(a: FloatArray, b: FloatArray, a_first: NDArray[np.bool_]) -> FloatArray:
-    """``deviation_force(m, n, m_first)`` for rows ``m = a[r]``, ``n = b[r]``, vectorised.
+@numba.njit(cache=True, inline="always")
+def _local(px, py, e):  # pragma: no cover - compiled
+    # ellipse.to_local for one point, the same arithmetic.
+    dx = px - e[0]
+    dy = py - e[1]
+    c = math.cos(e[2])
+    sn = math.sin(e[2])
+    return c * dx + sn * dy, -sn * dx + c * dy
 
-    The same steps and arithmetic as the per-pair functions above: the intersection points
-    come from the same compiled kernel (``ellipse_intersection_many``), their centroid is
-    summed in the same order, and the open cases of eq. 5 are decided row by row with masks.
+
+@numba.njit(cache=True, inline="always")
+def _inside(px, py, e):  # pragma: no cover - compiled
+    # ellipse.contains for one point.
+    qx, qy = _local(px, py, e)
+    return (qx / e[3]) ** 2 + (qy / e[4]) ** 2 < 1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _holds(outer, inner):  # pragma: no cover - compiled
+    # _nested_inner's test: inner's boundary point at parameter 0 and its centre inside outer.
+    c = math.cos(inner[2])
+    sn = math.sin(inner[2])
+    lx = inner[3] * 1.0
+    ly = inner[4] * 0.0
+    bx = inner[0] + c * lx - sn * ly
+    by = inner[1] + sn * lx + c * ly
+    return _inside(bx, by, outer) and _inside(inner[0], inner[1], outer)
+
+
+@numba.njit(cache=True)
+def _overlap_point(m, n, pts):  # pragma: no cover - compiled
+    """``overlap_point(m, n)`` compiled: ``(kind, px, py)``; kind 0 disjoint, 1 a point p that
+    is the same for both groups (crossing: the centroid, nested: the inner centre), 2 the same
+    curve (p is then each group's own centre)."""
+    k = ellipse_intersection_into(m[0], m[1], m[2], m[3], m[4], n[0], n[1], n[2], n[3], n[4], pts)
+    if k < 0:
+        return 2, m[0], m[1]
+    if k > 0:  # the centroid of the k points, summed in order
+        px, py = pts[0, 0], pts[0, 1]
+        for q in range(1, k):
+            px += pts[q, 0]
+            py += pts[q, 1]
+        return 1, px / k, py / k
+    if _holds(m, n):
+        return 1, n[0], n[1]
+    if _holds(n, m):
+        return 1, m[0], m[1]
+    return 0, 0.0, 0.0
+
+
+@numba.njit(cache=True)
+def _directed_deviation(m, n, m_first, px, py):  # pragma: no cover - compiled
+    """``deviation_force(m, n, m_first)`` (eqs. 5 and 6) given eq. 5's point ``p``, compiled.
+
+    The steps and arithmetic of the per-pair functions above, which are its reference (tested).
     """
-    rows = len(a)
-    counts, points, coincident = ellipse_intersection_many(a, b)
-    p = np.full((rows, 2), np.nan)
-    has_p = np.zeros(rows, dtype=bool)
-    # Crossing boundaries: the centroid of the k points (summed in order, as ndarray.mean).
-    cross = counts > 0
-    if cross.any():
-        k = counts[cross]
-        pts = points[cross]
-        acc = pts[:, 0].copy()
-        for q in range(1, 4):
-            more = k > q
-            acc[more] += pts[more, q]
-        p[cross] = acc / k[:, None]
-        has_p |= cross
-    # The same curve: p is m's centre.
-    p[coincident] = a[coincident, :2]
-    has_p |= coincident
-    # No crossing: nested (p = the inner centre) or disjoint (no force).
-    none = (counts == 0) & ~coincident
-    if none.any():
-        am, bm = a[none], b[none]
-
-        def first_boundary_point(e: FloatArray) -> FloatArray:
-            # Ellipse.boundary(1): the point at parameter 0.
-            c, sn = np.cos(e[:, 2]), np.sin(e[:, 2])
-            lx, ly = e[:, 3] * 1.0, e[:, 4] * 0.0
-            return np.stack((e[:, 0] + c * lx - sn * ly, e[:, 1] + sn * lx + c * ly), axis=-1)
-
-        def inside(e: FloatArray, pts: FloatArray) -> NDArray[np.bool_]:
-            return contains(pts, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
-
-        b_in_a = inside(am, first_boundary_point(bm)) & inside(am, bm[:, :2])
-        a_in_b = ~b_in_a & inside(bm, first_boundary_point(am)) & inside(bm, am[:, :2])
-        pn = np.full((len(am), 2), np.nan)
-        pn[b_in_a] = bm[b_in_a, :2]
-        pn[a_in_b] = am[a_in_b, :2]
-        p[none] = pn
-        has_p[np.flatnonzero(none)[b_in_a | a_in_b]] = True
-    # Eq. 5 (repulsive_force), then eq. 6.
-    fg = np.zeros((rows, 2))
-    if has_p.any():
-        m, n, pm = a[has_p], b[has_p], p[has_p]
-        direction = m[:, :2] - pm
-        size = np.maximum(m[:, 3], m[:, 4])
-        at_centre = np.hypot(direction[:, 0], direction[:, 1]) <= CENTRE_TOL * size
-        depth = np.empty(len(m))
-        if (~at_centre).any():
-            mo, po = m[~at_centre], pm[~at_centre]
-            depth[~at_centre] = np.abs(phi(po, mo[:, 0], mo[:, 1], mo[:, 2], mo[:, 3], mo[:, 4]))
-        if at_centre.any():
-            depth[at_centre] = np.minimum(m[at_centre, 3], m[at_centre, 4])
-            d2 = m[at_centre, :2] - n[at_centre, :2]
-            same = np.hypot(d2[:, 0], d2[:, 1]) <= CENTRE_TOL * size[at_centre]
-            fixed = np.where(a_first[has_p][at_centre], 1.0, -1.0)
-            d2[same] = np.column_stack((fixed[same], np.zeros(int(same.sum()))))
-            direction[at_centre] = d2
-        norm = np.hypot(direction[:, 0], direction[:, 1])
-        fg[has_p] = depth[:, None] * direction / norm[:, None]
-    return np.column_stack((fg[:, 0] - fg[:, 1], fg[:, 1] + fg[:, 0]))
+    dx = m[0] - px
+    dy = m[1] - py
+    size = max(m[3], m[4])
+    if math.hypot(dx, dy) <= CENTRE_TOL * size:
+        depth = min(m[3], m[4])
+        dx = m[0] - n[0]
+        dy = m[1] - n[1]
+        if math.hypot(dx, dy) <= CENTRE_TOL * size:
+            dx = 1.0 if m_first else -1.0
+            dy = 0.0
+    else:  # |phi(p, m)| (ellipse.phi), p is not m's centre here
+        qx, qy = _local(px, py, m)
+        rho = math.hypot(qx, qy)
+        depth = abs(rho - m[3] * m[4] * rho / math.hypot(qx * m[4], qy * m[3]))
+    norm = math.hypot(dx, dy)
+    fx = depth * dx / norm
+    fy = depth * dy / norm
+    return fx - fy, fy + fx
 
 
-def deviation_forces(params: FloatArray, k3: FloatArray) -> FloatArray:
+@numba.njit(cache=True)
+def deviation_forces_into(params, k3, out):  # pragma: no cover - compiled
+    """:func:`deviation_forces` for compiled callers: written into ``out (G, 2)``; False if a
+    row of ``params`` is not a valid ellipse."""
+    # The sum over the candidate pairs, pair after pair: out[i] += D(i, j), then
+    # out[j] += D(j, i). The boundaries' intersection is computed once per pair: eq. 5's p
+    # is symmetric.
+    g = params.shape[0]
+    radius = np.empty(g)
+    for i in range(g):
+        for c in range(5):
+            if not math.isfinite(params[i, c]):
+                return False
+        if params[i, 3] <= 0 or params[i, 4] <= 0:
+            return False
+        radius[i] = max(params[i, 3], params[i, 4])
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+    pairs = overlapping_circle_pairs(params[:, :2], radius)
+    pts = np.empty((4, 2))
+    for r in range(pairs.shape[0]):
+        i = pairs[r, 0]
+        j = pairs[r, 1]
+        kind, px, py = _overlap_point(params[i], params[j], pts)
+        if kind == 0:
+            continue
+        dx, dy = _directed_deviation(params[i], params[j], True, px, py)
+        out[i, 0] += dx
+        out[i, 1] += dy
+        if kind == 2:
+            px, py = params[j, 0], params[j, 1]
+        dx, dy = _directed_deviation(params[j], params[i], False, px, py)
+        out[j, 0] += dx
+        out[j, 1] += dy
+    for i in range(g):
+        out[i, 0] *= k3[i]
+        out[i, 1] *= k3[i]
+    return True
+
+
+def deviation_forces(params: FloatArray, k3: ArrayLike) -> FloatArray:
     """Eq. 7's congestion term for every group: ``k3_m * sum_n D(m, n)``, ``(G, 2)``.
 
-    Vectorised over the candidate pairs (bounding circles overlapping, so the work grows with
-    the pairs that can interact, not with all G^2); equal to summing ``deviation_force`` pair
-    by pair, in the same order.
+    One compiled call over the candidate pairs (bounding circles overlapping, so the work grows
+    with the pairs that can interact, not with all G^2); equal to summing ``deviation_force``
+    pair by pair, in the same order (tested).
     """
-    params = np.asarray(params, dtype=float).reshape(-1, 5)
-    if not np.all(np.isfinite(params)) or np.any(params[:, 3:] <= 0):
+    params = np.ascontiguousarray(params, dtype=float).reshape(-1, 5)
+    k3 = np.ascontiguousarray(np.broadcast_to(np.asarray(k3, dtype=float), len(params)))
+    out = np.empty((len(params), 2))
+    if not deviation_forces_into(params, k3, out):
         raise ValueError("ellipse parameters must be finite with positive semi-axes")
-    out = np.zeros((len(params), 2))
-    pairs = candidate_pairs(params)
-    if len(pairs):
-        i, j = pairs[:, 0], pairs[:, 1]
-        m = len(pairs)
-        d = _directed_deviation(
-            params[np.concatenate((i, j))],
-            params[np.concatenate((j, i))],
-            np.concatenate((np.ones(m, bool), np.zeros(m, bool))),
-        )
-        # out[i] += D(i, j); out[j] += D(j, i), pair after pair: np.add.at keeps that order.
-        idx = np.empty(2 * m, dtype=np.int64)
-        idx[0::2], idx[1::2] = i, j
-        vals = np.empty((2 * m, 2))
-        vals[0::2], vals[1::2] = d[:m], d[m:]
-        np.add.at(out, idx, vals)
-    return out * np.asarray(k3, dtype=float)[:, None]
+    return out

@@ -3,9 +3,9 @@
 Workload: aggregation. ``N`` robots (radius 0.2 m, repulsion range 0.6 m) on a jittered hexagonal
 lattice at the packing density the scenarios use (0.35), split into ``G`` groups laid out on a
 square grid, each held by its own circular ellipse; time step 0.05 s, speed limit 1 m/s. With
-``G > 1`` the groups' congestion forces (eq. 7, ``deviation_forces``) are on, so that their cost
-is part of the figure. Every size runs in a fresh process so that ``peak_rss_mb`` is that run's
-own; the first steps (numba compilation, caches) are not timed.
+``G > 1`` the groups' congestion forces (eq. 7, ``Simulator.congestion_gain``) are on, so that
+their cost is part of the figure. Every size runs in a fresh process so that ``peak_rss_mb`` is
+that run's own; the first steps (numba compilation, caches) are not timed.
 
 ``--compare rvo2`` runs the same workload through RVO2 (the ``pyrvo`` bindings of the C++
 library): the agents at the same positions, ``neighborDist = delta``, ``maxNeighbors = 10``,
@@ -103,14 +103,12 @@ def bench_once(
     n: int, groups: int, steps: int, engine: str = "numba", group_forces: bool = True
 ) -> dict[str, Any]:
     """One run of the swarmnav simulator on the benchmark workload, in this process."""
-    from swarmnav.control.group import deviation_forces
 
     state, specs = bench_state(n, groups)
     g = state.n_groups
     sim = Simulator(state, specs, SimConfig(dt=DT, max_speed=MAX_SPEED, engine=engine))
     if group_forces and g > 1:
-        k3 = np.ones(g)
-        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        sim.congestion_gain = np.ones(g)
     for _ in range(3):  # compile and warm up
         sim.step()
     times = []

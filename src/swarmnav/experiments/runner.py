@@ -19,7 +19,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmnav.control.abstraction import AbstractionGains
-from swarmnav.control.group import deviation_forces
 from swarmnav.control.obstacles import (
     ObstacleField,
     obstacle_repulsion,
@@ -142,8 +141,7 @@ def build_simulator(
     sim = Simulator(state, group_specs(scenario), config)
     terms = []
     if scenario.method == "coordinated":
-        k3 = np.array([g.controller.k3 for g in scenario.groups])
-        sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+        sim.congestion_gain = np.array([g.controller.k3 for g in scenario.groups])
     elif scenario.method == "uncoordinated":
         goals = goal_regions(scenario)
         speed = np.array([g.controller.max_speed for g in scenario.groups])

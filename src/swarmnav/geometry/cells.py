@@ -14,6 +14,7 @@ step ahead stays correct even if a robot leaves its box.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numba
@@ -229,6 +230,79 @@ def neighbour_pairs(positions: NDArray[np.float64], cutoff: float) -> NDArray[np
         _scan_pairs(*args, out)
         out = out[np.lexsort((out[:, 1], out[:, 0]))]
     return out
+
+
+@numba.njit(cache=True)
+def overlapping_circle_pairs(centres, radius):  # pragma: no cover - compiled
+    """:func:`overlapping_circles` for compiled callers (contiguous float64 arrays)."""
+    # One serial compiled pass (a few groups to a few thousand: thread start-up and NumPy
+    # glue would cost more than the work). Cells of side >= twice the largest radius, so an
+    # overlapping pair is in the same or adjacent cells; pairs come out sorted by (i, j).
+    g = centres.shape[0]
+    out = np.empty((max(16, 4 * g), 2), dtype=np.int64)
+    if g < 2:
+        return out[:0]
+    xmin = ymin = np.inf
+    xmax = ymax = -np.inf
+    for i in range(g):
+        xmin = min(xmin, centres[i, 0])
+        xmax = max(xmax, centres[i, 0])
+        ymin = min(ymin, centres[i, 1])
+        ymax = max(ymax, centres[i, 1])
+    cutoff = max(2.0 * radius.max() * (1.0 + 1e-9), 1e-300)
+    nx, ny, x0, y0, size = _grid(xmin, ymin, xmax, ymax, g, cutoff, 4)
+    inv = 1.0 / size
+    cell = np.empty(g, dtype=np.int64)
+    for i in range(g):
+        cell[i] = cell_index(centres[i, 0], centres[i, 1], x0, y0, inv, nx, ny)
+    start = np.empty(nx * ny + 1, dtype=np.int64)
+    order = np.empty(g, dtype=np.int64)
+    _counting_sort(cell, nx * ny, start, order)
+    found = np.empty(g, dtype=np.int64)
+    m = 0
+    for i in range(g):
+        nf = 0
+        r0, r1, c0, c1 = neighbourhood(cell[i], nx, ny)
+        for oy in range(r0, r1):
+            for k in range(start[oy * nx + c0], start[oy * nx + c1]):
+                j = order[k]
+                dx = centres[i, 0] - centres[j, 0]
+                dy = centres[i, 1] - centres[j, 1]
+                rr = radius[i] + radius[j]
+                # The decision is hypot's (as a reference computes it); the squares only skip
+                # hypot for pairs that are clearly apart.
+                if j > i and dx * dx + dy * dy <= rr * rr * (1.0 + 1e-9):
+                    if math.hypot(dx, dy) <= rr:
+                        # insertion sort: a handful of partners per group
+                        q = nf
+                        while q > 0 and found[q - 1] > j:
+                            found[q] = found[q - 1]
+                            q -= 1
+                        found[q] = j
+                        nf += 1
+        if m + nf > out.shape[0]:
+            grown = np.empty((2 * (m + nf), 2), dtype=np.int64)
+            grown[:m] = out[:m]
+            out = grown
+        for q in range(nf):
+            out[m, 0] = i
+            out[m, 1] = found[q]
+            m += 1
+    return out[:m]
+
+
+def overlapping_circles(
+    centres: NDArray[np.float64], radius: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """All pairs ``(i, j)``, ``i < j``, of circles that overlap or touch (``|c_i - c_j| <= r_i
+    + r_j``), sorted; shape ``(P, 2)``. O(n) over cell lists, in one compiled call."""
+    c = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    r = np.ascontiguousarray(radius, dtype=np.float64).reshape(-1)
+    if len(r) != len(c):
+        raise ValueError(f"expected {len(c)} radii, got {len(r)}")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r)) and np.all(r >= 0)):
+        raise ValueError("centres and radii must be finite, radii non-negative")
+    return overlapping_circle_pairs(c, r).copy()
 
 
 @numba.njit(cache=True, inline="always")

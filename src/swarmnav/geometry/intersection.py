@@ -40,7 +40,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarmnav.geometry.ellipse import Ellipse, FloatArray
 
-__all__ = ["ellipse_intersection", "ellipse_intersection_many", "intersection_centroid"]
+__all__ = [
+    "ellipse_intersection",
+    "ellipse_intersection_into",
+    "ellipse_intersection_many",
+    "intersection_centroid",
+]
 
 _EPS = 2.220446049250313e-16
 _TWO_PI = 2.0 * math.pi
@@ -115,7 +120,7 @@ def _bracket_root(
 
 
 @njit(cache=True)
-def _intersect(
+def ellipse_intersection_into(
     xa: float,
     ya: float,
     tha: float,
@@ -130,7 +135,8 @@ def _intersect(
 ) -> int:
     """Write the intersection points into ``out[:k]`` (``out`` is ``(4, 2)``) and return ``k``.
 
-    Returns ``-1`` when the two boundaries are the same curve.
+    Returns ``-1`` when the two boundaries are the same curve. The compiled, scalar form of
+    :func:`ellipse_intersection`, for compiled callers.
     """
     # Parametrise the larger ellipse: the smaller one's implicit function over it is then
     # dominated by its quadratic term, far from the degree-two degenerate case.
@@ -324,7 +330,7 @@ def _intersect_many(
     coincident: NDArray[np.bool_],
 ) -> None:
     for i in range(pa.shape[0]):
-        k = _intersect(
+        k = ellipse_intersection_into(
             pa[i, 0], pa[i, 1], pa[i, 2], pa[i, 3], pa[i, 4],
             pb[i, 0], pb[i, 1], pb[i, 2], pb[i, 3], pb[i, 4],
             points[i],
@@ -344,7 +350,7 @@ def ellipse_intersection(a: Ellipse, b: Ellipse) -> tuple[FloatArray, bool]:
     rounding, and ``points`` is empty ``(0, 2)``.
     """
     out = np.empty((4, 2))
-    k = _intersect(a.x, a.y, a.theta, a.s, a.t, b.x, b.y, b.theta, b.s, b.t, out)
+    k = ellipse_intersection_into(a.x, a.y, a.theta, a.s, a.t, b.x, b.y, b.theta, b.s, b.t, out)
     if k < 0:
         return np.empty((0, 2)), True
     return out[:k].copy(), False

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from swarmnav.control.abstraction import (
     MIN_SEMI_AXIS,
@@ -29,6 +29,7 @@ from swarmnav.control.abstraction import (
     integrate_abstraction,
     pd_accel,
 )
+from swarmnav.control.group import deviation_forces, deviation_forces_into
 from swarmnav.control.robot import (
     control_step,
     ellipse_columns,
@@ -226,15 +227,25 @@ def _clip_norm(x, y, limit):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _group_step(
-    params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, kp, kd, max_accel,
-    max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol, shape_tol, pass_factor,
-    speed_tol, dt, p_out, r_out,
+    params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3, congestion,
+    dev, kp, kd, max_accel, max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol,
+    shape_tol, pass_factor, speed_tol, dt, p_out, r_out,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every group's abstraction step and waypoint bookkeeping, in one compiled loop.
 
-    The arithmetic of ``Simulator.group_accel`` (pd_accel, clip_norm), ``integrate_abstraction``
-    and the waypoint rule, group by group (tested equal to the NumPy version).
+    The arithmetic of ``Simulator.group_accel`` (eq. 7's congestion term, pd_accel, clip_norm),
+    ``integrate_abstraction`` and the waypoint rule, group by group (tested equal to the NumPy
+    version). False if the congestion term met an invalid ellipse.
     """
+    if congestion:
+        if not deviation_forces_into(params, k3, dev):
+            return False
+        if has_hook:
+            for g in range(params.shape[0]):
+                dev[g, 0] += hook[g, 0]
+                dev[g, 1] += hook[g, 1]
+        hook = dev
+        has_hook = True
     half_pi = math.pi / 2
     for g in range(params.shape[0]):
         t = wp[g, min(idx[g], n_wp[g] - 1)]
@@ -308,6 +319,7 @@ def _group_step(
         else:
             idx[g] += 1
             hold_left[g] = hold[g]
+    return True
 
 
 def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[np.int64], int]:
@@ -351,7 +363,10 @@ class Simulator:
     """Steps a swarm. Hooks let higher layers add terms without touching the step itself.
 
     ``robot_hook(sim) -> (N, 2)`` adds to every robot's control before integration;
-    ``group_hook(sim) -> (G, 2)`` adds to every group centre's acceleration (eq. 7's forces).
+    ``group_hook(sim) -> (G, 2)`` adds to every group centre's acceleration. Eq. 7's
+    congestion term is built in: ``congestion_gain`` (k3, one per group, or None for off) adds
+    ``control.group.deviation_forces(params, k3)``, computed in the compiled group step; with a
+    hook too, the two are summed before the ``max_group_accel`` limit.
 
     The compiled step (engine ``"numba"``), with no Python loop over robots, pairs or groups:
 
@@ -390,6 +405,7 @@ class Simulator:
         config: SimConfig | None = None,
         robot_hook: Callable[[Simulator], FloatArray] | None = None,
         group_hook: Callable[[Simulator], FloatArray] | None = None,
+        congestion_gain: ArrayLike | None = None,
     ) -> None:
         if len(groups) != state.n_groups:
             raise ValueError("one GroupSpec per group is needed")
@@ -399,6 +415,7 @@ class Simulator:
             raise ValueError(f"unknown engine {self.config.engine!r}")
         self.robot_hook = robot_hook
         self.group_hook = group_hook
+        self.congestion_gain = congestion_gain
         self.step_count = 0
         g = groups
         self._k1 = np.array([x.robot_gains.k1 for x in g], dtype=float)
@@ -434,6 +451,7 @@ class Simulator:
         self._p_out = np.empty((len(g), 5))
         self._r_out = np.empty((len(g), 5))
         self._no_hook = np.zeros((len(g), 2))
+        self._dev = np.zeros((len(g), 2))
         # Accumulated measurements.
         self.rebuilds = 0  # of the compiled engine's cell and Verlet lists
         self.contacts = 0
@@ -446,6 +464,23 @@ class Simulator:
         #: Set to a dict to accumulate seconds per phase of the step (profiling; off by default).
         self.phase_times: dict[str, float] | None = None
         self._adopt(state)
+
+    @property
+    def congestion_gain(self) -> FloatArray | None:
+        """Eq. 7's k3 per group, ``(G,)``, or None: no congestion term."""
+        return self._k3
+
+    @congestion_gain.setter
+    def congestion_gain(self, value: ArrayLike | None) -> None:
+        if value is None:
+            self._k3 = None
+            return
+        k3 = np.asarray(value, dtype=float)
+        if k3.ndim > 1 or (k3.ndim == 1 and len(k3) != len(self.groups)):
+            raise ValueError(f"congestion_gain: expected one k3 per group ({len(self.groups)})")
+        if not np.all(np.isfinite(k3)):
+            raise ValueError("congestion_gain must be finite")
+        self._k3 = np.ascontiguousarray(np.broadcast_to(k3, len(self.groups)))
 
     def _lap(self, phase: str, t0: float) -> float:
         t = time.perf_counter()
@@ -636,8 +671,13 @@ class Simulator:
         s = self._view
         a = pd_accel(s.params, s.rates, self.current_targets(), self._kp, self._kd)
         a[:, :2] = clip_norm(a[:, :2], self._max_accel)
-        if self.group_hook is not None:
-            a[:, :2] += clip_norm(self.group_hook(self), self._max_group_accel)
+        if self._k3 is not None or self.group_hook is not None:
+            extra = np.zeros((len(self.groups), 2))
+            if self._k3 is not None:
+                extra = deviation_forces(s.params, self._k3)
+            if self.group_hook is not None:
+                extra = extra + self.group_hook(self)
+            a[:, :2] += clip_norm(extra, self._max_group_accel)
         return a
 
     # -- the step ----------------------------------------------------------------------------
@@ -675,13 +715,16 @@ class Simulator:
         params = np.ascontiguousarray(s.params, dtype=float)
         rates = np.ascontiguousarray(s.rates, dtype=float)
         p_out, r_out = self._p_out, self._r_out
-        _group_step(
+        k3 = self._no_hook[:, 0] if self._k3 is None else self._k3
+        if not _group_step(
             params, rates, self._wp, self._n_wp, self.waypoint_index, self.hold_left,
-            self._hold, self.arrived, hook, self.group_hook is not None, self._kp, self._kd,
-            self._max_accel, self._max_group_accel, self._max_speed, self._max_ang,
-            self._max_shape, self._pos_tol, self._ang_tol, self._shape_tol, self._pass,
-            self._speed_tol, self.config.dt, p_out, r_out,
-        )  # fmt: skip
+            self._hold, self.arrived, hook, self.group_hook is not None, k3,
+            self._k3 is not None, self._dev, self._kp, self._kd, self._max_accel,
+            self._max_group_accel, self._max_speed, self._max_ang, self._max_shape,
+            self._pos_tol, self._ang_tol, self._shape_tol, self._pass, self._speed_tol,
+            self.config.dt, p_out, r_out,
+        ):  # fmt: skip
+            raise ValueError("ellipse parameters must be finite with positive semi-axes")
         # The previous arrays become next step's outputs: a params array kept by a caller
         # would change under it, so hand out new ones (as integrate_abstraction does) instead.
         self._p_out, self._r_out = np.empty_like(p_out), np.empty_like(r_out)
