@@ -95,6 +95,8 @@ def test_bad_scenarios_give_one_line_and_exit_2(tmp_path, case):
 def test_bench_rejects_an_unknown_comparison():
     r = swarmnav("bench", "--robots", "100", "--compare", "gazebo")
     assert r.returncode == 2 and r.stderr.startswith("error: --compare")
+    r = swarmnav("bench", "--robots", "100", "--groups", "1,many")
+    assert r.returncode == 2 and r.stderr.startswith("error: --groups")
 
 
 def test_missing_file_and_bad_options(tmp_path):

@@ -407,6 +407,45 @@ def test_rvo2_runs_the_same_held_workload_and_the_ratio_is_reported():
     assert speedup({rate: 1.0e6}, {rate: 3.0e6}) == 0.33
 
 
+def test_repeated_bench_interleaves_the_runs_and_reports_medians(monkeypatch):
+    from swarmnav.experiments import bench
+
+    # Figures given by hand: each run's throughput says which run it is.
+    calls = []
+    fake = {("numba", 1): [4.0e7, 2.0e7, 3.0e7], ("numba", 100): [2.0e7, 2.0e7, 2.0e7],
+            ("rvo2", 1): [1.0e6, 2.0e6, 1.0e6], ("rvo2", 100): [1.0e6, 1.0e6, 1.0e6]}  # fmt: skip
+
+    def run_child(n, groups, steps, engine):
+        k = sum(1 for c in calls if c[1:] == (groups, engine))
+        calls.append((n, groups, engine))
+        return {"engine": "rvo2" if engine == "rvo2" else "swarmnav", "robots": n,
+                "groups": groups, "steps": steps, "peak_rss_mb": 10.0 + k,
+                "robot_steps_per_s": fake[engine, groups][k], "wall_s": 1.0}  # fmt: skip
+
+    monkeypatch.setattr(bench, "_run_child", run_child)
+    lines = list(bench.run_bench([500], [1, 100], 5, compare="rvo2", repeat=3))
+    # Round after round, each group count with RVO2 right after it.
+    assert calls == [(500, 1, "numba"), (500, 1, "rvo2"), (500, 100, "numba"),
+                     (500, 100, "rvo2")] * 3  # fmt: skip
+    runs, medians = lines[:12], lines[12:]
+    assert [x["run"] for x in runs] == [1] * 4 + [2] * 4 + [3] * 4
+    assert [x["swarmnav_over_rvo2"] for x in runs if x["engine"] == "rvo2"] == [
+        40.0, 20.0, 10.0, 20.0, 30.0, 20.0]  # fmt: skip
+    assert [x["slowdown"] for x in runs if "slowdown" in x] == [2.0, 1.0, 1.5]
+    ours1, rvo1, ours100, rvo100 = medians
+    assert ours1["statistic"] == "median" and ours1["runs"] == 3 and "run" not in ours1
+    assert ours1["robot_steps_per_s"] == 3.0e7 and ours1["peak_rss_mb"] == 12.0
+    assert rvo1["swarmnav_over_rvo2"] == 30.0 and rvo1["robot_steps_per_s"] == 1.0e6
+    assert rvo1["swarmnav_over_rvo2_runs"] == [40.0, 10.0, 30.0]
+    assert ours100["slowdown"] == 1.5 and ours100["baseline_groups"] == 1
+    assert rvo100["swarmnav_over_rvo2"] == 20.0
+    # One round: no median lines.
+    calls.clear()
+    assert len(list(bench.run_bench([500], 1, 5, compare="rvo2"))) == 2
+    with pytest.raises(ValueError):
+        list(bench.run_bench([500], [], 5))
+
+
 def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
     state, specs = _small_swarm(seed=7)
     sims = [Simulator(_copy_state(state), specs, SimConfig(dt=0.05)) for _ in range(3)]

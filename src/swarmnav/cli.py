@@ -172,8 +172,13 @@ def bench(
     robots: Annotated[
         str, typer.Option(help="Robot counts: --robots 1000 10000, or 1000,10000.")
     ] = "1000,10000",
-    groups: Annotated[int, typer.Option(help="Number of groups.", min=1)] = 1,
+    groups: Annotated[
+        str, typer.Option(help="Number of groups, or several to compare: 1,100.")
+    ] = "1",
     steps: Annotated[int, typer.Option(help="Timed steps per size.", min=1)] = 50,
+    repeat: Annotated[
+        int, typer.Option(help="Rounds per size, interleaved; then a median line.", min=1)
+    ] = 1,
     engine: Annotated[str, typer.Option(help="numba or reference.")] = "numba",
     compare: Annotated[
         str | None, typer.Option(help="Also run each size through another simulator: rvo2.")
@@ -188,6 +193,12 @@ def bench(
         fail(f"--robots: expected integers, got {' '.join([robots, *ctx.args])}")
     if not sizes or min(sizes) < 1:
         fail("--robots: give at least one positive count")
+    try:
+        counts = [int(x) for x in groups.split(",") if x]
+    except ValueError:
+        fail(f"--groups: expected integers, got {groups}")
+    if not counts or min(counts) < 1:
+        fail("--groups: give at least one positive count")
     if engine not in ("numba", "reference"):
         fail(f"--engine: unknown engine {engine!r} (numba or reference)")
     if compare not in (None, "rvo2"):
@@ -197,7 +208,7 @@ def bench(
             import pyrvo  # noqa: F401
         except ImportError:
             fail("--compare: rvo2 needs the pyrvo package (pip install 'swarmnav[bench]')")
-    for line in run_bench(sizes, groups, steps, engine, compare=compare):
+    for line in run_bench(sizes, counts, steps, engine, compare=compare, repeat=repeat):
         print(json.dumps(line), flush=True)
 
 

@@ -220,28 +220,89 @@ def speedup(ours: dict[str, Any], theirs: dict[str, Any]) -> float:
     return round(ours["robot_steps_per_s"] / theirs["robot_steps_per_s"], 2)
 
 
+#: The fields of a result line that describe the workload, not one run's measurement.
+_SAME_IN_EVERY_RUN = ("engine", "robots", "groups", "steps", "dt", "density", "threads", "cpus",
+                      "bytes_per_robot", "group_forces", "baseline_groups")  # fmt: skip
+
+
+def summarise(lines: list[dict[str, Any]], paired: list[float], key: str) -> dict[str, Any]:
+    """The median line of repeated runs of one engine on one workload.
+
+    ``lines`` are the runs' result lines; ``paired`` a ratio measured run by run (each run
+    against its partner run, timed next to it), stored under ``key`` as its median, or nothing
+    if empty. The figures of every run are kept, as ``*_runs``.
+    """
+    rates = [x["robot_steps_per_s"] for x in lines]
+    out = {
+        **{k: lines[-1][k] for k in _SAME_IN_EVERY_RUN if k in lines[-1]},
+        "statistic": "median",
+        "runs": len(lines),
+        "robot_steps_per_s": round(statistics.median(rates), 1),
+        "robot_steps_per_s_runs": rates,
+        "peak_rss_mb": max(x["peak_rss_mb"] for x in lines),
+        "wall_s": round(sum(x["wall_s"] for x in lines), 4),
+    }
+    if paired:
+        out[key] = round(statistics.median(paired), 2)
+        out[f"{key}_runs"] = paired
+    return out
+
+
 def run_bench(
     robots: list[int],
-    groups: int,
+    groups: int | list[int],
     steps: int,
     engine: str = "numba",
     compare: str | None = None,
+    repeat: int = 1,
 ) -> Iterator[dict[str, Any]]:
-    """Yield one result dict per size (and per compared engine), each from a fresh process.
+    """Yield one result dict per run, each from a fresh process.
 
-    ``compare="rvo2"`` also runs every size through RVO2 (see the module docstring).
+    For every size, ``repeat`` rounds; a round runs every group count in turn (and, with
+    ``compare="rvo2"``, RVO2 right after each: see the module docstring). So the figures that
+    are compared were timed next to each other, under the same load:
+    ``swarmnav_over_rvo2`` on RVO2's line is against the swarmnav run just before it, and
+    ``slowdown`` on the swarmnav line of a later group count is the first group count's
+    throughput over this one's, in the same round (``baseline_groups`` names it). With
+    ``repeat > 1``, after a size's rounds, one median line per engine and group count
+    (:func:`summarise`, ``"statistic": "median"``).
     """
     if engine not in ("numba", "reference"):
         raise ValueError(f"unknown engine {engine!r}")
     if compare not in (None, "rvo2"):
         raise ValueError(f"unknown comparison {compare!r} (rvo2)")
+    counts = [groups] if isinstance(groups, int) else list(groups)
+    if not counts or repeat < 1:
+        raise ValueError("give at least one group count and one repeat")
     for n in robots:
-        ours = _run_child(n, groups, steps, engine)
-        yield ours
-        if compare is not None:
-            theirs = _run_child(n, groups, steps, compare)
-            theirs["swarmnav_over_rvo2"] = speedup(ours, theirs)
-            yield theirs
+        ours_runs: dict[int, list[dict[str, Any]]] = {g: [] for g in counts}
+        theirs_runs: dict[int, list[dict[str, Any]]] = {g: [] for g in counts}
+        for r in range(repeat):
+            for g in counts:
+                ours = _run_child(n, g, steps, engine)
+                if repeat > 1:
+                    ours["run"] = r + 1
+                if g != counts[0]:
+                    ours["baseline_groups"] = counts[0]
+                    ours["slowdown"] = speedup(ours_runs[counts[0]][r], ours)
+                ours_runs[g].append(ours)
+                yield ours
+                if compare is not None:
+                    theirs = _run_child(n, g, steps, compare)
+                    if repeat > 1:
+                        theirs["run"] = r + 1
+                    theirs["swarmnav_over_rvo2"] = speedup(ours, theirs)
+                    theirs_runs[g].append(theirs)
+                    yield theirs
+        if repeat == 1:
+            continue
+        for g in counts:
+            runs = ours_runs[g]
+            slow = [x["slowdown"] for x in runs if "slowdown" in x]
+            yield summarise(runs, slow, "slowdown")
+            if theirs_runs[g]:
+                ratios = [x["swarmnav_over_rvo2"] for x in theirs_runs[g]]
+                yield summarise(theirs_runs[g], ratios, "swarmnav_over_rvo2")
 
 
 if __name__ == "__main__":
