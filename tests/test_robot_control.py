@@ -196,3 +196,32 @@ def test_the_gradient_skipped_deep_inside_or_far_outside_is_negligible(rng):
         peak = math.sqrt(2 * gamma / math.e)
         worst = max(worst, float(np.abs(u - exact).max()) / peak)
     assert worst < 1e-17
+
+
+def test_vectorised_exp_is_within_two_ulps_of_libm(rng):
+    # exp_batch replaces math.exp in the batched grad U; it must agree with libm to rounding,
+    # over the arguments grad U gives it (-gamma phi^2 > -NEGLIGIBLE_ARG, with margin) and
+    # down to its floor.
+    import numba
+
+    from swarmnav.control.robot import exp_batch
+
+    @numba.njit
+    def run(x):
+        y = x.copy()
+        exp_batch(len(y), y, np.empty(len(y), dtype=np.int64))
+        return y
+
+    x = np.concatenate(
+        (
+            np.linspace(-80.0, 0.0, 100_001),
+            -rng.exponential(5.0, 50_000),
+            rng.uniform(-708.0, 0.0, 50_000),
+            [0.0, -1e-300, -0.5 * math.log(2)],
+        )
+    )
+    ref = np.array([math.exp(v) for v in x])
+    err = np.abs(run(x) - ref) / np.spacing(ref)
+    assert err.max() <= 2.0
+    # Below the floor (subnormal results), exp(-708): still < 4e-308.
+    assert np.all(run(np.array([-708.5, -745.0, -1e4])) == run(np.array([-708.0]))[0])

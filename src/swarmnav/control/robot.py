@@ -107,8 +107,53 @@ GRAD_BATCH = 128
 _GRAD_ROWS = 14
 
 
+# exp in SIMD lanes (libm's is a call per value): 2^n exp(r), n = round(x / ln 2), with
+# Cody and Waite's two-part ln 2 and a degree-13 Taylor polynomial on |r| <= ln(2) / 2
+# (truncation below 1e-17 relative); within 2 ulps of libm over the range used (tested).
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+#: 1.5 * 2^52: added to a float below 2^51, rounds it to an integer held in the low bits.
+_ROUND = 6755399441055744.0
+_ROUND_BITS = 0x4338000000000000
+#: Below this, 2^n would be subnormal: exp is taken as exp(-708) (< 4e-308) there.
+_EXP_FLOOR = -708.0
+
+
 @numba.njit(cache=True, inline="always")
-def _grad_u_batch(m, sc):  # pragma: no cover - compiled
+def exp_batch(m, x, bits):  # pragma: no cover - compiled
+    """``x[:m] = exp(x[:m])`` in loops the compiler vectorises; ``bits`` (int64, >= m) is
+    scratch. Arguments below -708 give exp(-708)."""
+    two_n = bits.view(np.float64)
+    for q in range(m):
+        v = max(x[q], _EXP_FLOOR)
+        t = v * _LOG2E + _ROUND
+        n = t - _ROUND
+        two_n[q] = t
+        x[q] = (v - n * _LN2_HI) - n * _LN2_LO
+    for q in range(m):
+        bits[q] = (bits[q] - _ROUND_BITS + 1023) << 52
+    for q in range(m):
+        r = x[q]
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        x[q] = p * two_n[q]
+
+
+@numba.njit(cache=True, inline="always")
+def _grad_u_batch(m, sc, bits):  # pragma: no cover - compiled
     """grad U for the ``m`` points of a batch: geometry.ellipse.potential_grad's formula,
     arranged for speed, in loops without a branch but the exponential's (so that the compiler
     puts them in SIMD lanes).
@@ -136,9 +181,7 @@ def _grad_u_batch(m, sc):  # pragma: no cover - compiled
         u_[q] = -gamma[q] * ph * ph
         inv_rho_[q] = w * inv_rw
         inv_dh_[q] = inv_dh
-    for q in range(m):
-        # exp underflows to exactly 0 below -745.2, where libm takes a slow path: skip it.
-        u_[q] = math.exp(u_[q]) if u_[q] > -746.0 else 0.0
+    exp_batch(m, u_, bits)
     for q in range(m):
         rho = rho_[q]
         ph = ph_[q]
@@ -165,14 +208,14 @@ def _grad_u_batch(m, sc):  # pragma: no cover - compiled
 @numba.njit(cache=True, inline="always")
 def _batch_scratch():  # pragma: no cover - compiled
     # The scratch of _own_terms_batch, one per task: (idx, sc, ox, oy).
-    return (np.empty((2, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
+    return (np.empty((3, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
             np.empty(GRAD_BATCH), np.empty(GRAD_BATCH))  # fmt: skip
 
 
 @numba.njit(cache=True, inline="always")
 def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
-    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (2, GRAD_BATCH) and sc are
+    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (3, GRAD_BATCH) and sc are
     # scratch. table columns: x, y, cos, sin, s, t,
     # gamma, k1, k2, delta, k_rep, and the squared radii inside / outside which U is
     # negligible (NEGLIGIBLE_ARG): most robots of a large group skip grad U altogether.
@@ -202,7 +245,7 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         sc[4, q] = table[g, 6]
         sc[5, q] = table[g, 2]
         sc[6, q] = table[g, 3]
-    _grad_u_batch(m, sc)
+    _grad_u_batch(m, sc, idx[2])
     for q in range(m):
         ox[idx[0, q]] = sc[7, q]
         oy[idx[0, q]] = sc[8, q]
