@@ -50,21 +50,42 @@ def test_neighbour_pairs_match_brute_force(rng):
         np.testing.assert_array_equal(pairs, np.column_stack((i, j)))
 
 
-def test_partner_list_holds_each_close_pair_once(rng):
-    from swarmnav.geometry.cells import partner_list
+def test_verlet_list_holds_each_close_pair_once(rng):
+    from swarmnav.geometry.cells import VerletList
+
+    def brute(srt, reach):
+        d = squareform(pdist(srt))
+        i, j = np.nonzero(np.triu(d < reach, k=1))
+        return np.column_stack((i, j))
 
     for spread, reach in ((2.0, 0.9), (10.0, 0.9), (300.0, 5.0)):
         pos = rng.uniform(-spread, spread, (900, 2))
         cl = build_cell_list(pos, reach)
         srt = np.ascontiguousarray(pos[cl.order])  # robots stored sorted by cell
-        offsets = np.zeros(len(pos) + 1, dtype=np.int64)
-        partners = partner_list(srt, cl.start, cl.nx, cl.ny, reach, offsets)
-        k = np.repeat(np.arange(len(pos)), np.diff(offsets))
-        listed = np.column_stack((k, partners[: offsets[-1]]))
+        verlet = VerletList(len(pos))
+        verlet.build(srt, cl.start, cl.nx, cl.ny, reach)
+        listed = verlet.pairs(cl.start, cl.nx, cl.ny)
         assert np.all(listed[:, 0] < listed[:, 1])  # each as (earlier slot, later slot)
-        d = squareform(pdist(srt))
-        i, j = np.nonzero(np.triu(d < reach, k=1))
-        np.testing.assert_array_equal(listed[np.lexsort(listed.T[::-1])], np.column_stack((i, j)))
+        np.testing.assert_array_equal(listed[np.lexsort(listed.T[::-1])], brute(srt, reach))
+    # Rebuilt in place on the same grid, each row's room sized by its last count: robots moved
+    # a little fit that room (one scan); robots packed into the lower rows outgrow it (the
+    # scan runs again). The list stays exact.
+    pos = rng.uniform(0.0, 20.0, (2000, 2))
+    pos[:2] = ((0.0, 0.0), (20.0, 20.0))  # keeps the box, hence the grid
+    moved = pos + rng.uniform(-0.05, 0.05, pos.shape)
+    packed = pos.copy()
+    packed[:, 1] = rng.uniform(0.0, 5.0, len(pos))
+    verlet = VerletList(len(pos))
+    for new, scans in ((pos, None), (moved, 1), (packed, 2)):
+        new[:2] = pos[:2]
+        cl = build_cell_list(new, 0.9)
+        assert (cl.nx, cl.ny) == (23, 23)
+        srt = np.ascontiguousarray(new[cl.order])
+        before = verlet.scans
+        verlet.build(srt, cl.start, cl.nx, cl.ny, 0.9)
+        assert scans is None or verlet.scans - before == scans
+        listed = verlet.pairs(cl.start, cl.nx, cl.ny)
+        np.testing.assert_array_equal(listed[np.lexsort(listed.T[::-1])], brute(srt, 0.9))
 
 
 def test_cell_list_holds_every_robot_once(rng):

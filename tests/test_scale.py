@@ -362,8 +362,9 @@ def test_state_and_index_take_at_most_256_bytes_per_robot():
         mem = sim.memory_bytes()
         # The figure is a sum over the real arrays: check it against them.
         robots = sum(a.nbytes for a in sim._cur.arrays()) + sim._pos_built.nbytes
-        lists = (sim._cell, sim._order, sim._start, sim._offsets, sim._partners)
-        assert mem["engine"] == robots and mem["cells"] == sum(a.nbytes for a in lists)
+        lists = (sim._cell, sim._order, sim._start)
+        assert mem["engine"] == robots
+        assert mem["cells"] == sum(a.nbytes for a in lists) + sim._verlet.nbytes
         assert mem["state"] >= 48 * 100_000
         assert mem["bytes_per_robot"] <= 256, mem
 

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.cells import CHUNK, CellList, build_cell_list, n_chunks, partner_list
+from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF, contains, potential_grad
 
 FloatArray = NDArray[np.float64]
@@ -337,26 +337,28 @@ def pair_forces(
     order = cells.order
     pos = np.ascontiguousarray(positions[order], dtype=np.float64)
     reach = float(table[:, 9].max(initial=0.0))
-    offsets = np.zeros(len(pos) + 1, dtype=np.int64)
-    partners = partner_list(pos, cells.start, cells.nx, cells.ny, reach, offsets)
+    verlet = VerletList(len(pos))
+    verlet.build(pos, cells.start, cells.nx, cells.ny, reach)
     row_gap = np.full(cells.ny, np.inf)
     for parity in (0, 1):
         listed_pair_forces(
             pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
-            cells.start, cells.nx, cells.ny, offsets, partners, table, reach * reach, acc,
-            best2, row_gap, parity,
+            cells.start, cells.nx, cells.ny, verlet.offsets, verlet.row_end, verlet.partners,
+            table, reach * reach, acc, best2, row_gap, parity,
         )  # fmt: skip
     return float(row_gap.min(initial=np.inf))
 
 
 @numba.njit(cache=True, parallel=True)
 def listed_pair_forces(
-    pos, grp, rad, start, nx, ny, offsets, partners, table, cut2, acc, best2, row_gap, parity
-):  # pragma: no cover - compiled
-    """Sum of F_r over a Verlet list (``geometry.cells.partner_list``) of robots stored sorted
+    pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc, best2, row_gap,
+    parity,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Sum of F_r over a Verlet list (``geometry.cells.VerletList``) of robots stored sorted
     by cell, each pair within the largest delta (``cut2`` its square) once, its force added to
     both robots (Newton's third law): slot ``k``'s candidates are
-    ``partners[offsets[k]:offsets[k + 1]]``, all in its own row of cells or the next.
+    ``partners[offsets[k]:offsets[k + 1]]`` (``row_end[cy]`` ends a row's last slot's), all in
+    its own row of cells or the next.
 
     A call takes the rows of one ``parity``: a row writes only to its own slots and to the next
     row's, so rows of one parity never write to the same slots and run in parallel, each in
@@ -366,14 +368,16 @@ def listed_pair_forces(
     for r in numba.prange((ny - parity + 1) // 2):
         cy = 2 * r + parity
         gap_other = np.inf
-        for k in range(start[cy * nx], start[(cy + 1) * nx]):
+        k_end = start[(cy + 1) * nx]
+        for k in range(start[cy * nx], k_end):
+            q_end = offsets[k + 1] if k + 1 < k_end else row_end[cy]
             px = pos[k, 0]
             py = pos[k, 1]
             gi = grp[k]
             ri = rad[k]
             delta = table[gi, 9]
             k_rep = table[gi, 10]
-            for q in range(offsets[k], offsets[k + 1]):
+            for q in range(offsets[k], q_end):
                 kk = partners[q]
                 dx = px - pos[kk, 0]
                 dy = py - pos[kk, 1]

@@ -318,60 +318,115 @@ def half_stencil(k, cx, row, nx, ny, start):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _partners_in(k, lo, hi, px, py, positions, reach2, m, partners, fill):  # pragma: no cover
-    # Slots lo .. hi - 1 closer than sqrt(reach2) to (px, py): counted, or written from m.
+def _partners_in(lo, hi, px, py, positions, reach2, m, limit, need, partners):  # pragma: no cover
+    # Slots lo .. hi - 1 closer than sqrt(reach2) to (px, py), written from m on without a
+    # branch (which robot is close is unpredictable): every candidate is written, and m moves
+    # on past the close ones only, never past limit. need counts them all.
     for kk in range(lo, hi):
         dx = px - positions[kk, 0]
         dy = py - positions[kk, 1]
-        if dx * dx + dy * dy < reach2:
-            if fill:
-                partners[m] = kk
-            m += 1
-    return m
+        close = dx * dx + dy * dy < reach2
+        partners[m] = kk
+        m = min(m + close, limit)
+        need += close
+    return m, need
 
 
 @numba.njit(cache=True, parallel=True)
-def _partner_rows(
-    positions, start, nx, ny, reach2, offsets, partners, fill
+def _fill_rows(
+    positions, start, nx, ny, reach2, row_base, offsets, partners, row_end, need
 ):  # pragma: no cover - compiled
-    # Per slot, the later slots closer than sqrt(reach2): counted into offsets[k + 1], or
-    # (fill) written at partners[offsets[k]:]. Rows are independent: one per task.
+    # Row cy's slots write their partners from row_base[cy] on, within the row's room (its
+    # last entry, row_base[cy + 1] - 1, only takes the last candidate's write); slot k's
+    # start at offsets[k], the row's end at row_end[cy]; need[cy] is how many the row has,
+    # more than its room if it overflowed. Rows are independent: one per task.
     for cy in numba.prange(ny):
         row = cy * nx
+        m = row_base[cy]
+        limit = row_base[cy + 1] - 1
+        count = 0
         for cx in range(nx):
             for k in range(start[row + cx], start[row + cx + 1]):
                 same_hi, lo, hi = half_stencil(k, cx, row, nx, ny, start)
                 px = positions[k, 0]
                 py = positions[k, 1]
-                m = offsets[k] if fill else 0
-                m = _partners_in(k, k + 1, same_hi, px, py, positions, reach2, m, partners, fill)
-                m = _partners_in(k, lo, hi, px, py, positions, reach2, m, partners, fill)
-                if not fill:
-                    offsets[k + 1] = m
+                offsets[k] = m
+                m, count = _partners_in(k + 1, same_hi, px, py, positions, reach2, m, limit,
+                                        count, partners)  # fmt: skip
+                m, count = _partners_in(lo, hi, px, py, positions, reach2, m, limit, count,
+                                        partners)  # fmt: skip
+        row_end[cy] = m
+        need[cy] = count
 
 
-def partner_list(
-    positions: NDArray[np.float64],
-    start: NDArray[np.int64],
-    nx: int,
-    ny: int,
-    reach: float,
-    offsets: NDArray[np.int64],
-    partners: NDArray[np.int32] | None = None,
-) -> NDArray[np.int32]:
-    """A Verlet list: for robots stored sorted by cell (cells of side >= ``reach``, robots of
-    cell ``c`` at slots ``start[c]:start[c + 1]``), each slot's later partners closer than
-    ``reach``, once per pair: slot ``k``'s are ``partners[offsets[k]:offsets[k + 1]]``, in a
-    fixed order. ``offsets`` (N + 1) is filled in place; ``partners`` is reused if big enough,
-    else a new array (some headroom added) is returned.
+class VerletList:
+    """A Verlet list, rebuilt in place: for robots stored sorted by cell (cells of side
+    >= ``reach``, robots of cell ``c`` at slots ``start[c]:start[c + 1]``), each slot's later
+    partners closer than ``reach``, once per pair, in a fixed order.
+
+    Slot ``k`` of row of cells ``cy`` (slots ``start[cy nx] .. start[(cy + 1) nx] - 1``) has
+    its partners at ``partners[offsets[k]:end]``, ``end`` being ``offsets[k + 1]``, or
+    ``row_end[cy]`` for the row's last slot (rows have room to spare between them).
+
+    One scan: each row writes into room sized from its count at the previous build (plus an
+    eighth and 8), so there is no counting pass; a row that outgrew its room (rare) gets room
+    for what it found and the scan runs again. The first build, or one on a grid with another
+    number of rows, starts from an estimate: the mean count per robot times the row's robots.
     """
-    n = len(positions)
-    offsets[0] = 0
-    empty = np.zeros(0, dtype=np.int32)
-    _partner_rows(positions, start, nx, ny, reach * reach, offsets, empty, False)
-    np.cumsum(offsets[1 : n + 1], out=offsets[1 : n + 1])
-    total = int(offsets[n])
-    if partners is None or len(partners) < total:
-        partners = np.empty(total + total // 4 + 16, dtype=np.int32)
-    _partner_rows(positions, start, nx, ny, reach * reach, offsets, partners, True)
-    return partners
+
+    def __init__(self, n: int) -> None:
+        self.offsets = np.zeros(n + 1, dtype=np.int64)
+        self.partners = np.zeros(0, dtype=np.int32)
+        self.row_base = np.zeros(1, dtype=np.int64)
+        self.row_end = np.zeros(0, dtype=np.int64)
+        self.need = np.zeros(0, dtype=np.int64)
+        self._per_robot = 4.0  # partners per robot, for the estimate
+        self.scans = 0  # fill scans run, over all builds
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by this list's arrays."""
+        arrays = (self.offsets, self.partners, self.row_base, self.row_end, self.need)
+        return sum(a.nbytes for a in arrays)
+
+    def build(
+        self,
+        positions: NDArray[np.float64],
+        start: NDArray[np.int64],
+        nx: int,
+        ny: int,
+        reach: float,
+    ) -> None:
+        """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``."""
+        if len(self.need) == ny:
+            room = self.need + self.need // 8 + 8
+        else:  # no count per row to go by
+            robots = np.diff(start[0 : nx * ny + 1 : nx])
+            room = np.ceil(robots * self._per_robot).astype(np.int64) + 8
+            self.need = np.zeros(ny, dtype=np.int64)
+            self.row_end = np.zeros(ny, dtype=np.int64)
+        while True:
+            self.row_base = np.zeros(ny + 1, dtype=np.int64)
+            np.cumsum(room + 1, out=self.row_base[1:])
+            total = int(self.row_base[-1])
+            if len(self.partners) < total:
+                self.partners = np.empty(total + total // 4 + 16, dtype=np.int32)
+            _fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
+                       self.partners, self.row_end, self.need)  # fmt: skip
+            self.scans += 1
+            if np.all(self.need <= room):
+                break
+            room = np.maximum(room, self.need + self.need // 8 + 8)
+        n = len(positions)
+        self._per_robot = 1.125 * float(self.need.sum()) / max(n, 1) + 0.5
+
+    def pairs(self, start: NDArray[np.int64], nx: int, ny: int) -> NDArray[np.int64]:
+        """The listed pairs as ``(slot, partner slot)`` rows, slot by slot (for inspection)."""
+        out = []
+        for cy in range(ny):
+            k0, k1 = int(start[cy * nx]), int(start[(cy + 1) * nx])
+            for k in range(k0, k1):
+                end = self.offsets[k + 1] if k + 1 < k1 else self.row_end[cy]
+                for q in range(self.offsets[k], end):
+                    out.append((k, int(self.partners[q])))
+        return np.array(out, dtype=np.int64).reshape(-1, 2)

@@ -39,12 +39,12 @@ from swarmnav.control.robot import (
 )
 from swarmnav.geometry.cells import (
     CHUNK,
+    VerletList,
     _assign,
     _bounds,
     _counting_sort,
     _grid,
     n_chunks,
-    partner_list,
 )
 from swarmnav.geometry.ellipse import contains
 from swarmnav.sim import physics
@@ -373,7 +373,7 @@ class Simulator:
     1. when needed, a rebuild: a stable counting sort of the robots by cell (side
        ``(1 + VERLET_SKIN) * max(delta, 2 r_max)``), the robots' arrays permuted into that
        order (memory locality), and a Verlet list of the pairs closer than that side
-       (``geometry.cells.partner_list``). It is needed on the first step, after positions
+       (``geometry.cells.VerletList``). It is needed on the first step, after positions
        were changed from outside, and once a robot has moved half the skin from where it was
        at the last rebuild (every pair now within delta was then within delta + skin);
     2. the repulsion (``robot.listed_pair_forces``): every listed pair within delta once, its
@@ -513,8 +513,7 @@ class Simulator:
         self._cell = np.zeros(n, dtype=np.int64)
         self._order = np.zeros(n, dtype=np.int64)
         self._start = np.zeros(2, dtype=np.int64)
-        self._offsets = np.zeros(n + 1, dtype=np.int64)
-        self._partners = np.zeros(0, dtype=np.int32)
+        self._verlet = VerletList(n)
         self._grid: tuple[float, float, float, int, int] = (0.0, 0.0, 1.0, 1, 1)
         self._far = 0.0  # largest distance of a robot from where it was at the last rebuild
         self._list_valid = False
@@ -619,7 +618,7 @@ class Simulator:
         _gather(c.rad, order, self._best2)
         c.rad[:] = self._best2
         self._best2[:] = np.inf
-        self._partners = partner_list(c.pos, start, nx, ny, reach, self._offsets, self._partners)
+        self._verlet.build(c.pos, start, nx, ny, reach)
         self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
         if len(self._row_gap) < ny:
             self._row_gap = np.zeros(max(ny, int(1.25 * len(self._row_gap))))
@@ -643,8 +642,8 @@ class Simulator:
         }
         if self.config.engine == "numba":
             out["engine"] = sum(a.nbytes for a in self._cur.arrays()) + self._pos_built.nbytes
-            out["cells"] = sum(a.nbytes for a in (self._cell, self._order, self._start,
-                                                   self._offsets, self._partners))  # fmt: skip
+            out["cells"] = sum(a.nbytes for a in (self._cell, self._order, self._start))
+            out["cells"] += self._verlet.nbytes
             scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
                        self._dvel, self._extra, self._chunks, self._row_gap, self._table,
                        self._p_out, self._r_out]  # fmt: skip
@@ -775,9 +774,10 @@ class Simulator:
         _, _, size, nx, ny = self._grid
         start = self._start[: nx * ny + 1]
         row_gap = self._row_gap[:ny]
+        v = self._verlet
         for parity in (0, 1):
             listed_pair_forces(
-                c.pos, c.grp, c.rad, start, nx, ny, self._offsets, self._partners, self._table,
+                c.pos, c.grp, c.rad, start, nx, ny, v.offsets, v.row_end, v.partners, self._table,
                 self._cut2, self._acc, self._best2, row_gap, parity,
             )  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
