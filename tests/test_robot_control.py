@@ -67,9 +67,9 @@ def test_verlet_list_holds_each_close_pair_once(rng):
         listed = verlet.pairs(cl.start, cl.nx, cl.ny)
         assert np.all(listed[:, 0] < listed[:, 1])  # each as (earlier slot, later slot)
         np.testing.assert_array_equal(listed[np.lexsort(listed.T[::-1])], brute(srt, reach))
-    # Rebuilt in place on the same grid, each row's room sized by its last count: robots moved
-    # a little fit that room (one scan); robots packed into the lower rows outgrow it (the
-    # scan runs again). The list stays exact.
+    # Rebuilt in place, each row's room sized by the last build's partners per robot: robots
+    # moved a little fit that room (one scan); robots packed into the lower rows, denser,
+    # outgrow it (the scan runs again). The list stays exact.
     pos = rng.uniform(0.0, 20.0, (2000, 2))
     pos[:2] = ((0.0, 0.0), (20.0, 20.0))  # keeps the box, hence the grid
     moved = pos + rng.uniform(-0.05, 0.05, pos.shape)

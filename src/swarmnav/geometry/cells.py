@@ -368,11 +368,16 @@ class VerletList:
     its partners at ``partners[offsets[k]:end]``, ``end`` being ``offsets[k + 1]``, or
     ``row_end[cy]`` for the row's last slot (rows have room to spare between them).
 
-    One scan: each row writes into room sized from its count at the previous build (plus an
-    eighth and 8), so there is no counting pass; a row that outgrew its room (rare) gets room
-    for what it found and the scan runs again. The first build, or one on a grid with another
-    number of rows, starts from an estimate: the mean count per robot times the row's robots.
+    One scan: each row writes into room sized from its robots and the largest number of
+    partners per robot a row had at the previous build (rows of at least 32 robots), plus 15%
+    and 16, so there is no counting pass. (Sizing rows by their own previous count fails
+    often: a shift of the grid by a few cm moves a whole lattice row from one row of cells to
+    the next.) A row that outgrew its room gets room for what it found and the scan runs
+    again (``scans`` counts them).
     """
+
+    #: Rows with fewer robots than this do not set the rate (too noisy).
+    RATE_ROWS = 32
 
     def __init__(self, n: int) -> None:
         self.offsets = np.zeros(n + 1, dtype=np.int64)
@@ -380,7 +385,7 @@ class VerletList:
         self.row_base = np.zeros(1, dtype=np.int64)
         self.row_end = np.zeros(0, dtype=np.int64)
         self.need = np.zeros(0, dtype=np.int64)
-        self._per_robot = 4.0  # partners per robot, for the estimate
+        self.rate = 4.0  # partners per robot of the densest row at the last build
         self.scans = 0  # fill scans run, over all builds
 
     @property
@@ -398,11 +403,9 @@ class VerletList:
         reach: float,
     ) -> None:
         """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``."""
-        if len(self.need) == ny:
-            room = self.need + self.need // 8 + 8
-        else:  # no count per row to go by
-            robots = np.diff(start[0 : nx * ny + 1 : nx])
-            room = np.ceil(robots * self._per_robot).astype(np.int64) + 8
+        robots = np.diff(start[0 : nx * ny + 1 : nx])
+        room = np.ceil(robots * (1.15 * self.rate)).astype(np.int64) + 16
+        if len(self.need) != ny:
             self.need = np.zeros(ny, dtype=np.int64)
             self.row_end = np.zeros(ny, dtype=np.int64)
         while True:
@@ -410,15 +413,18 @@ class VerletList:
             np.cumsum(room + 1, out=self.row_base[1:])
             total = int(self.row_base[-1])
             if len(self.partners) < total:
-                self.partners = np.empty(total + total // 4 + 16, dtype=np.int32)
+                self.partners = np.empty(total + total // 8 + 16, dtype=np.int32)
             _fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
                        self.partners, self.row_end, self.need)  # fmt: skip
             self.scans += 1
             if np.all(self.need <= room):
                 break
-            room = np.maximum(room, self.need + self.need // 8 + 8)
-        n = len(positions)
-        self._per_robot = 1.125 * float(self.need.sum()) / max(n, 1) + 0.5
+            room = np.maximum(room, self.need + self.need // 8 + 16)
+        full = robots >= self.RATE_ROWS
+        if full.any():
+            self.rate = float((self.need[full] / robots[full]).max())
+        else:
+            self.rate = float(self.need.sum()) / max(int(robots.sum()), 1) * 1.5 + 0.5
 
     def pairs(self, start: NDArray[np.int64], nx: int, ny: int) -> NDArray[np.int64]:
         """The listed pairs as ``(slot, partner slot)`` rows, slot by slot (for inspection)."""
