@@ -487,11 +487,10 @@ def control_step(
                 reach = (rad[k] + r_max + disp + d_bound) * (1.0 + 1e-9)
                 # The nearest neighbour within delta stands for the nearest candidate as long as
                 # reach <= delta; otherwise the robot is flagged anyway.
-                if reach > table[grp[k], 9] or b2 < reach * reach:
-                    flag[k] = 1
-                    nflag += 1
-                else:
-                    flag[k] = 0
+                # (Without a branch: which robots are flagged is unpredictable.)
+                f = (reach > table[grp[k], 9]) | (b2 < reach * reach)
+                flag[k] = f
+                nflag += f
         chunks[c, 0] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
         chunks[c, 1] = dmax
         chunks[c, 2] = nflag
