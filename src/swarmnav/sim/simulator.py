@@ -167,6 +167,35 @@ def _gather(src, idx, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, parallel=True)
+def _permute_robots(
+    order, pos, vel, grp, rad, ids, pos_built, vel_tmp, int_tmp, rad_tmp
+):  # pragma: no cover - compiled
+    # Every robot array a[k] = a[order[k]], in one call (a rebuild's permutation), through
+    # scratch of each type; pos_built ends up holding the new positions, rad_tmp inf (it is
+    # the step's best2, which must be at rest then).
+    n = order.shape[0]
+    for k in numba.prange(n):
+        j = order[k]
+        pos_built[k, 0] = pos[j, 0]
+        pos_built[k, 1] = pos[j, 1]
+        vel_tmp[k, 0] = vel[j, 0]
+        vel_tmp[k, 1] = vel[j, 1]
+        int_tmp[k] = grp[j]
+        rad_tmp[k] = rad[j]
+    for k in numba.prange(n):
+        pos[k, 0] = pos_built[k, 0]
+        pos[k, 1] = pos_built[k, 1]
+        vel[k, 0] = vel_tmp[k, 0]
+        vel[k, 1] = vel_tmp[k, 1]
+        grp[k] = int_tmp[k]
+        rad[k] = rad_tmp[k]
+        int_tmp[k] = ids[order[k]]  # ids is not written before the last loop
+    for k in numba.prange(n):
+        ids[k] = int_tmp[k]
+        rad_tmp[k] = np.inf
+
+
+@numba.njit(cache=True, parallel=True)
 def _gather_changes(src, idx, out):  # pragma: no cover - compiled
     # out[k] = src[idx[k]] for (N, 2) arrays; returns how many rows changed.
     changed = 0
@@ -607,17 +636,8 @@ class Simulator:
         _assign(c.pos, x0, y0, size, nx, ny, self._cell)
         _counting_sort(self._cell, nx * ny, start, self._order)
         # Permute every robot array by the scratch of its type (acc and best2 are at rest).
-        order = self._order
-        _gather(c.pos, order, self._pos_built)
-        c.pos[:] = self._pos_built
-        _gather(c.vel, order, self._dvel)
-        c.vel[:] = self._dvel
-        for a in (c.grp, c.ids):
-            _gather(a, order, self._lst2)
-            a[:] = self._lst2
-        _gather(c.rad, order, self._best2)
-        c.rad[:] = self._best2
-        self._best2[:] = np.inf
+        _permute_robots(self._order, c.pos, c.vel, c.grp, c.rad, c.ids, self._pos_built,
+                        self._dvel, self._lst2, self._best2)  # fmt: skip
         self._verlet.build(c.pos, start, nx, ny, reach)
         self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
         if len(self._row_gap) < ny:
