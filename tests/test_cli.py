@@ -97,6 +97,8 @@ def test_bench_rejects_an_unknown_comparison():
     assert r.returncode == 2 and r.stderr.startswith("error: --compare")
     r = swarmnav("bench", "--robots", "100", "--groups", "1,many")
     assert r.returncode == 2 and r.stderr.startswith("error: --groups")
+    r = swarmnav("bench", "--robots", "100,0")
+    assert r.returncode == 2 and r.stderr.startswith("error: --robots: give at least one value")
 
 
 def test_missing_file_and_bad_options(tmp_path):

@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from swarmnav.cli_plan import bench_plan, plan
+from swarmnav.cli_plan import bench_plan, int_list, plan
 from swarmnav.cli_sweep import plot_sweep_cmd, sweep
 from swarmnav.experiments.scenario import METHODS, ScenarioError, bundled_names, load_scenario
 
@@ -187,18 +187,8 @@ def bench(
     """Measure simulator throughput; print one JSON object per line."""
     from swarmnav.experiments.bench import run_bench
 
-    try:
-        sizes = [int(x) for x in robots.split(",") if x] + [int(x) for x in ctx.args]
-    except ValueError:
-        fail(f"--robots: expected integers, got {' '.join([robots, *ctx.args])}")
-    if not sizes or min(sizes) < 1:
-        fail("--robots: give at least one positive count")
-    try:
-        counts = [int(x) for x in groups.split(",") if x]
-    except ValueError:
-        fail(f"--groups: expected integers, got {groups}")
-    if not counts or min(counts) < 1:
-        fail("--groups: give at least one positive count")
+    sizes = int_list([robots, *ctx.args], "--robots", 1)
+    counts = int_list([groups], "--groups", 1)
     if engine not in ("numba", "reference"):
         fail(f"--engine: unknown engine {engine!r} (numba or reference)")
     if compare not in (None, "rvo2"):

@@ -19,6 +19,18 @@ def _fail(message: str) -> NoReturn:
     raise typer.Exit(2)
 
 
+def int_list(values: list[str], option: str, minimum: int) -> list[int]:
+    """Integers given as ``1000,10000`` (or several such words) for ``option``, each at least
+    ``minimum``; a bad one exits with a one-line error naming the option."""
+    try:
+        out = [int(x) for v in values for x in v.split(",") if x]
+    except ValueError:
+        _fail(f"{option}: expected integers, got {' '.join(values)!r}")
+    if not out or min(out) < minimum:
+        _fail(f"{option}: give at least one value, each at least {minimum}")
+    return out
+
+
 def _config(text: str | None, option: str) -> list[float] | None:
     if text is None:
         return None
@@ -180,11 +192,6 @@ def bench_plan(
     """Roadmap build and query times against OMPL's PRM, one JSON object per line."""
     from swarmnav.planning.bench import bench_plan as run
 
-    try:
-        sizes = [int(v) for v in vertices.split(",") if v]
-    except ValueError:
-        _fail(f"--vertices: expected integers, got {vertices!r}")
-    if not sizes or min(sizes) < 10:
-        _fail("--vertices: give sizes of at least 10")
+    sizes = int_list([vertices], "--vertices", 10)
     for row in run(sizes, k=k, seed=seed, ompl_seconds=ompl_seconds):
         print(json.dumps(row), flush=True)
