@@ -368,25 +368,37 @@ def listed_pair_forces(
     for r in numba.prange((ny - parity + 1) // 2):
         cy = 2 * r + parity
         gap_other = np.inf
+        k0 = start[cy * nx]
         k_end = start[(cy + 1) * nx]
-        for k in range(start[cy * nx], k_end):
+        # First the row's listed pairs within cut2, gathered without a branch (which ones are
+        # is unpredictable, and most listed pairs are not), then their forces: the same pairs
+        # in the same order as one loop with a branch, so the same sums.
+        q0 = offsets[k0] if k0 < k_end else 0
+        q1 = row_end[cy] if k0 < k_end else 0
+        near_k = np.empty(q1 - q0 + 1, dtype=np.int32)
+        near_j = np.empty(q1 - q0 + 1, dtype=np.int32)
+        m = 0
+        for k in range(k0, k_end):
             q_end = offsets[k + 1] if k + 1 < k_end else row_end[cy]
             px = pos[k, 0]
             py = pos[k, 1]
-            gi = grp[k]
-            ri = rad[k]
-            delta = table[gi, 9]
-            k_rep = table[gi, 10]
             for q in range(offsets[k], q_end):
                 kk = partners[q]
                 dx = px - pos[kk, 0]
                 dy = py - pos[kk, 1]
-                d2 = dx * dx + dy * dy
-                if d2 < cut2:
-                    gap_other = _pair_terms(
-                        k, kk, kk, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc,
-                        best2, gap_other,
-                    )  # fmt: skip
+                near_k[m] = k
+                near_j[m] = kk
+                m += dx * dx + dy * dy < cut2
+        for t in range(m):
+            k = near_k[t]
+            kk = near_j[t]
+            dx = pos[k, 0] - pos[kk, 0]
+            dy = pos[k, 1] - pos[kk, 1]
+            gi = grp[k]
+            gap_other = _pair_terms(
+                k, kk, kk, dx, dy, dx * dx + dy * dy, gi, rad[k], table[gi, 9], table[gi, 10],
+                grp, rad, table, acc, best2, gap_other,
+            )  # fmt: skip
         row_gap[cy] = gap_other
 
 
