@@ -315,6 +315,15 @@ def test_built_in_congestion_term_equals_the_hook_bit_for_bit():
     assert np.abs(moved.state.params - runs[0][1]).max() > 1e-3  # the term did act
     with pytest.raises(ValueError, match="one k3 per group"):
         moved.congestion_gain = np.ones(state.n_groups + 1)
+    # An ellipse that is no longer one (a NaN from outside) is an error, in both forms.
+    moved.congestion_gain = k3
+    bad = moved.state.params.copy()
+    bad[2, 3] = np.nan
+    with pytest.raises(ValueError, match="finite with positive semi-axes"):
+        deviation_forces(bad, k3)
+    moved.state.params = bad
+    with pytest.raises(ValueError, match="finite with positive semi-axes"):
+        moved.step()
 
 
 def test_streaming_recorder_reads_back_the_in_memory_recording(tmp_path):
