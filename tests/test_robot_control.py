@@ -12,7 +12,7 @@ from swarmnav.control.robot import (
     robot_control,
     robot_control_reference,
 )
-from swarmnav.geometry.cells import build_cell_list, neighbour_pairs
+from swarmnav.geometry.cells import build_cell_list, overlapping_circles
 from swarmnav.geometry.ellipse import potential_grad
 from swarmnav.sim import physics
 
@@ -41,12 +41,13 @@ def _swarm(rng, n=400, groups=3, spread=6.0):
     return pos, vel, group, radius, ellipses, gains
 
 
-def test_neighbour_pairs_match_brute_force(rng):
+def test_overlapping_circles_match_brute_force(rng):
+    # Circles of radius 0.4 overlap where their centres are within 0.8.
     for spread in (2.0, 10.0, 1000.0):  # dense, sparse, and far too sparse for a full grid
         pos = rng.uniform(-spread, spread, (700, 2))
-        pairs = neighbour_pairs(pos, 0.8)
+        pairs = overlapping_circles(pos, np.full(len(pos), 0.4))
         d = squareform(pdist(pos))
-        i, j = np.nonzero(np.triu(d < 0.8, k=1))
+        i, j = np.nonzero(np.triu(d <= 0.8, k=1))
         np.testing.assert_array_equal(pairs, np.column_stack((i, j)))
 
 

@@ -354,15 +354,26 @@ def test_metrics_json_is_stored_whole(pool_db):
 def test_a_locked_file_is_retried_and_other_errors_are_not():
     from swarmnav.experiments.sweep import _retry_locked
 
-    calls = []
+    # A clock that stands still and a sleep that only records: no real time is involved.
+    calls, waits = [], []
 
     def flaky():
         calls.append(1)
         if len(calls) < 3:
             raise sqlite3.OperationalError("database is locked")
 
-    _retry_locked(flaky, 5.0)
-    assert len(calls) == 3
+    _retry_locked(flaky, 5.0, clock=lambda: 0.0, sleep=waits.append)
+    assert len(calls) == 3 and waits == [0.005, 0.01]  # two waits, doubling
+    # The deadline is the clock's: a refusal before it is retried, one after it is final.
+    now, tries = iter([0.0, 1.0, 6.0]), []
+
+    def locked():
+        tries.append(1)
+        raise sqlite3.OperationalError("database is locked")
+
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        _retry_locked(locked, 5.0, clock=lambda: next(now), sleep=lambda s: None)
+    assert len(tries) == 2
 
     def broken():
         calls.append(1)

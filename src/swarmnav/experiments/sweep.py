@@ -131,10 +131,15 @@ CREATE TABLE IF NOT EXISTS scenarios (
 Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
 
 
-def _retry_locked(action: Callable[[], object], timeout_s: float) -> None:
-    """Run ``action``, again after a short wait while SQLite says the file is locked or busy,
-    for at most ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
+def _retry_locked(
+    action: Callable[[], object],
+    timeout_s: float,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> None:
+    """Run ``action``, again after a short wait (5 ms, doubling up to 0.2 s) while SQLite says
+    the file is locked or busy, for at most ``timeout_s`` by ``clock``."""
+    deadline = clock() + timeout_s
     wait = 0.005
     while True:
         try:
@@ -142,9 +147,9 @@ def _retry_locked(action: Callable[[], object], timeout_s: float) -> None:
             return
         except sqlite3.OperationalError as exc:
             text = str(exc).lower()
-            if ("locked" not in text and "busy" not in text) or time.monotonic() >= deadline:
+            if ("locked" not in text and "busy" not in text) or clock() >= deadline:
                 raise
-        time.sleep(wait)
+        sleep(wait)
         wait = min(2 * wait, 0.2)
 
 

@@ -192,47 +192,6 @@ def neighbourhood(ci, nx, ny):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _scan_pairs(positions, cutoff, order, start, cell, nx, ny, out):  # pragma: no cover
-    """Count the pairs closer than ``cutoff``; also write them into ``out`` if it has room."""
-    n = positions.shape[0]
-    m = 0
-    fill = out.shape[0] > 0
-    c2 = cutoff * cutoff
-    for i in range(n):
-        ci = cell[i]
-        cx = ci % nx
-        cy = ci // nx
-        for oy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for ox in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = oy * nx + ox
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j <= i:
-                        continue
-                    dx = positions[i, 0] - positions[j, 0]
-                    dy = positions[i, 1] - positions[j, 1]
-                    if dx * dx + dy * dy < c2:
-                        if fill:
-                            out[m, 0] = i
-                            out[m, 1] = j
-                        m += 1
-    return m
-
-
-def neighbour_pairs(positions: NDArray[np.float64], cutoff: float) -> NDArray[np.int64]:
-    """All pairs ``(i, j)``, ``i < j``, closer than ``cutoff``, sorted; shape ``(P, 2)``."""
-    pos = np.ascontiguousarray(positions, dtype=np.float64)
-    cl = build_cell_list(pos, cutoff)
-    args = (pos, float(cutoff), cl.order, cl.start, cl.cell, cl.nx, cl.ny)
-    # Two passes: count, then fill an array of exactly that size.
-    out = np.empty((_scan_pairs(*args, np.empty((0, 2), dtype=np.int64)), 2), dtype=np.int64)
-    if len(out):
-        _scan_pairs(*args, out)
-        out = out[np.lexsort((out[:, 1], out[:, 0]))]
-    return out
-
-
-@numba.njit(cache=True)
 def overlapping_circle_pairs(centres, radius):  # pragma: no cover - compiled
     """:func:`overlapping_circles` for compiled callers (contiguous float64 arrays)."""
     # One serial compiled pass (a few groups to a few thousand: thread start-up and NumPy

@@ -481,6 +481,7 @@ class Simulator:
         self._r_out = np.empty((len(g), 5))
         self._no_hook = np.zeros((len(g), 2))
         self._dev = np.zeros((len(g), 2))
+        self._no_k3 = np.zeros(len(g))  # stands for k3 when the term is off (one compiled form)
         # Accumulated measurements.
         self.rebuilds = 0  # of the compiled engine's cell and Verlet lists
         self.contacts = 0
@@ -691,9 +692,8 @@ class Simulator:
         a = pd_accel(s.params, s.rates, self.current_targets(), self._kp, self._kd)
         a[:, :2] = clip_norm(a[:, :2], self._max_accel)
         if self._k3 is not None or self.group_hook is not None:
-            extra = np.zeros((len(self.groups), 2))
-            if self._k3 is not None:
-                extra = deviation_forces(s.params, self._k3)
+            extra = (np.zeros((len(self.groups), 2)) if self._k3 is None
+                     else deviation_forces(s.params, self._k3))  # fmt: skip
             if self.group_hook is not None:
                 extra = extra + self.group_hook(self)
             a[:, :2] += clip_norm(extra, self._max_group_accel)
@@ -734,7 +734,7 @@ class Simulator:
         params = np.ascontiguousarray(s.params, dtype=float)
         rates = np.ascontiguousarray(s.rates, dtype=float)
         p_out, r_out = self._p_out, self._r_out
-        k3 = self._no_hook[:, 0] if self._k3 is None else self._k3
+        k3 = self._no_k3 if self._k3 is None else self._k3
         if not _group_step(
             params, rates, self._wp, self._n_wp, self.waypoint_index, self.hold_left,
             self._hold, self.arrived, hook, self.group_hook is not None, k3,
