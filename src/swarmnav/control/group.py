@@ -97,7 +97,7 @@ def candidate_pairs(params: FloatArray) -> NDArray[np.int64]:
     return overlapping_circles(params[:, :2], np.maximum(params[:, 3], params[:, 4]))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _local(px, py, e):  # pragma: no cover - compiled
     # ellipse.to_local for one point, the same arithmetic.
     dx = px - e[0]
@@ -107,14 +107,14 @@ def _local(px, py, e):  # pragma: no cover - compiled
     return c * dx + sn * dy, -sn * dx + c * dy
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _inside(px, py, e):  # pragma: no cover - compiled
     # ellipse.contains for one point.
     qx, qy = _local(px, py, e)
     return (qx / e[3]) ** 2 + (qy / e[4]) ** 2 < 1.0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _holds(outer, inner):  # pragma: no cover - compiled
     # _nested_inner's test: inner's boundary point at parameter 0 and its centre inside outer.
     c = math.cos(inner[2])
@@ -126,7 +126,7 @@ def _holds(outer, inner):  # pragma: no cover - compiled
     return _inside(bx, by, outer) and _inside(inner[0], inner[1], outer)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _overlap_point(m, n, pts):  # pragma: no cover - compiled
     """``overlap_point(m, n)`` compiled: ``(kind, px, py)``; kind 0 disjoint, 1 a point p that
     is the same for both groups (crossing: the centroid, nested: the inner centre), 2 the same
@@ -147,7 +147,7 @@ def _overlap_point(m, n, pts):  # pragma: no cover - compiled
     return 0, 0.0, 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _directed_deviation(m, n, m_first, px, py):  # pragma: no cover - compiled
     """``deviation_force(m, n, m_first)`` (eqs. 5 and 6) given eq. 5's point ``p``, compiled.
 
@@ -173,7 +173,7 @@ def _directed_deviation(m, n, m_first, px, py):  # pragma: no cover - compiled
     return fx - fy, fy + fx
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def deviation_forces_into(params, k3, out):  # pragma: no cover - compiled
     """:func:`deviation_forces` for compiled callers: written into ``out (G, 2)``; False if a
     row of ``params`` is not a valid ellipse."""

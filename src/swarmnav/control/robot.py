@@ -120,7 +120,7 @@ _ROUND_BITS = 0x4338000000000000
 _EXP_FLOOR = -708.0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def exp_batch(m, x, bits):  # pragma: no cover - compiled
     """``x[:m] = exp(x[:m])`` in loops the compiler vectorises; ``bits`` (int64, >= m) is
     scratch. Arguments below -708 give exp(-708)."""
@@ -152,7 +152,7 @@ def exp_batch(m, x, bits):  # pragma: no cover - compiled
         x[q] = p * two_n[q]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _grad_u_batch(m, sc, bits):  # pragma: no cover - compiled
     """grad U for the ``m`` points of a batch: geometry.ellipse.potential_grad's formula,
     arranged for speed, in loops without a branch but the exponential's (so that the compiler
@@ -205,14 +205,14 @@ def _grad_u_batch(m, sc, bits):  # pragma: no cover - compiled
         gy[q] = sn[q] * gxl + c[q] * gyl
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _batch_scratch():  # pragma: no cover - compiled
     # The scratch of _own_terms_batch, one per task: (idx, sc, ox, oy).
     return (np.empty((3, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
             np.empty(GRAD_BATCH), np.empty(GRAD_BATCH))  # fmt: skip
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
     # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (3, GRAD_BATCH) and sc are
@@ -257,7 +257,7 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor):  # pragma: no cover - compiled
     # |F_r| / d for a pair closer than delta (so gap <= gap0 and F_r is on, 0 at equality):
     # k_rep (1/gg - 1/gap0) / gg^2 / d, with one division instead of four.
@@ -266,7 +266,7 @@ def _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor):  # pragma: no cover 
     return k_rep * (gap0 - gg) / (gg * gg * gg * gap0 * d)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pragma: no cover
     # F_r on the robot of slot k (group g, radius ri) from a robot at (dx, dy) = its offset
     # from the other, with its own group's delta and k_rep; True if within its delta.
@@ -281,7 +281,7 @@ def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pra
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _pair_terms(
     k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2, gap_other
 ):  # pragma: no cover - compiled
@@ -349,7 +349,7 @@ def pair_forces(
     return float(row_gap.min(initial=np.inf))
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def listed_pair_forces(
     pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc, best2, row_gap,
     parity,
@@ -402,7 +402,7 @@ def listed_pair_forces(
         row_gap[cy] = gap_other
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _add_own_terms(
     positions, velocities, group, table, slot_of, acc, best2, u, cmin_d, chunk
 ):  # pragma: no cover - compiled
@@ -423,7 +423,7 @@ def _add_own_terms(
         cmin_d[c] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no cover - compiled
     """Semi-implicit Euler's new velocity: ``|u|`` limited to ``max_accel``, then ``v + u dt``
     limited to ``max_speed`` (a limit <= 0 means none). The squared tests, a little below the
@@ -443,7 +443,7 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
     return vx, vy
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def control_step(
     pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
     r_max, d_bound, pos_built, flag, chunks, chunk,
@@ -509,7 +509,7 @@ def control_step(
         chunks[c, 3] = math.sqrt(far2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def ellipse_columns(params, table):  # pragma: no cover - compiled
     """``group_table``'s ellipse-dependent columns from ``params`` ``(G, 5)``, in place."""
     for g in range(params.shape[0]):

@@ -45,7 +45,7 @@ def n_chunks(n: int, chunk: int = CHUNK) -> int:
     return max(1, -(-n // chunk))
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _bounds(positions, chunk):  # pragma: no cover - compiled
     n = positions.shape[0]
     nc = max(1, (n + chunk - 1) // chunk)
@@ -70,7 +70,7 @@ def _bounds(positions, chunk):  # pragma: no cover - compiled
     return lo[:, 0].min(), lo[:, 1].min(), hi[:, 0].max(), hi[:, 1].max()
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _grid(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no cover
     # (nx, ny, xmin, ymin, size): cells of side >= cutoff over the box, at most
     # max_cells_per_robot * n + 16 of them.
@@ -90,7 +90,7 @@ def _grid(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no
     return nx, ny, xmin, ymin, size
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def cell_index(x, y, xmin, ymin, inv_size, nx, ny):  # pragma: no cover - compiled
     """The (clamped) cell of point ``(x, y)`` on a grid of ``nx`` x ``ny`` cells of side
     ``1 / inv_size`` (a multiplication, not a division: only which cell a point within an ulp
@@ -100,7 +100,7 @@ def cell_index(x, y, xmin, ymin, inv_size, nx, ny):  # pragma: no cover - compil
     return cy * nx + cx
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _assign(positions, xmin, ymin, size, nx, ny, cell):  # pragma: no cover - compiled
     n = positions.shape[0]
     inv = 1.0 / size
@@ -108,7 +108,7 @@ def _assign(positions, xmin, ymin, size, nx, ny, cell):  # pragma: no cover - co
         cell[i] = cell_index(positions[i, 0], positions[i, 1], xmin, ymin, inv, nx, ny)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
     # Stable counting sort. ``start`` doubles as the fill pointer (no extra array): after the
     # scatter start[c] holds the end of cell c, which is shifted back into place.
@@ -179,7 +179,7 @@ def build_cell_list(
     return CellGrid(len(pos), max_cells_per_robot).build(pos, cutoff)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def neighbourhood(ci, nx, ny):  # pragma: no cover - compiled
     """The 3 x 3 block of cells around cell ``ci``, clipped to the grid: ``(y0, y1, x0, x1)``.
 
@@ -191,7 +191,7 @@ def neighbourhood(ci, nx, ny):  # pragma: no cover - compiled
     return max(cy - 1, 0), min(cy + 2, ny), max(cx - 1, 0), min(cx + 2, nx)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def overlapping_circle_pairs(centres, radius):  # pragma: no cover - compiled
     """:func:`overlapping_circles` for compiled callers (contiguous float64 arrays)."""
     # One serial compiled pass (a few groups to a few thousand: thread start-up and NumPy
@@ -264,7 +264,7 @@ def overlapping_circles(
     return overlapping_circle_pairs(c, r).copy()
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def half_stencil(k, cx, row, nx, ny, start):  # pragma: no cover - compiled
     """The slots slot ``k`` (in cell ``row + cx`` of a cell list sorted by cell) meets once:
     ``(same_hi, lo, hi)``, the rest of its cell and the next one, ``k + 1 .. same_hi - 1``,
@@ -276,7 +276,7 @@ def half_stencil(k, cx, row, nx, ny, start):  # pragma: no cover - compiled
     return same_hi, 0, 0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _partners_in(lo, hi, px, py, positions, reach2, m, limit, need, partners):  # pragma: no cover
     # Slots lo .. hi - 1 closer than sqrt(reach2) to (px, py), written from m on without a
     # branch (which robot is close is unpredictable): every candidate is written, and m moves
@@ -291,7 +291,7 @@ def _partners_in(lo, hi, px, py, positions, reach2, m, limit, need, partners):  
     return m, need
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _fill_rows(
     positions, start, nx, ny, reach2, row_base, offsets, partners, row_end, need
 ):  # pragma: no cover - compiled
@@ -316,6 +316,50 @@ def _fill_rows(
                                         partners)  # fmt: skip
         row_end[cy] = m
         need[cy] = count
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _size_rows(start, nx, ny, per_robot, room, row_base):  # pragma: no cover - compiled
+    # VerletList.build's room per row of cells: ceil(robots * per_robot) + 16, and the rows'
+    # bases (one spare entry each); returns the total. (Compiled: as NumPy calls these small
+    # steps cost a third of a build at 10^4 robots.)
+    row_base[0] = 0
+    for cy in range(ny):
+        room[cy] = math.ceil((start[(cy + 1) * nx] - start[cy * nx]) * per_robot) + 16
+        row_base[cy + 1] = row_base[cy] + room[cy] + 1
+    return row_base[ny]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _regrow_rows(need, room, row_base):  # pragma: no cover - compiled
+    # -1 if every row had room for its partners; else room enough for what each found (plus
+    # an eighth and 16), the new bases, and the new total.
+    ny = need.shape[0]
+    if np.all(need <= room):
+        return -1
+    row_base[0] = 0
+    for cy in range(ny):
+        room[cy] = max(room[cy], need[cy] + need[cy] // 8 + 16)
+        row_base[cy + 1] = row_base[cy] + room[cy] + 1
+    return row_base[ny]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _densest_rate(start, nx, ny, need, rate_rows):  # pragma: no cover - compiled
+    # Partners per robot of the densest row of at least rate_rows robots; with none that big,
+    # 1.5 times the mean rate plus 0.5.
+    best = -1.0
+    total = 0
+    robots = 0
+    for cy in range(ny):
+        r = start[(cy + 1) * nx] - start[cy * nx]
+        total += need[cy]
+        robots += r
+        if r >= rate_rows:
+            best = max(best, need[cy] / r)
+    if best >= 0.0:
+        return best
+    return total / max(robots, 1) * 1.5 + 0.5
 
 
 class VerletList:
@@ -344,13 +388,14 @@ class VerletList:
         self.row_base = np.zeros(1, dtype=np.int64)
         self.row_end = np.zeros(0, dtype=np.int64)
         self.need = np.zeros(0, dtype=np.int64)
+        self.room = np.zeros(0, dtype=np.int64)
         self.rate = 4.0  # partners per robot of the densest row at the last build
         self.scans = 0  # fill scans run, over all builds
 
     @property
     def nbytes(self) -> int:
         """Bytes held by this list's arrays."""
-        arrays = (self.offsets, self.partners, self.row_base, self.row_end, self.need)
+        arrays = (self.offsets, self.partners, self.row_base, self.row_end, self.need, self.room)
         return sum(a.nbytes for a in arrays)
 
     def build(
@@ -362,28 +407,22 @@ class VerletList:
         reach: float,
     ) -> None:
         """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``."""
-        robots = np.diff(start[0 : nx * ny + 1 : nx])
-        room = np.ceil(robots * (1.15 * self.rate)).astype(np.int64) + 16
         if len(self.need) != ny:
             self.need = np.zeros(ny, dtype=np.int64)
             self.row_end = np.zeros(ny, dtype=np.int64)
-        while True:
+            self.room = np.zeros(ny, dtype=np.int64)
             self.row_base = np.zeros(ny + 1, dtype=np.int64)
-            np.cumsum(room + 1, out=self.row_base[1:])
-            total = int(self.row_base[-1])
+        total = _size_rows(start, nx, ny, 1.15 * self.rate, self.room, self.row_base)
+        while True:
             if len(self.partners) < total:
                 self.partners = np.empty(total + total // 8 + 16, dtype=np.int32)
             _fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
                        self.partners, self.row_end, self.need)  # fmt: skip
             self.scans += 1
-            if np.all(self.need <= room):
+            total = _regrow_rows(self.need, self.room, self.row_base)
+            if total < 0:
                 break
-            room = np.maximum(room, self.need + self.need // 8 + 16)
-        full = robots >= self.RATE_ROWS
-        if full.any():
-            self.rate = float((self.need[full] / robots[full]).max())
-        else:
-            self.rate = float(self.need.sum()) / max(int(robots.sum()), 1) * 1.5 + 0.5
+        self.rate = _densest_rate(start, nx, ny, self.need, self.RATE_ROWS)
 
     def pairs(self, start: NDArray[np.int64], nx: int, ny: int) -> NDArray[np.int64]:
         """The listed pairs as ``(slot, partner slot)`` rows, slot by slot (for inspection)."""

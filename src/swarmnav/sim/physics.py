@@ -25,7 +25,7 @@ CONTACT_RTOL = 1e-9
 CONTACT_SKIN = 1e-6
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no cover
     """In place. ``max_speed`` / ``max_accel`` <= 0 mean unlimited."""
     n = positions.shape[0]
@@ -39,7 +39,7 @@ def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no
         positions[i, 1] += vy * dt
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _slot_cell(i, identity, start, cellof):  # pragma: no cover - compiled
     # The cell of slot i: from the cell list's own array, or, for a list whose order is the
     # identity (the simulator's arrays sorted by cell), by bisection of its start array.
@@ -48,7 +48,7 @@ def _slot_cell(i, identity, start, cellof):  # pragma: no cover - compiled
     return cellof[i]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _contact_terms(
     i, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix_velocity
 ):  # pragma: no cover - compiled
@@ -98,7 +98,7 @@ def _contact_terms(
     return cxp, cyp, cvx, cvy, m, hit
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _sweep_slot(
     q, lst, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
     dpos, dvel, hit,
@@ -115,7 +115,7 @@ def _sweep_slot(
     return m
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _sweep_parallel(
     lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
     dpos, dvel, hit, ccount, chunk,
@@ -134,7 +134,7 @@ def _sweep_parallel(
 PARALLEL_SWEEP_MIN = 4096
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def resolve_listed(
     positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
     flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit,
@@ -257,7 +257,7 @@ def resolve_listed(
     return contacts, 0, rebinned
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _box(positions):  # pragma: no cover - compiled
     x0 = np.inf
     y0 = np.inf

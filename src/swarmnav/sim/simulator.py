@@ -153,7 +153,7 @@ for _name in _ROBOT_FIELDS:
     setattr(_SyncedState, _name, _robot_property(_name))
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _gather(src, idx, out):  # pragma: no cover - compiled
     # out[k] = src[idx[k]], rows of 1-D or (N, 2) arrays.
     if src.ndim == 1:
@@ -166,7 +166,7 @@ def _gather(src, idx, out):  # pragma: no cover - compiled
             out[k, 1] = src[j, 1]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _permute_robots(
     order, pos, vel, grp, rad, ids, pos_built, vel_tmp, int_tmp, rad_tmp
 ):  # pragma: no cover - compiled
@@ -195,7 +195,7 @@ def _permute_robots(
         rad_tmp[k] = np.inf
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _gather_changes(src, idx, out):  # pragma: no cover - compiled
     # out[k] = src[idx[k]] for (N, 2) arrays; returns how many rows changed.
     changed = 0
@@ -209,7 +209,7 @@ def _gather_changes(src, idx, out):  # pragma: no cover - compiled
     return changed
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _scatter(src, idx, out):  # pragma: no cover - compiled
     # out[idx[k]] = src[k]
     if src.ndim == 1:
@@ -222,7 +222,7 @@ def _scatter(src, idx, out):  # pragma: no cover - compiled
             out[j, 1] = src[k, 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _reduce_chunks(chunks, row_gap):  # pragma: no cover - compiled
     # The per-chunk results of robot.control_step and the rows' gaps, reduced (exact: min,
     # max, integer sum).
@@ -230,7 +230,7 @@ def _reduce_chunks(chunks, row_gap):  # pragma: no cover - compiled
             chunks[:, 3].max())  # fmt: skip
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _max_distance(a, b):  # pragma: no cover - compiled
     # max_k |a[k] - b[k]| over (N, 2) arrays.
     n = a.shape[0]
@@ -246,7 +246,7 @@ def _max_distance(a, b):  # pragma: no cover - compiled
     return math.sqrt(out.max())
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _clip_norm(x, y, limit):  # pragma: no cover - compiled
     # abstraction.clip_norm for one row, the same arithmetic.
     n = math.hypot(x, y)
@@ -254,7 +254,7 @@ def _clip_norm(x, y, limit):  # pragma: no cover - compiled
     return x * scale, y * scale
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _group_step(
     params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3, congestion,
     dev, kp, kd, max_accel, max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol,
