@@ -322,7 +322,7 @@ def _fill_rows(
 def _size_rows(start, nx, ny, per_robot, room, row_base):  # pragma: no cover - compiled
     # VerletList.build's room per row of cells: ceil(robots * per_robot) + 16, and the rows'
     # bases (one spare entry each); returns the total. (Compiled: as NumPy calls these small
-    # steps cost a third of a build at 10^4 robots.)
+    # steps cost a quarter of a build at 10^4 robots.)
     row_base[0] = 0
     for cy in range(ny):
         room[cy] = math.ceil((start[(cy + 1) * nx] - start[cy * nx]) * per_robot) + 16
