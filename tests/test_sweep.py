@@ -276,6 +276,21 @@ def test_kill_and_resume(tiny, pool_db, tmp_path):
     assert r.returncode == 0 and "12 runs, 12 already in" in r.stdout and " 0 run now" in r.stdout
 
 
+@pytest.mark.slow
+def test_sweep_from_a_plain_shell_compiles_in_its_workers(tiny, tmp_path):
+    # A shell with no NUMBA_NUM_THREADS and a cold numba cache: each worker compiles the
+    # kernels after numba has read its thread count. Changing that count under it (as the
+    # workers once did, to run one thread each) made numba refuse to compile.
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
+    db = tmp_path / "cold.sqlite"
+    cmd = [*CLI, "sweep", str(tiny), "--robots", "4", "--seeds", "1", "--methods",
+           "coordinated", "--db", str(db), "--workers", "1"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert set(keyed(db)) == {(4, 0, "coordinated")}
+
+
 def test_dask_local_cluster_matches_process_pool(tiny, pool_db, tmp_path):
     pytest.importorskip("distributed")
     scenario, _ = load_scenario(tiny)

@@ -353,17 +353,17 @@ def plan_sweep(
 
 
 def _init_worker() -> None:
-    # Before numba is imported in this process: one numba thread per worker, so N workers use
-    # N cores rather than N x cores. The parent handles Ctrl-C and stops the workers itself.
-    os.environ["NUMBA_NUM_THREADS"] = "1"
+    # The parent handles Ctrl-C and stops the workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_task(scenario: dict[str, Any]) -> dict[str, Any]:
     """Worker side: run one resolved scenario and return its metrics (JSON-able)."""
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     import numba
 
+    # One numba thread per run, so N workers use N cores rather than N x cores. Set at run
+    # time, not through NUMBA_NUM_THREADS: numba (which unpickling this function imports)
+    # has read that already, and refuses to compile once it changes under launched threads.
     # Thread-local in numba: also right for a dask worker's task thread.
     numba.set_num_threads(1)
     from swarmnav.experiments.runner import run_scenario
