@@ -385,11 +385,13 @@ def test_plot_plan_writes_png(corridor, tmp_path: Path):
 def test_bench_rows():
     from swarmnav.planning.bench import bench_plan
 
-    rows = bench_plan(vertices=(400,), k=8, ompl_seconds=0.3)
+    # OMPL's roadmap is grown until it holds 50 vertices, however long that takes here: what
+    # is checked does not depend on the machine's speed.
+    rows = bench_plan(vertices=(400,), k=8, ompl_seconds=0.05, ompl_min_vertices=50)
     assert rows[0]["planner"] == "swarmnav-PRM" and rows[0]["vertices"] == 400
     assert rows[0]["edges"] > 0 and "vertices_per_s" in rows[0]
     if len(rows) > 1 and "skipped" not in rows[1]:
-        assert rows[1]["vertices"] > 0 and "vertices_per_s_ratio" in rows[2]
+        assert rows[1]["vertices"] >= 50 and "vertices_per_s_ratio" in rows[2]
 
 
 def test_ompl_seed_repeats_rrtconnect():

@@ -396,11 +396,12 @@ def test_a_locked_file_is_retried_and_other_errors_are_not():
 
     calls.clear()
     with pytest.raises(sqlite3.OperationalError, match="no such table"):
-        _retry_locked(broken, 5.0)
+        _retry_locked(broken, 5.0, clock=lambda: 0.0, sleep=waits.append)
     assert len(calls) == 1
 
     def always_locked():
         raise sqlite3.OperationalError("database is locked")
 
     with pytest.raises(sqlite3.OperationalError, match="locked"):
-        _retry_locked(always_locked, 0.0)  # no time to wait: the first refusal is final
+        # no time to wait: the first refusal is final
+        _retry_locked(always_locked, 0.0, clock=lambda: 0.0, sleep=waits.append)

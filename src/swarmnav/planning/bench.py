@@ -41,8 +41,12 @@ def bench_prm(setup: PlanningSetup, n: int, k: int, seed: int) -> dict[str, Any]
     }
 
 
-def bench_ompl_prm(setup: PlanningSetup, seconds: float, k: int, seed: int) -> dict[str, Any]:
-    """Grow OMPL's PRM roadmap for ``seconds`` with the project's checker, one state a call."""
+def bench_ompl_prm(
+    setup: PlanningSetup, seconds: float, k: int, seed: int, min_vertices: int = 1
+) -> dict[str, Any]:
+    """Grow OMPL's PRM roadmap for ``seconds`` with the project's checker, one state a call,
+    then on in slices of 0.05 s until it holds ``min_vertices`` (so that its rates are never
+    those of an empty roadmap, however slow the machine; at most a minute more)."""
     from swarmnav.planning.ompl_backend import OmplSpace, import_ompl, seed_ompl
 
     ob, og, ou = import_ompl()
@@ -57,6 +61,8 @@ def bench_ompl_prm(setup: PlanningSetup, seconds: float, k: int, seed: int) -> d
     prm.setup()
     t0 = time.perf_counter()
     prm.growRoadmap(float(seconds))
+    while prm.milestoneCount() < min_vertices and time.perf_counter() - t0 < seconds + 60.0:
+        prm.growRoadmap(0.05)
     elapsed = time.perf_counter() - t0
     v, e = prm.milestoneCount(), prm.edgeCount()
     return {
@@ -78,8 +84,10 @@ def bench_plan(
     seed: int = 0,
     ompl_seconds: float = 2.0,
     with_ompl: bool = True,
+    ompl_min_vertices: int = 1,
 ) -> list[dict[str, Any]]:
-    """One dict per line: the batched PRM for each size, OMPL's PRM, and the speed ratio.
+    """One dict per line: the batched PRM for each size, OMPL's PRM (``bench_ompl_prm``: grown
+    for ``ompl_seconds`` and until it holds ``ompl_min_vertices``), and the speed ratio.
 
     The problem is ``corridor_problem()`` (a gap narrower than the start circle). OMPL's line is
     skipped, with a note, when ``ompl`` is not installed.
@@ -90,7 +98,7 @@ def bench_plan(
     if not with_ompl:
         return rows
     try:
-        ompl_row = bench_ompl_prm(setup, ompl_seconds, k, seed)
+        ompl_row = bench_ompl_prm(setup, ompl_seconds, k, seed, ompl_min_vertices)
     except ImportError as exc:
         rows.append({"planner": "ompl-PRM.growRoadmap", "skipped": str(exc)})
         return rows
