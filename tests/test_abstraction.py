@@ -5,7 +5,10 @@ import math
 import numpy as np
 
 from swarmnav.control.abstraction import config_error, integrate_abstraction, pd_accel
-from swarmnav.sim.simulator import GroupSpec, SimConfig, Simulator, SwarmState
+from swarmnav.control.controller import Controller
+from swarmnav.scenario import AbstractionGains, Group, Robots
+from swarmnav.sim.engine import Simulator
+from swarmnav.sim.state import SwarmState
 
 
 def _run(params, target, steps, max_speed=0.3, max_ang=0.3, max_shape=0.3, dt=0.05):
@@ -53,17 +56,29 @@ def test_semi_axes_never_reach_zero():
 
 
 def test_waypoints_are_followed_in_order():
-    wps = np.array([[2.0, 0, 0, 1, 1], [2.0, 2.0, 0, 1, 1], [0, 2.0, 0, 1, 1]])
-    spec = GroupSpec("g", np.array([0.0, 0, 0, 1, 1]), wps, position_tol=0.05)
+    wps = [[2.0, 0, 0, 1, 1], [2.0, 2.0, 0, 1, 1], [0, 2.0, 0, 1, 1]]
+    group = Group(name="g", robots=Robots(count=1), ellipse=[0.0, 0, 0, 1, 1], waypoints=wps,
+                  controller=AbstractionGains(position_tol=0.05))  # fmt: skip
+    for engine in ("numba", "reference"):
+        controller = Controller([group], engine=engine)  # no robot needed: it moves on its own
+        seen = []
+        for _ in range(3000):
+            controller.advance(0.02)
+            seen.append(int(controller.waypoint_index[0]))
+            if controller.arrived[0]:
+                break
+        assert controller.arrived[0]
+        assert seen == sorted(seen) and set(seen) == {0, 1, 2}
+        np.testing.assert_allclose(controller.params[0, :2], [0, 2.0], atol=0.05)
+
+
+def test_an_empty_swarm_still_moves_its_abstraction():
+    group = Group(name="g", robots=Robots(count=1), ellipse=[0.0, 0, 0, 1, 1],
+                  target=[2.0, 0, 0, 1, 1])  # fmt: skip
     state = SwarmState(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64),
                        np.zeros(0), np.array([[0.0, 0, 0, 1, 1]]), np.zeros((1, 5)))  # fmt: skip
-    sim = Simulator(state, [spec], SimConfig())  # an empty swarm still moves its abstraction
-    seen = []
-    for _ in range(3000):
+    sim = Simulator(state, Controller([group]))
+    for _ in range(600):
         sim.step()
-        seen.append(int(sim.waypoint_index[0]))
-        if sim.arrived[0]:
-            break
-    assert sim.arrived[0]
-    assert seen == sorted(seen) and set(seen) == {0, 1, 2}
-    np.testing.assert_allclose(sim.state.params[0, :2], [0, 2.0], atol=0.05)
+    assert sim.arrived[0] and sim.step_count == 600
+    np.testing.assert_allclose(sim.state.params[0, :2], [2.0, 0], atol=0.1)

@@ -109,7 +109,7 @@ def test_missing_file_and_bad_options(tmp_path):
 
 
 def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch):
-    from swarmnav.experiments.scenario import ScenarioError, bundled_path, load_scenario
+    from swarmnav.scenario import ScenarioError, bundled_path, load_scenario
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "arc").mkdir()  # e.g. the results of an earlier `swarmnav run arc --out arc`

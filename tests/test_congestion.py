@@ -9,14 +9,14 @@ from swarmnav import Ellipse
 from swarmnav.control.group import (
     candidate_pairs,
     deviation_force,
-    deviation_forces,
     overlap_point,
     repulsive_force,
     rotational_force,
 )
+from swarmnav.control.group_kernels import deviation_forces
 from swarmnav.control.robot import goal_seeking
 from swarmnav.experiments.runner import run_scenario
-from swarmnav.experiments.scenario import load_scenario
+from swarmnav.scenario import load_scenario
 
 
 def test_two_crossing_circles_push_apart_by_the_penetration_depth():

@@ -15,17 +15,17 @@ from swarmnav.control.obstacles import (
     obstacle_repulsion,
     resolve_obstacle_contacts,
 )
-from swarmnav.experiments.planned import (
+from swarmnav.experiments.runner import run_scenario
+from swarmnav.planning.group_paths import (
     densify,
     group_space,
     plan_group,
     plan_margin,
     scenario_map,
 )
-from swarmnav.experiments.runner import run_scenario
-from swarmnav.experiments.scenario import load_scenario
 from swarmnav.planning.prm import path_is_valid
 from swarmnav.planning.validity import make_checker
+from swarmnav.scenario import load_scenario
 
 
 def test_obstacle_distances_match_shapely(rng):

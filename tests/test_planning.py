@@ -371,7 +371,7 @@ def test_ompl_unknown_planner(corridor):
 
 
 def test_plot_plan_writes_png(corridor, tmp_path: Path):
-    from swarmnav.planning.plot import plot_plan
+    from swarmnav.viz.plan_plot import plot_plan
 
     planner = PRMPlanner(corridor.space, corridor.checker, n_vertices=1000, seed=2)
     res = planner.plan(corridor.problem)

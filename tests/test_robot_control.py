@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from swarmnav.control.robot import (
-    GAP_FLOOR,
-    repulsion_magnitude,
-    robot_control,
-    robot_control_reference,
-)
+from swarmnav.control.robot import GAP_FLOOR, repulsion_magnitude, robot_control_reference
+from swarmnav.control.robot_kernels import robot_control
 from swarmnav.geometry.cells import build_cell_list, overlapping_circles
 from swarmnav.geometry.ellipse import potential_grad
 from swarmnav.sim import physics
@@ -226,7 +222,7 @@ def test_vectorised_exp_is_within_two_ulps_of_libm(rng):
     # down to its floor.
     import numba
 
-    from swarmnav.control.robot import exp_batch
+    from swarmnav.control.robot_kernels import exp_batch
 
     @numba.njit
     def run(x):

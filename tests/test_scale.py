@@ -2,21 +2,24 @@
 streamed recordings, memory per robot. No test here asserts a wall-clock time."""
 
 import math
-from dataclasses import replace
 
 import numba
 import numpy as np
 import pytest
 
-from swarmnav import Ellipse
-from swarmnav.control.abstraction import AbstractionGains, within_tolerance
-from swarmnav.control.group import candidate_pairs, deviation_force, deviation_forces
+from swarmnav.control.abstraction import advance_waypoints, within_tolerance
+from swarmnav.control.controller import Controller
+from swarmnav.control.group import candidate_pairs, deviation_forces_reference
+from swarmnav.control.group_kernels import deviation_forces
 from swarmnav.control.robot import goal_seeking
 from swarmnav.experiments.bench import bench_once, bench_state
 from swarmnav.geometry.cells import build_cell_list
+from swarmnav.scenario import AbstractionGains, Group, RobotGains, Robots, Simulation
 from swarmnav.sim import physics
-from swarmnav.sim.recorder import StreamingRecorder, iter_chunks, load_recording
-from swarmnav.sim.simulator import GroupSpec, Recorder, RobotGains, SimConfig, Simulator, SwarmState
+from swarmnav.sim.engine import Simulator
+from swarmnav.sim.loop import make_engine
+from swarmnav.sim.recorder import Recorder, StreamingRecorder, iter_chunks, load_recording
+from swarmnav.sim.state import SwarmState
 
 
 def _small_swarm(seed=3, n=180, groups=3, squeeze=0.8):
@@ -28,18 +31,16 @@ def _small_swarm(seed=3, n=180, groups=3, squeeze=0.8):
     state.positions[:] = c + (state.positions - c) * squeeze
     state.velocities[:] = rng.normal(scale=0.3, size=state.velocities.shape)
     new_specs = []
-    for gi, s in enumerate(specs):
-        e = s.ellipse
+    for gi, g in enumerate(specs):
+        e = np.asarray(g.ellipse)
         wps = e + np.array([[1.0, 0.5, 0.3, -0.5, 0.5], [2.0, -1.0, 0.8, 0.5, -0.8]])
-        new_specs.append(
-            GroupSpec(
-                s.name, e, wps,
-                robot_gains=RobotGains(k1=2.0 + gi, k2=1.0, gamma=3.0 + gi, delta=0.6 + 0.05 * gi,
-                                       k_rep=0.01),
-                abstraction_gains=AbstractionGains(max_speed=0.4 + 0.1 * gi),
-                hold=0.2 * gi, position_tol=0.3,
-            )
-        )  # fmt: skip
+        new_specs.append(g.model_copy(update={
+            "waypoints": wps.tolist(),
+            "gains": RobotGains(k1=2.0 + gi, k2=1.0, gamma=3.0 + gi, delta=0.6 + 0.05 * gi,
+                                k_rep=0.01),
+            "controller": AbstractionGains(max_speed=0.4 + 0.1 * gi, hold=0.2 * gi,
+                                           position_tol=0.3),
+        }))  # fmt: skip
     return state, new_specs
 
 
@@ -48,13 +49,18 @@ def _copy_state(st):
                       st.radius.copy(), st.params.copy(), st.rates.copy())  # fmt: skip
 
 
+def _engine(state, specs, engine, **cfg):
+    controller = Controller(specs, method="abstraction-only", engine=engine)
+    return make_engine(_copy_state(state), controller, Simulation(dt=0.05, engine=engine, **cfg))
+
+
 def _run(state, specs, engine, steps, hooks=True, **cfg):
-    sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=engine, **cfg))
+    sim = _engine(state, specs, engine, **cfg)
     if hooks:
         k3 = np.full(state.n_groups, 1.5)
         goals = state.params + np.array([3.0, 0.0, 0.0, 0.0, 0.0])
         speed, k2 = np.full(state.n_groups, 0.3), np.ones(state.n_groups)
-        sim.congestion_gain = k3
+        sim.controller.congestion_gain = k3
         sim.robot_hook = lambda sm: 0.2 * goal_seeking(sm.state.positions, sm.state.group,
                                                        goals, speed, k2)  # fmt: skip
     frames = []
@@ -79,8 +85,9 @@ def test_fast_engine_matches_the_reference_with_several_groups():
         np.testing.assert_allclose(ga, gb, rtol=0, atol=1e-9)
     assert fast.min_pair_distance == pytest.approx(slow.min_pair_distance, rel=1e-9)
     assert fast.min_intergroup_gap == pytest.approx(slow.min_intergroup_gap, rel=1e-9)
-    np.testing.assert_array_equal(fast.waypoint_index, slow.waypoint_index)
+    np.testing.assert_array_equal(fast.controller.waypoint_index, slow.controller.waypoint_index)
     np.testing.assert_array_equal(fast.arrived, slow.arrived)
+    assert fast.controller.waypoint_index.max() > 0
 
 
 def test_fast_engine_is_bit_for_bit_deterministic_whatever_the_threads():
@@ -123,8 +130,7 @@ def test_unlimited_speed_falls_back_to_a_fresh_contact_list(rng):
 def test_changes_made_through_sim_state_are_taken_back():
     # The runner edits sim.state's arrays in place between steps (obstacle contacts).
     state, specs = _small_swarm(seed=6)
-    sims = [Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=e))
-            for e in ("numba", "reference")]  # fmt: skip
+    sims = [_engine(state, specs, e) for e in ("numba", "reference")]
     for k in range(30):
         for sim in sims:
             sim.step()
@@ -144,7 +150,7 @@ def test_a_hook_reading_the_state_during_the_step_changes_nothing():
     speed, k2 = np.full(state.n_groups, 0.3), np.ones(state.n_groups)
     out = []
     for engine in ("numba", "reference"):
-        sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine=engine))
+        sim = _engine(state, specs, engine)
         sim.robot_hook = lambda sm: goal_seeking(sm.state.positions, sm.state.group, goals,
                                                  speed, k2)  # fmt: skip
         for _ in range(40):
@@ -165,16 +171,6 @@ def test_listed_contact_pass_equals_the_full_jacobi_sweeps(rng):
         assert (c, left) == (rc, rleft) and c > 0
         np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-12)
         np.testing.assert_allclose(vel, ref_vel, rtol=0, atol=1e-12)
-
-
-def _per_pair_deviation_forces(params, k3):
-    # The per-pair implementation the vectorised one replaced.
-    out = np.zeros((len(params), 2))
-    es = [Ellipse.from_array(p) for p in params]
-    for i, j in candidate_pairs(params):
-        out[i] += deviation_force(es[i], es[j], m_first=True)
-        out[j] += deviation_force(es[j], es[i], m_first=False)
-    return out * np.asarray(k3, dtype=float)[:, None]
 
 
 def test_candidate_pairs_are_the_groups_whose_bounding_circles_overlap(rng):
@@ -203,89 +199,93 @@ def test_vectorised_group_forces_equal_the_per_pair_version(rng):
             params[5] = [*params[4, :2], params[4, 2] + math.pi / 2, *params[4, 3:]]
         k3 = rng.uniform(0.5, 2, g)
         np.testing.assert_allclose(
-            deviation_forces(params, k3), _per_pair_deviation_forces(params, k3), rtol=0,
+            deviation_forces(params, k3), deviation_forces_reference(params, k3), rtol=0,
             atol=1e-12,
         )  # fmt: skip
     assert not deviation_forces(np.array([[0, 0, 0, 1, 1], [9, 0, 0, 1, 1.0]]), [1, 1]).any()
 
 
-def _advance_waypoints_loop(sim, params, rates, index, hold_left, arrived):
-    # The per-group loop the simulator used to run, on copies of its bookkeeping.
-    targets = np.stack([s.waypoints[min(int(k), len(s.waypoints) - 1)]
-                        for s, k in zip(sim.groups, index, strict=True)])  # fmt: skip
-    for gi, spec in enumerate(sim.groups):
-        last = index[gi] >= len(spec.waypoints) - 1
-        f = 1.0 if last else spec.pass_factor
+def _advance_waypoints_loop(groups, dt, params, rates, index, hold_left, arrived):
+    # The per-group loop the vectorised rule replaced, on copies of the bookkeeping.
+    for gi, g in enumerate(groups):
+        wps, c = g.path(), g.controller
+        target = np.asarray(wps[min(int(index[gi]), len(wps) - 1)])[None]
+        last = index[gi] >= len(wps) - 1
+        f = 1.0 if last else c.pass_factor
         ok = within_tolerance(
-            params[gi : gi + 1], rates[gi : gi + 1], targets[gi : gi + 1],
-            spec.position_tol * f, spec.angle_tol * f, spec.shape_tol * f,
-            spec.abstraction_gains.max_speed * 0.1 if last or spec.hold > 0 else None,
+            params[gi : gi + 1], rates[gi : gi + 1], target,
+            c.position_tol * f, c.angle_tol * f, c.shape_tol * f,
+            c.max_speed * 0.1 if last or c.hold > 0 else None,
         )[0]  # fmt: skip
         if not ok:
             continue
         if hold_left[gi] > 0:
-            hold_left[gi] -= sim.config.dt
+            hold_left[gi] -= dt
             continue
         if last:
             arrived[gi] = True
         else:
             index[gi] += 1
-            hold_left[gi] = spec.hold
+            hold_left[gi] = c.hold
 
 
 def test_vectorised_waypoints_match_a_per_group_loop(rng):
-    g = 60
-    specs = []
-    for gi in range(g):
+    groups = []
+    for gi in range(60):
         w = int(rng.integers(1, 5))
-        specs.append(GroupSpec(
-            f"g{gi}", np.zeros(5), rng.normal(scale=0.3, size=(w, 5)) + np.array([0, 0, 0, 2, 2]),
-            abstraction_gains=AbstractionGains(max_speed=float(rng.uniform(0.1, 1))),
-            hold=float(rng.choice([0.0, 0.05, 0.2])), position_tol=float(rng.uniform(0.05, 0.5)),
-            angle_tol=float(rng.uniform(0.05, 0.5)), shape_tol=float(rng.uniform(0.05, 0.5)),
-            pass_factor=float(rng.uniform(1, 6)),
+        wps = rng.normal(scale=0.3, size=(w, 5)) + np.array([0, 0, 0, 2, 2])
+        groups.append(Group(
+            name=f"g{gi}", robots=Robots(count=1), ellipse=[0, 0, 0, 1, 1],
+            waypoints=wps.tolist(),
+            controller=AbstractionGains(
+                max_speed=float(rng.uniform(0.1, 1)), hold=float(rng.choice([0.0, 0.05, 0.2])),
+                position_tol=float(rng.uniform(0.05, 0.5)),
+                angle_tol=float(rng.uniform(0.05, 0.5)), shape_tol=float(rng.uniform(0.05, 0.5)),
+                pass_factor=float(rng.uniform(1, 6)),
+            ),
         ))  # fmt: skip
-    empty = SwarmState(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0),
-                       np.zeros((g, 5)), np.zeros((g, 5)))  # fmt: skip
-    for engine in ("numba", "reference"):
-        sim = Simulator(_copy_state(empty), specs, SimConfig(dt=0.05, engine=engine))
-        index, hold, arrived = sim.waypoint_index.copy(), sim.hold_left.copy(), sim.arrived.copy()
-        for _ in range(40):
-            # Configurations near the current targets, some within tolerance, some not.
-            t = sim.current_targets()
-            sim.state.params = t + rng.normal(scale=0.15, size=t.shape)
-            sim.state.rates = rng.normal(scale=0.05, size=t.shape)
-            p, r = sim.state.params.copy(), sim.state.rates.copy()
-            sim._advance_waypoints()
-            _advance_waypoints_loop(sim, p, r, index, hold, arrived)
-            np.testing.assert_array_equal(sim.waypoint_index, index)
-            np.testing.assert_array_equal(sim.hold_left, hold)
-            np.testing.assert_array_equal(sim.arrived, arrived)
-        assert index.max() > 0 and arrived.any()
+    ctl = Controller(groups)
+    index, hold, arrived = ctl.waypoint_index.copy(), ctl.hold_left.copy(), ctl.arrived.copy()
+    for _ in range(40):
+        # Configurations near the current targets, some within tolerance, some not.
+        t = ctl.current_targets()
+        params, rates = t + rng.normal(scale=0.15, size=t.shape), rng.normal(0, 0.05, t.shape)
+        last = ctl.waypoint_index >= ctl.n_waypoints - 1
+        advance_waypoints(
+            params, rates, t, last, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl.hold,
+            ctl.position_tol, ctl.angle_tol, ctl.shape_tol, ctl.pass_factor, ctl.speed_tol, 0.05,
+        )  # fmt: skip
+        _advance_waypoints_loop(groups, 0.05, params, rates, index, hold, arrived)
+        np.testing.assert_array_equal(ctl.waypoint_index, index)
+        np.testing.assert_array_equal(ctl.hold_left, hold)
+        np.testing.assert_array_equal(ctl.arrived, arrived)
+    assert index.max() > 0 and arrived.any()
 
 
 @pytest.mark.parametrize("forces", ["hook", "built-in", "both"])
 def test_compiled_group_step_equals_the_numpy_one(forces):
-    state, specs = _small_swarm(seed=7, n=60, groups=12)
-    specs = [replace(s, hold=0.1 * (i % 3)) for i, s in enumerate(specs)]
-    a = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
-    b = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine="reference"))
-    k3 = np.full(state.n_groups, 2.0)
-    push = np.linspace(-0.3, 0.3, 2 * state.n_groups).reshape(-1, 2)
-    for sim in (a, b):
+    # Controller.advance: the compiled advance_groups against the NumPy laws, bit for bit.
+    _, specs = _small_swarm(seed=7, n=60, groups=12)
+    specs = [g.model_copy(update={"controller": g.controller.model_copy(
+        update={"hold": 0.1 * (i % 3)})}) for i, g in enumerate(specs)]  # fmt: skip
+    a = Controller(specs, method="abstraction-only")
+    b = Controller(specs, method="abstraction-only", engine="reference")
+    k3 = np.full(a.n_groups, 2.0)
+    push = np.linspace(-0.3, 0.3, 2 * a.n_groups).reshape(-1, 2)
+    for ctl in (a, b):
         if forces in ("hook", "both"):
-            sim.group_hook = lambda sm: (
-                deviation_forces(sm.state.params, k3) + (push if forces == "both" else 0.0)
+            ctl.group_hook = lambda c: (
+                deviation_forces(c.params, k3) + (push if forces == "both" else 0.0)
             )
         if forces in ("built-in", "both"):
-            sim.congestion_gain = k3
+            ctl.congestion_gain = k3
     pushed = 0
     for _ in range(200):
-        pushed += bool(deviation_forces(a.state.params, k3).any())
-        a._group_step_compiled()
-        b._group_step_numpy()
-        np.testing.assert_array_equal(a.state.params, b.state.params)
-        np.testing.assert_array_equal(a.state.rates, b.state.rates)
+        pushed += bool(deviation_forces(a.params, k3).any())
+        a.advance(0.05)
+        b.advance(0.05)
+        np.testing.assert_array_equal(a.params, b.params)
+        np.testing.assert_array_equal(a.rates, b.rates)
         np.testing.assert_array_equal(a.waypoint_index, b.waypoint_index)
         np.testing.assert_array_equal(a.hold_left, b.hold_left)
         np.testing.assert_array_equal(a.arrived, b.arrived)
@@ -299,24 +299,24 @@ def test_built_in_congestion_term_equals_the_hook_bit_for_bit():
     k3 = np.linspace(0.5, 2.0, state.n_groups)
     runs = []
     for built_in in (True, False):
-        sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+        sim = _engine(state, specs, "numba")
         if built_in:
-            sim.congestion_gain = k3
+            sim.controller.congestion_gain = k3
         else:
-            sim.group_hook = lambda sm: deviation_forces(sm.state.params, k3)
+            sim.controller.group_hook = lambda c: deviation_forces(c.params, k3)
         for _ in range(150):
             sim.step()
         runs.append((sim.state.positions.copy(), sim.state.params.copy()))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
-    moved = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+    moved = _engine(state, specs, "numba")
     for _ in range(150):
         moved.step()
     assert np.abs(moved.state.params - runs[0][1]).max() > 1e-3  # the term did act
     with pytest.raises(ValueError, match="one k3 per group"):
-        moved.congestion_gain = np.ones(state.n_groups + 1)
+        moved.controller.congestion_gain = np.ones(state.n_groups + 1)
     # An ellipse that is no longer one (a NaN from outside) is an error, in both forms.
-    moved.congestion_gain = k3
+    moved.controller.congestion_gain = k3
     bad = moved.state.params.copy()
     bad[2, 3] = np.nan
     with pytest.raises(ValueError, match="finite with positive semi-axes"):
@@ -328,7 +328,7 @@ def test_built_in_congestion_term_equals_the_hook_bit_for_bit():
 
 def test_streaming_recorder_reads_back_the_in_memory_recording(tmp_path):
     state, specs = _small_swarm(seed=8, n=90)
-    sim = Simulator(_copy_state(state), specs, SimConfig(dt=0.05))
+    sim = _engine(state, specs, "numba")
     mem = Recorder(stride=3)
     with StreamingRecorder(tmp_path / "run", stride=3, chunk=4) as disk:
         for rec in (mem, disk):
@@ -351,7 +351,7 @@ def test_streaming_recorder_reads_back_the_in_memory_recording(tmp_path):
 
 def test_streaming_recorder_sizes_its_chunk_by_bytes(tmp_path):
     state, specs = bench_state(5000, 1)
-    sim = Simulator(state, specs, SimConfig(dt=0.05))
+    sim = Simulator(state, Controller(specs), Simulation(dt=0.05))
     rec = StreamingRecorder(tmp_path / "big", stride=1, chunk_bytes=1_000_000)
     for _ in range(12):
         rec.maybe_record(sim)
@@ -365,7 +365,7 @@ def test_streaming_recorder_sizes_its_chunk_by_bytes(tmp_path):
 def test_state_and_index_take_at_most_256_bytes_per_robot():
     for groups in (1, 100):
         state, specs = bench_state(100_000, groups)
-        sim = Simulator(state, specs, SimConfig(dt=0.05))
+        sim = Simulator(state, Controller(specs), Simulation(dt=0.05))
         for _ in range(2):
             sim.step()
         mem = sim.memory_bytes()
@@ -458,7 +458,7 @@ def test_repeated_bench_interleaves_the_runs_and_reports_medians(monkeypatch):
 
 def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
     state, specs = _small_swarm(seed=7)
-    sims = [Simulator(_copy_state(state), specs, SimConfig(dt=0.05)) for _ in range(3)]
+    sims = [_engine(state, specs, "numba") for _ in range(3)]
     counts = np.zeros((3, 12), dtype=int)
     for k in range(12):
         for i, sim in enumerate(sims):
@@ -474,7 +474,7 @@ def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
     assert counts[1, -1] < 12
     np.testing.assert_array_equal(counts[2, :8], counts[1, :8])
     assert counts[2, 8] == counts[2, 7] + 1
-    ref = Simulator(_copy_state(state), specs, SimConfig(dt=0.05, engine="reference"))
+    ref = _engine(state, specs, "reference")
     for k in range(12):
         if k == 8:
             ref.state.positions[0] += 2.0

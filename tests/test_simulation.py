@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from swarmnav.experiments.runner import build_simulator, run_scenario
-from swarmnav.experiments.scenario import Scenario, load_scenario
-from swarmnav.sim.placement import PlacementError, place_robots
-from swarmnav.sim.simulator import Recorder, assign_groups
+from swarmnav.experiments.runner import run_scenario
+from swarmnav.scenario import Scenario, load_scenario
+from swarmnav.sim.placement import PlacementError, assign_groups, place_robots
+from swarmnav.sim.recorder import Recorder
+from swarmnav.world import World
 
 
 def _scenario(name: str, **over) -> Scenario:
@@ -94,7 +95,7 @@ def test_placement_is_seeded_non_overlapping_and_inside(rng):
 
 
 def test_recorder_keeps_every_stride_th_state():
-    sim, _ = build_simulator(_scenario("aggregation", max_steps=50))
+    sim = World(_scenario("aggregation", max_steps=50)).engine
     rec = Recorder(stride=7)
     rec.maybe_record(sim, force=True)
     for _ in range(30):

@@ -23,15 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from swarmnav.experiments.scenario import load_scenario
-from swarmnav.experiments.sweep import (
-    ResultStore,
-    linear_fit,
-    parse_robots,
-    run_sweep,
-    summarise,
-    sweep_hash,
-)
+from swarmnav.experiments.store import ResultStore
+from swarmnav.experiments.summary import linear_fit, summarise
+from swarmnav.experiments.sweep import parse_robots, run_sweep, sweep_hash
+from swarmnav.scenario import load_scenario
 
 CLI = [sys.executable, "-m", "swarmnav.cli"]
 
@@ -367,7 +362,7 @@ def test_metrics_json_is_stored_whole(pool_db):
 
 
 def test_a_locked_file_is_retried_and_other_errors_are_not():
-    from swarmnav.experiments.sweep import _retry_locked
+    from swarmnav.experiments.store import _retry_locked
 
     # A clock that stands still and a sleep that only records: no real time is involved.
     calls, waits = [], []

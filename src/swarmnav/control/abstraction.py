@@ -4,12 +4,12 @@ Each group's five parameters ``(x, y, theta, s, t)`` are a second-order system d
 target by a PD law, ``a = kp * e - kd * rate``, with the error in theta taken the shortest way
 modulo pi (an ellipse is unchanged by a half turn), then limited: the centre's acceleration and
 speed by norm, theta's and the shape's rates per component. Integration is semi-implicit Euler.
-All functions are vectorised over groups: arrays ``(G, 5)`` in and out.
+All functions are vectorised over groups: arrays ``(G, 5)`` in and out. This is the readable
+form; ``swarmnav.control.abstraction_kernels.advance_groups`` is the compiled step the controller
+runs (eq. 7's congestion term, these laws and the waypoint rule in one call), tested equal.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,19 +20,6 @@ FloatArray = NDArray[np.float64]
 
 #: Smallest semi-axis the controller lets a shape reach.
 MIN_SEMI_AXIS = 1e-3
-
-
-@dataclass(frozen=True, slots=True)
-class AbstractionGains:
-    """PD gains and limits of one group's abstraction controller (SI units, radians)."""
-
-    kp: float = 1.0
-    kd: float = 2.0
-    max_speed: float = 0.3
-    max_accel: float = 0.5
-    max_group_accel: float = 1.0  # limit of the group forces (eq. 7's k3 sum D) on the centre
-    max_angular_speed: float = 0.3
-    max_shape_rate: float = 0.3
 
 
 def config_error(params: FloatArray, targets: FloatArray) -> FloatArray:
@@ -104,3 +91,44 @@ def within_tolerance(
     if speed_tol is not None:
         ok &= np.hypot(rates[:, 0], rates[:, 1]) <= speed_tol
     return ok
+
+
+def advance_waypoints(
+    params: FloatArray,
+    rates: FloatArray,
+    targets: FloatArray,
+    last: NDArray[np.bool_],
+    waypoint_index: NDArray[np.int64],
+    hold_left: FloatArray,
+    arrived: NDArray[np.bool_],
+    hold: FloatArray,
+    position_tol: FloatArray,
+    angle_tol: FloatArray,
+    shape_tol: FloatArray,
+    pass_factor: FloatArray,
+    speed_tol: FloatArray,
+    dt: float,
+) -> None:
+    """The waypoint rule, in place, vectorised over groups.
+
+    A group within tolerance of its current waypoint ``targets`` (``pass_factor`` times the
+    tolerances for an intermediate one; slowed below ``speed_tol`` at the last one, or where it
+    must ``hold``) first spends its hold time there, then moves on to the next waypoint, or has
+    arrived (``last``: its current waypoint is its last).
+    """
+    f = np.where(last, 1.0, pass_factor)
+    e = config_error(params, targets)
+    ok = (
+        (np.hypot(e[:, 0], e[:, 1]) <= position_tol * f)
+        & (np.abs(e[:, 2]) <= angle_tol * f)
+        & (np.abs(e[:, 3:]).max(axis=1, initial=0.0) <= shape_tol * f)
+    )
+    slow = np.hypot(rates[:, 0], rates[:, 1]) <= speed_tol
+    ok &= slow | ~(last | (hold > 0))
+    holding = ok & (hold_left > 0)
+    hold_left[holding] -= dt
+    go = ok & ~holding
+    arrived |= go & last
+    step = go & ~last
+    waypoint_index[step] += 1
+    hold_left[step] = hold[step]

@@ -34,7 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from swarmnav.sim.simulator import GroupSpec, RobotGains, SimConfig, Simulator, SwarmState
+from swarmnav.control.controller import Controller
+from swarmnav.scenario import Group, RobotGains, Robots, Simulation
+from swarmnav.sim.loop import make_engine
+from swarmnav.sim.state import SwarmState
 
 RADIUS = 0.2
 DENSITY = 0.35
@@ -43,8 +46,9 @@ MAX_SPEED = 1.0
 ENGINES = ("numba", "reference", "rvo2")
 
 
-def bench_state(n: int, groups: int, seed: int = 0) -> tuple[SwarmState, list[GroupSpec]]:
-    """The benchmark's swarm: ``n`` robots in ``groups`` equal round groups."""
+def bench_state(n: int, groups: int, seed: int = 0) -> tuple[SwarmState, list[Group]]:
+    """The benchmark's swarm: ``n`` robots in ``groups`` equal round groups (each staying
+    where it is, with the default gains)."""
     rng = np.random.default_rng(seed)
     spacing = RADIUS * math.sqrt(2 * math.pi / (DENSITY * math.sqrt(3)))
     per = math.ceil(n / groups)
@@ -67,7 +71,7 @@ def bench_state(n: int, groups: int, seed: int = 0) -> tuple[SwarmState, list[Gr
         grp.append(np.full(m, g, dtype=np.int64))
         e = np.array([cx, cy, 0.0, r_group, r_group])
         params.append(e)
-        specs.append(GroupSpec(f"g{g}", e, e[None].copy()))
+        specs.append(Group(name=f"g{g}", robots=Robots(count=m, radius=RADIUS), ellipse=e.tolist()))
     positions = np.ascontiguousarray(np.vstack(pos))
     state = SwarmState(
         positions=positions,
@@ -106,21 +110,21 @@ def bench_once(
 
     state, specs = bench_state(n, groups)
     g = state.n_groups
-    sim = Simulator(state, specs, SimConfig(dt=DT, max_speed=MAX_SPEED, engine=engine))
-    if group_forces and g > 1:
-        sim.congestion_gain = np.ones(g)
+    controller = Controller(specs, engine=engine)
+    controller.congestion_gain = np.ones(g) if group_forces and g > 1 else None
+    sim = make_engine(state, controller, Simulation(dt=DT, max_speed=MAX_SPEED, engine=engine))
     for _ in range(3):  # compile and warm up
         sim.step()
     times = []
     sim.phase_times = {}
-    rebuilds = sim.rebuilds
+    rebuilds = getattr(sim, "rebuilds", 0)
     t0 = time.perf_counter()
     for _ in range(steps):
         t = time.perf_counter()
         sim.step()
         times.append(time.perf_counter() - t)
     wall = time.perf_counter() - t0
-    mem = sim.memory_bytes()
+    mem = sim.memory_bytes() if hasattr(sim, "memory_bytes") else {"bytes_per_robot": math.nan}
     out = {
         "engine": "swarmnav" if engine == "numba" else f"swarmnav-{engine}",
         **_common(state.n_robots, g, steps),
@@ -132,7 +136,7 @@ def bench_once(
         "peak_rss_mb": _peak_rss_mb(),
         "bytes_per_robot": round(float(mem["bytes_per_robot"]), 1),
         "contacts": sim.contacts,
-        "list_rebuilds": sim.rebuilds - rebuilds,
+        "list_rebuilds": getattr(sim, "rebuilds", 0) - rebuilds,
         "group_forces": bool(group_forces and g > 1),
     }
     return out

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from swarmnav.experiments.runner import RunResult, run_scenario, write_results
-from swarmnav.experiments.scenario import bundled_path, load_scenario
 from swarmnav.io import atomic_write_json, atomic_write_text
+from swarmnav.scenario import bundled_path, load_scenario
 
 #: Sizes and seeds of the scalability sweep (paper Fig. 8: 10 to 110 robots, 10 runs each).
 FULL_SWEEP = (list(range(10, 111, 10)), 10)
@@ -153,14 +153,9 @@ def section_deviation(out: Path, name: str, figure: str, title: str) -> Section:
 def section_scalability(
     out: Path, quick: bool, workers: int | None, progress: Callable | None
 ) -> Section:
-    from swarmnav.experiments.sweep import (
-        ResultStore,
-        gains,
-        linear_fit,
-        run_sweep,
-        summarise,
-        sweep_hash,
-    )
+    from swarmnav.experiments.store import ResultStore
+    from swarmnav.experiments.summary import gains, linear_fit, summarise
+    from swarmnav.experiments.sweep import run_sweep, sweep_hash
     from swarmnav.viz.sweep_plot import plot_sweep
 
     robots, seeds = QUICK_SWEEP if quick else FULL_SWEEP
@@ -174,9 +169,9 @@ def section_scalability(
     with ResultStore(db) as store:
         rows = [r for r in store.rows(sweep_hash(sc)) if r["robots"] in robots]
     summary = summarise(rows)
-    plot_sweep(summary, out / "fig8.png", title="iterations against robots")
-    g = {row["robots"]: row for row in gains(summary)}
     fit = linear_fit(summary)
+    plot_sweep(summary, out / "fig8.png", title="iterations against robots", fit=fit)
+    g = {row["robots"]: row for row in gains(summary)}
     near100 = min(g, key=lambda n: abs(n - 100))
     coord = sorted((s["robots"], s["mean"]) for s in summary if s["method"] == "coordinated")
     unc = sorted((s["robots"], s["mean"]) for s in summary if s["method"] == "uncoordinated")
@@ -247,8 +242,9 @@ def section_scalability(
             "deviation. More robots only make the ellipses larger (their area grows with the "
             "number of robots at a fixed density), so they meet a little earlier and detour a "
             "little further: a linear but shallow trend. The paper's steeper trend probably "
-            "comes from start areas or spacing that grew with the number of robots (METHOD.md "
-            "§10); its figure does not give them. The uncoordinated time grows much faster "
+            "comes from start areas or spacing that grew with the number of robots (see "
+            "docs/method.md); its figure does not give them. The uncoordinated time grows much "
+            "faster "
             "because the crowds must push through each other, robot by robot."
         )
     return s

@@ -21,46 +21,23 @@ SQLite in WAL mode needs a local file system (not NFS): put the database on a lo
 
 from __future__ import annotations
 
-import csv
-import json
 import os
 import re
 import signal
-import sqlite3
 import time
 import uuid
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from contextlib import closing, contextmanager
+from contextlib import closing
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from swarmnav.experiments.scenario import METHODS, Scenario, resize_scenario
-from swarmnav.io import atomic_path
-
-#: The columns of one run in the store and in the CSV export (besides the metrics JSON).
-RUN_COLUMNS: tuple[str, ...] = (
-    "scenario_hash",
-    "scenario",
-    "robots",
-    "seed",
-    "method",
-    "completed",
-    "completion_step",
-    "steps",
-    "contacts",
-    "wall_time_s",
-    "congestion",
-    "min_pair_distance",
-)
+from swarmnav.experiments.store import Key, ResultStore
+from swarmnav.scenario import METHODS, Scenario, resize_scenario
 
 ProgressCallback = Callable[[int, int, float | None], None]
-
 
 # -- parsing ---------------------------------------------------------------------------------
 
@@ -99,173 +76,6 @@ def parse_robots(text: str) -> list[int]:
 def sweep_hash(scenario: Scenario) -> str:
     """The store's key for a base scenario: its content hash, method and seed normalised."""
     return scenario.with_overrides(method=METHODS[0], seed=0).content_hash()
-
-
-# -- the result store ------------------------------------------------------------------------
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS runs (
-    scenario_hash TEXT NOT NULL,
-    scenario TEXT NOT NULL,
-    robots INTEGER NOT NULL,
-    seed INTEGER NOT NULL,
-    method TEXT NOT NULL,
-    completed INTEGER NOT NULL,
-    completion_step INTEGER,
-    steps INTEGER,
-    contacts INTEGER,
-    wall_time_s REAL,
-    congestion INTEGER,
-    min_pair_distance REAL,
-    metrics TEXT NOT NULL,
-    created_at TEXT NOT NULL,
-    PRIMARY KEY (scenario_hash, robots, seed, method)
-);
-CREATE TABLE IF NOT EXISTS scenarios (
-    scenario_hash TEXT PRIMARY KEY,
-    name TEXT NOT NULL,
-    yaml TEXT NOT NULL
-);
-"""
-
-Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
-
-
-def _retry_locked(
-    action: Callable[[], object],
-    timeout_s: float,
-    clock: Callable[[], float] = time.monotonic,
-    sleep: Callable[[float], None] = time.sleep,
-) -> None:
-    """Run ``action``, again after a short wait (5 ms, doubling up to 0.2 s) while SQLite says
-    the file is locked or busy, for at most ``timeout_s`` by ``clock``."""
-    deadline = clock() + timeout_s
-    wait = 0.005
-    while True:
-        try:
-            action()
-            return
-        except sqlite3.OperationalError as exc:
-            text = str(exc).lower()
-            if ("locked" not in text and "busy" not in text) or clock() >= deadline:
-                raise
-        sleep(wait)
-        wait = min(2 * wait, 0.2)
-
-
-class ResultStore:
-    """Runs of sweeps in an SQLite file, one row per ``(scenario_hash, robots, seed, method)``.
-
-    WAL mode lets readers read while a writer writes; the busy timeout makes concurrent writers
-    (several sweeps on one file) wait for each other instead of failing. Every write is one
-    short ``BEGIN IMMEDIATE`` transaction.
-    """
-
-    def __init__(self, path: str | Path, timeout_s: float = 60.0) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # isolation_level=None: no implicit transactions; we open them explicitly.
-        self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
-        self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
-        # Switching a new file to WAL needs an exclusive lock, and SQLite may answer "locked"
-        # at once, without its busy handler, while another writer opens the same file: retry.
-        _retry_locked(lambda: self.conn.execute("PRAGMA journal_mode = WAL"), timeout_s)
-        _retry_locked(self._create_schema, timeout_s)
-
-    def _create_schema(self) -> None:
-        with self.transaction():
-            for stmt in _SCHEMA.split(";"):
-                if stmt.strip():
-                    self.conn.execute(stmt)
-
-    def __enter__(self) -> ResultStore:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        self.conn.close()
-
-    @contextmanager
-    def transaction(self) -> Iterator[sqlite3.Connection]:
-        """One write transaction. IMMEDIATE takes the write lock at once, so the busy timeout
-        applies here rather than failing on a lock upgrade half-way through."""
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            yield self.conn
-        except BaseException:
-            self.conn.execute("ROLLBACK")
-            raise
-        self.conn.execute("COMMIT")
-
-    def add_scenario(self, scenario_hash: str, scenario: Scenario) -> None:
-        """Remember the base scenario of a hash (to reproduce or inspect a sweep later)."""
-        with self.transaction() as c:
-            c.execute(
-                "INSERT OR IGNORE INTO scenarios VALUES (?, ?, ?)",
-                (scenario_hash, scenario.name, scenario.to_yaml()),
-            )
-
-    def insert(
-        self, scenario_hash: str, robots: int, seed: int, method: str, metrics: dict[str, Any]
-    ) -> bool:
-        """Store one run (one transaction). False if the key was already there (kept as is)."""
-        completed = bool(metrics.get("completed"))
-        row = (
-            scenario_hash,
-            str(metrics.get("scenario", "")),
-            int(robots),
-            int(seed),
-            str(method),
-            int(completed),
-            metrics.get("completion_step"),
-            metrics.get("steps"),
-            metrics.get("contacts"),
-            metrics.get("wall_time_s"),
-            metrics.get("congestion"),
-            metrics.get("min_pair_distance"),
-            json.dumps(metrics, sort_keys=True),
-            datetime.now(UTC).isoformat(timespec="seconds"),
-        )
-        with self.transaction() as c:
-            cur = c.execute(f"INSERT OR IGNORE INTO runs VALUES ({', '.join('?' * 14)})", row)
-            return cur.rowcount == 1
-
-    def done_keys(self, scenario_hash: str) -> set[Key]:
-        """The ``(robots, seed, method)`` already stored for a scenario hash."""
-        cur = self.conn.execute(
-            "SELECT robots, seed, method FROM runs WHERE scenario_hash = ?", (scenario_hash,)
-        )
-        return {(int(r), int(s), str(m)) for r, s, m in cur}
-
-    def rows(self, scenario_hash: str | None = None) -> list[dict[str, Any]]:
-        """Stored runs as dicts (``RUN_COLUMNS`` plus ``metrics``, parsed), sorted by key."""
-        cols = ", ".join((*RUN_COLUMNS, "metrics"))
-        sql = f"SELECT {cols} FROM runs"
-        args: tuple[Any, ...] = ()
-        if scenario_hash is not None:
-            sql += " WHERE scenario_hash = ?"
-            args = (scenario_hash,)
-        sql += " ORDER BY scenario_hash, robots, method, seed"
-        out = []
-        for values in self.conn.execute(sql, args):
-            row = dict(zip((*RUN_COLUMNS, "metrics"), values, strict=True))
-            row["completed"] = bool(row["completed"])
-            row["metrics"] = json.loads(row["metrics"])
-            out.append(row)
-        return out
-
-    def hashes(self) -> list[tuple[str, str, int]]:
-        """``(scenario_hash, scenario name, number of runs)`` of each sweep in the store."""
-        cur = self.conn.execute(
-            "SELECT scenario_hash, MIN(scenario), COUNT(*) FROM runs GROUP BY scenario_hash "
-            "ORDER BY scenario_hash"
-        )
-        return [(str(h), str(n), int(k)) for h, n, k in cur]
-
-    def integrity(self) -> str:
-        return str(self.conn.execute("PRAGMA integrity_check").fetchone()[0])
 
 
 # -- running ---------------------------------------------------------------------------------
@@ -366,7 +176,7 @@ def run_task(scenario: dict[str, Any]) -> dict[str, Any]:
     # has read that already, and refuses to compile once it changes under launched threads.
     # Thread-local in numba: also right for a dask worker's task thread.
     numba.set_num_threads(1)
-    from swarmnav.experiments.runner import run_scenario
+    from swarmnav.world import run_scenario
 
     return run_scenario(Scenario.model_validate(scenario)).metrics
 
@@ -503,100 +313,3 @@ def run_sweep(
     if outcome.failures:
         raise SweepError(outcome)
     return outcome
-
-
-# -- summaries -------------------------------------------------------------------------------
-
-
-def summarise(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per ``(robots, method)``, sorted: the iterations to completion (``completion_step``).
-
-    ``n``: runs; ``n_completed`` / ``n_not_completed``: runs that did / did not complete within
-    ``max_steps``. ``mean``, ``std``, ``min``, ``max`` are over the *completed* runs only (a run
-    that did not complete has no completion step; it is counted, not dropped silently — note
-    that leaving it out biases the mean low). ``std`` is the sample standard deviation
-    (``ddof=1``; the paper does not say which), None with fewer than two completed runs.
-    ``mean`` is None when no run completed. ``gain`` = ``(T_unc - T_coord) / T_unc`` and
-    ``ratio`` = ``T_unc / T_coord`` of the means at that size (the same on both methods' rows;
-    None unless both have a mean).
-    """
-    groups: dict[tuple[int, str], list[dict[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault((int(r["robots"]), str(r["method"])), []).append(r)
-    out = []
-    for (n, m), rs in sorted(groups.items()):
-        steps = np.array([r["completion_step"] for r in rs if r["completed"]], dtype=float)
-        k = len(steps)
-        out.append(
-            {
-                "robots": n,
-                "method": m,
-                "n": len(rs),
-                "n_completed": k,
-                "n_not_completed": len(rs) - k,
-                "mean": float(steps.mean()) if k else None,
-                "std": float(steps.std(ddof=1)) if k > 1 else None,
-                "min": float(steps.min()) if k else None,
-                "max": float(steps.max()) if k else None,
-                "gain": None,
-                "ratio": None,
-            }
-        )
-    means = {(s["robots"], s["method"]): s["mean"] for s in out}
-    for s in out:
-        t_unc = means.get((s["robots"], "uncoordinated"))
-        t_coord = means.get((s["robots"], "coordinated"))
-        if t_unc and t_coord:
-            s["gain"] = (t_unc - t_coord) / t_unc
-            s["ratio"] = t_unc / t_coord
-    return out
-
-
-def gains(summary: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per size: ``robots``, ``T_coord``, ``T_unc``, ``gain``, ``ratio``."""
-    by_n: dict[int, dict[str, Any]] = {}
-    for s in summary:
-        row = by_n.setdefault(
-            s["robots"],
-            {"robots": s["robots"], "T_coord": None, "T_unc": None},
-        )
-        row["gain"], row["ratio"] = s["gain"], s["ratio"]
-        if s["method"] == "coordinated":
-            row["T_coord"] = s["mean"]
-        elif s["method"] == "uncoordinated":
-            row["T_unc"] = s["mean"]
-    return [by_n[n] for n in sorted(by_n)]
-
-
-def linear_fit(
-    summary: Sequence[dict[str, Any]], method: str = "coordinated"
-) -> dict[str, float] | None:
-    """Least-squares line (``numpy.polyfit``) of a method's mean iterations vs robots.
-
-    Returns ``slope``, ``intercept``, ``r2`` (``1 - SS_res / SS_tot``; 1.0 for constant data)
-    and ``points``; None with fewer than two sizes that have a mean.
-    """
-    pts = [
-        (s["robots"], s["mean"]) for s in summary if s["method"] == method and s["mean"] is not None
-    ]
-    if len({x for x, _ in pts}) < 2:
-        return None
-    x = np.array([p[0] for p in pts], dtype=float)
-    y = np.array([p[1] for p in pts], dtype=float)
-    slope, intercept = np.polyfit(x, y, 1)
-    ss_res = float(((y - (slope * x + intercept)) ** 2).sum())
-    ss_tot = float(((y - y.mean()) ** 2).sum())
-    # Constant data: the fitted line is exact, so R² = 1 by convention.
-    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 1.0
-    return {"slope": float(slope), "intercept": float(intercept), "r2": r2, "points": len(pts)}
-
-
-def export_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
-    """One line per run (``RUN_COLUMNS``), written atomically (temp file, then rename)."""
-    path = Path(path)
-    with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(RUN_COLUMNS), extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({**r, "completed": int(bool(r["completed"]))})
-    return path

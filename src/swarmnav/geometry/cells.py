@@ -21,6 +21,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmnav._jit import kernel, parallel_kernel, serial_kernel
+
 #: Robots per chunk of the chunked parallel loops: big enough to amortise the scheduling, small
 #: enough to balance two to a few dozen threads. Results never depend on it (min, max and
 #: integer sums are exact whatever the grouping).
@@ -45,8 +47,8 @@ def n_chunks(n: int, chunk: int = CHUNK) -> int:
     return max(1, -(-n // chunk))
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _bounds(positions, chunk):  # pragma: no cover - compiled
+    # The box of (N, 2) points: (xmin, ymin, xmax, ymax), by chunks.
     n = positions.shape[0]
     nc = max(1, (n + chunk - 1) // chunk)
     lo = np.full((nc, 2), np.inf)
@@ -70,10 +72,10 @@ def _bounds(positions, chunk):  # pragma: no cover - compiled
     return lo[:, 0].min(), lo[:, 1].min(), hi[:, 0].max(), hi[:, 1].max()
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _grid(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no cover
-    # (nx, ny, xmin, ymin, size): cells of side >= cutoff over the box, at most
-    # max_cells_per_robot * n + 16 of them.
+@kernel
+def grid_for(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no cover
+    """``(nx, ny, xmin, ymin, size)``: cells of side >= ``cutoff`` over the box, at most
+    ``max_cells_per_robot * n + 16`` of them."""
     if n == 0 or not (xmin <= xmax and ymin <= ymax):
         xmin = ymin = 0.0
         xmax = ymax = 0.0
@@ -100,18 +102,20 @@ def cell_index(x, y, xmin, ymin, inv_size, nx, ny):  # pragma: no cover - compil
     return cy * nx + cx
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _assign(positions, xmin, ymin, size, nx, ny, cell):  # pragma: no cover - compiled
+    # cell[i] = the (clamped) cell of point i.
     n = positions.shape[0]
     inv = 1.0 / size
     for i in numba.prange(n):
         cell[i] = cell_index(positions[i, 0], positions[i, 1], xmin, ymin, inv, nx, ny)
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
-    # Stable counting sort. ``start`` doubles as the fill pointer (no extra array): after the
-    # scatter start[c] holds the end of cell c, which is shifted back into place.
+@kernel
+def counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
+    """Stable counting sort of ``cell`` (values below ``ncell``): robots of cell ``c`` are
+    ``order[start[c]:start[c + 1]]``, in index order."""
+    # start doubles as the fill pointer (no extra array): after the scatter start[c] holds
+    # the end of cell c, which is shifted back into place.
     n = cell.shape[0]
     for c in range(ncell + 1):
         start[c] = 0
@@ -126,6 +130,13 @@ def _counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
     for c in range(ncell, 0, -1):
         start[c] = start[c - 1]
     start[0] = 0
+
+
+
+bounds_of = parallel_kernel(_bounds)
+bounds_of_serial = serial_kernel(_bounds)
+assign_cells = parallel_kernel(_assign)
+assign_cells_serial = serial_kernel(_assign)
 
 
 class CellGrid:
@@ -148,21 +159,26 @@ class CellGrid:
         """Bytes held by this grid's arrays."""
         return self.cell.nbytes + self.order.nbytes + self._start.nbytes
 
-    def build(self, positions: NDArray[np.float64], cutoff: float) -> CellList:
-        """Bin ``positions (n, 2)`` into cells of side at least ``cutoff``."""
+    def build(
+        self, positions: NDArray[np.float64], cutoff: float, parallel: bool = True
+    ) -> CellList:
+        """Bin ``positions (n, 2)`` into cells of side at least ``cutoff`` (on threads if
+        ``parallel``)."""
         if cutoff <= 0:
             raise ValueError("cutoff must be positive")
         if len(positions) != self.n:
             raise ValueError(f"expected {self.n} positions, got {len(positions)}")
-        bx0, by0, bx1, by1 = _bounds(positions, CHUNK)
-        nx, ny, xmin, ymin, size = _grid(
+        bounds, assign = (bounds_of, assign_cells) if parallel else (bounds_of_serial,
+                                                                      assign_cells_serial)
+        bx0, by0, bx1, by1 = bounds(positions, CHUNK)
+        nx, ny, xmin, ymin, size = grid_for(
             bx0, by0, bx1, by1, self.n, float(cutoff), self.max_cells_per_robot
         )
         ncell = nx * ny
         if len(self._start) < ncell + 1:
             self._start = np.zeros(max(ncell + 1, int(1.25 * len(self._start))), dtype=np.int64)
-        _assign(positions, xmin, ymin, size, nx, ny, self.cell)
-        _counting_sort(self.cell, ncell, self._start, self.order)
+        assign(positions, xmin, ymin, size, nx, ny, self.cell)
+        counting_sort(self.cell, ncell, self._start, self.order)
         self.current = CellList(
             self.order, self._start[: ncell + 1], self.cell, nx, ny, xmin, ymin, size
         )
@@ -170,13 +186,16 @@ class CellGrid:
 
 
 def build_cell_list(
-    positions: NDArray[np.float64], cutoff: float, max_cells_per_robot: int = 4
+    positions: NDArray[np.float64],
+    cutoff: float,
+    max_cells_per_robot: int = 4,
+    parallel: bool = True,
 ) -> CellList:
     """Bin ``positions (N, 2)`` into cells of side at least ``cutoff``."""
     if cutoff <= 0:
         raise ValueError("cutoff must be positive")
     pos = np.ascontiguousarray(positions, dtype=np.float64)
-    return CellGrid(len(pos), max_cells_per_robot).build(pos, cutoff)
+    return CellGrid(len(pos), max_cells_per_robot).build(pos, cutoff, parallel)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -209,14 +228,14 @@ def overlapping_circle_pairs(centres, radius):  # pragma: no cover - compiled
         ymin = min(ymin, centres[i, 1])
         ymax = max(ymax, centres[i, 1])
     cutoff = max(2.0 * radius.max() * (1.0 + 1e-9), 1e-300)
-    nx, ny, x0, y0, size = _grid(xmin, ymin, xmax, ymax, g, cutoff, 4)
+    nx, ny, x0, y0, size = grid_for(xmin, ymin, xmax, ymax, g, cutoff, 4)
     inv = 1.0 / size
     cell = np.empty(g, dtype=np.int64)
     for i in range(g):
         cell[i] = cell_index(centres[i, 0], centres[i, 1], x0, y0, inv, nx, ny)
     start = np.empty(nx * ny + 1, dtype=np.int64)
     order = np.empty(g, dtype=np.int64)
-    _counting_sort(cell, nx * ny, start, order)
+    counting_sort(cell, nx * ny, start, order)
     found = np.empty(g, dtype=np.int64)
     m = 0
     for i in range(g):
@@ -291,7 +310,6 @@ def _partners_in(lo, hi, px, py, positions, reach2, m, limit, need, partners):  
     return m, need
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _fill_rows(
     positions, start, nx, ny, reach2, row_base, offsets, partners, row_end, need
 ):  # pragma: no cover - compiled
@@ -316,6 +334,11 @@ def _fill_rows(
                                         partners)  # fmt: skip
         row_end[cy] = m
         need[cy] = count
+
+
+
+fill_rows = parallel_kernel(_fill_rows)
+fill_rows_serial = serial_kernel(_fill_rows)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -405,19 +428,22 @@ class VerletList:
         nx: int,
         ny: int,
         reach: float,
+        parallel: bool = True,
     ) -> None:
-        """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``."""
+        """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``
+        (rows of cells on threads if ``parallel``; the same list either way)."""
         if len(self.need) != ny:
             self.need = np.zeros(ny, dtype=np.int64)
             self.row_end = np.zeros(ny, dtype=np.int64)
             self.room = np.zeros(ny, dtype=np.int64)
             self.row_base = np.zeros(ny + 1, dtype=np.int64)
+        fill = fill_rows if parallel else fill_rows_serial
         total = _size_rows(start, nx, ny, 1.15 * self.rate, self.room, self.row_base)
         while True:
             if len(self.partners) < total:
                 self.partners = np.empty(total + total // 8 + 16, dtype=np.int32)
-            _fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
-                       self.partners, self.row_end, self.need)  # fmt: skip
+            fill(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
+                 self.partners, self.row_end, self.need)  # fmt: skip
             self.scans += 1
             total = _regrow_rows(self.need, self.room, self.row_base)
             if total < 0:

@@ -24,7 +24,7 @@ from shapely.geometry import Polygon, box
 from shapely.validation import explain_validity
 
 #: Folder of the maps shipped with the package.
-BUNDLED_MAPS_DIR = Path(__file__).resolve().parents[1] / "experiments" / "maps"
+BUNDLED_MAPS_DIR = Path(__file__).resolve().parents[1] / "data" / "maps"
 
 
 class MapError(ValueError):
@@ -327,7 +327,7 @@ def make_rooms_grid() -> OccupancyGrid:
 
 
 def bundled_map_path(name: str = "rooms") -> Path:
-    """Path of a bundled map's YAML (``experiments/maps/<name>.yaml``)."""
+    """Path of a bundled map's YAML (``data/maps/<name>.yaml``)."""
     return BUNDLED_MAPS_DIR / f"{name}.yaml"
 
 

@@ -259,3 +259,41 @@ def plan_with_ompl(
             "status": status.asString(),
         },
     )
+
+
+class OmplPlanner:
+    """One of OMPL's planners (``PLANNERS``) behind the project's ``Planner`` protocol: the
+    same state space and validity test, ``time_limit`` seconds per query (see
+    ``plan_with_ompl``). Raises ``ValueError`` for an unknown planner name, ``ImportError`` if
+    the optional ``ompl`` package is missing."""
+
+    def __init__(
+        self,
+        planner: str,
+        space: EllipseStateSpace,
+        checker: ValidityChecker,
+        time_limit: float = 10.0,
+        seed: int | None = 0,
+        resolution: float = 0.05,
+        simplify: bool = False,
+    ) -> None:
+        import_ompl()
+        names = {n.lower(): n for n in PLANNERS}
+        if planner.lower() not in names:
+            known = ", ".join(PLANNERS)
+            raise ValueError(f"unknown OMPL planner {planner!r}; choose from {known}")
+        self.planner = names[planner.lower()]
+        self.name = f"ompl:{self.planner}"
+        self.space = space
+        self.checker = checker
+        self.time_limit = float(time_limit)
+        self.seed = seed
+        self.resolution = float(resolution)
+        self.simplify = simplify
+
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        """Solve ``problem`` (see ``plan_with_ompl``)."""
+        return plan_with_ompl(
+            self.space, self.checker, problem, self.planner, self.time_limit, self.seed,
+            resolution=self.resolution, simplify=self.simplify,
+        )  # fmt: skip

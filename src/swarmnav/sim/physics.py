@@ -14,8 +14,9 @@ import math
 import numba
 import numpy as np
 
-from swarmnav.control.robot import limited_velocity
-from swarmnav.geometry.cells import CellList, _counting_sort, _grid, cell_index, neighbourhood
+from swarmnav._jit import parallel_kernel, serial_kernel
+from swarmnav.control.robot_kernels import limited_velocity
+from swarmnav.geometry.cells import CellList, cell_index, counting_sort, grid_for, neighbourhood
 
 #: Two discs touch when closer than ``(r_i + r_j) * (1 - CONTACT_RTOL)``: the tolerance absorbs
 #: the rounding of a pair just separated by the contact pass.
@@ -23,11 +24,13 @@ CONTACT_RTOL = 1e-9
 #: The contact pass separates a pair to ``(r_i + r_j) * (1 + CONTACT_SKIN)``: a little more than
 #: touching, so that sweeps converge instead of creeping towards contact from below.
 CONTACT_SKIN = 1e-6
+#: Jacobi sweeps of the contact pass, at most.
+CONTACT_SWEEPS = 16
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no cover
-    """In place. ``max_speed`` / ``max_accel`` <= 0 mean unlimited."""
+    """Semi-implicit Euler of double integrators under commands ``u``, in place.
+    ``max_speed`` / ``max_accel`` <= 0 mean unlimited."""
     n = positions.shape[0]
     for i in numba.prange(n):
         vx, vy = limited_velocity(
@@ -37,6 +40,10 @@ def integrate(positions, velocities, u, dt, max_speed, max_accel):  # pragma: no
         velocities[i, 1] = vy
         positions[i, 0] += vx * dt
         positions[i, 1] += vy * dt
+
+
+integrate_serial = serial_kernel(integrate)
+integrate = parallel_kernel(integrate)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -137,7 +144,7 @@ PARALLEL_SWEEP_MIN = 4096
 @numba.njit(cache=True, error_model="numpy")
 def resolve_listed(
     positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
-    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit,
+    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit, parallel,
 ):  # fmt: skip  # pragma: no cover - compiled
     """The contact pass: Jacobi sweeps, visiting only the robots that can overlap.
 
@@ -151,7 +158,8 @@ def resolve_listed(
     is the identity, cells found by bisection of ``start``), built on positions from which no
     robot has moved more than ``moved``. Whenever ``2 (r_max + moved)`` exceeds the cell side
     it may miss an overlapping pair, and a fresh one is built. ``lst, lst2`` (int, N),
-    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. Returns
+    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. A sweep of
+    many robots runs on threads if ``parallel``. Returns
     ``(contacts, unresolved, rebinned)``:
     ``rebinned`` when a fresh list was built (into ``order``, ``start``: the given list is gone).
     """
@@ -177,7 +185,7 @@ def resolve_listed(
             rebinned = True
             # The list may miss a pair now: bin the current positions afresh.
             b = _box(positions)
-            gnx, gny, gx, gy, gs = _grid(b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), 4)
+            gnx, gny, gx, gy, gs = grid_for(b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), 4)
             while gnx * gny + 1 > start.shape[0]:
                 gs *= 1.5
                 gnx = int((b[2] - gx) / gs) + 1
@@ -186,7 +194,7 @@ def resolve_listed(
             ginv = 1.0 / gs
             for i in range(n):
                 cellof[i] = cell_index(positions[i, 0], positions[i, 1], gx, gy, ginv, gnx, gny)
-            _counting_sort(cellof, gnx * gny, start, order)
+            counting_sort(cellof, gnx * gny, start, order)
             identity = False
             nx = gnx
             ny = gny
@@ -225,7 +233,7 @@ def resolve_listed(
             nl = nl2
         fix = sweep == 0
         found = 0
-        if nl >= PARALLEL_SWEEP_MIN:
+        if parallel and nl >= PARALLEL_SWEEP_MIN:
             _sweep_parallel(
                 lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx,
                 ny, fix, dpos, dvel, hit, ccount, 1024,
@@ -277,6 +285,7 @@ def resolve_contacts(
     radius: np.ndarray,
     cells: CellList,
     max_sweeps: int = 8,
+    parallel: bool = True,
 ) -> tuple[int, int]:
     """Separate interpenetrating discs in place. Returns ``(contacts, unresolved)``.
 
@@ -293,7 +302,7 @@ def resolve_contacts(
         np.array(cells.order, dtype=np.int64), False, start, cells.cell, cells.nx, cells.ny,
         cells.size, np.zeros(n, dtype=np.uint8), False, r_max, 0.0, max_sweeps,
         np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
-        np.empty((n, 2)), np.empty(n, dtype=np.bool_),
+        np.empty((n, 2)), np.empty(n, dtype=np.bool_), parallel,
     )  # fmt: skip
     return contacts, unresolved
 

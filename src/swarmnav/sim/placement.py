@@ -1,4 +1,5 @@
-"""Initial positions of robots: normal, uniform or grid, without overlap, inside an ellipse.
+"""Initial positions of robots: normal, uniform or grid, without overlap, inside an ellipse;
+which group each robot belongs to; a scenario's initial state.
 
 Random placements draw candidates from a seeded ``numpy.random.Generator`` and accept them in
 order when they keep a clearance from every robot accepted before (a grid hash makes each test
@@ -13,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmnav.geometry.ellipse import contains
+from swarmnav.scenario import Scenario
+from swarmnav.sim.state import SwarmState
 
 FloatArray = NDArray[np.float64]
 
@@ -141,3 +144,64 @@ def place_robots(
         f"could not place {count} robots of radius {radius} without overlap "
         f"(placed {len(out)}): enlarge the region or the ellipse"
     )
+
+
+def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[np.int64], int]:
+    """Each robot's group: the first ellipse that contains it (eq. 1: a group is the robots
+    inside its ellipse).
+
+    A robot inside no ellipse joins the one whose boundary is nearest in normalised distance;
+    the number of such robots is returned so that it can be reported.
+    """
+    inside = np.stack([contains(positions, *e) for e in ellipses], axis=1)  # (N, G)
+    group = np.argmax(inside, axis=1).astype(np.int64)
+    outside = ~inside.any(axis=1)
+    if outside.any():
+        # Normalised radius r = sqrt((x/s)^2 + (y/t)^2): the ellipse whose r is smallest.
+        norm = []
+        for e in ellipses:
+            c, sn = math.cos(e[2]), math.sin(e[2])
+            dx, dy = positions[:, 0] - e[0], positions[:, 1] - e[1]
+            lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+            norm.append(np.hypot(lx / e[3], ly / e[4]))
+        group[outside] = np.argmin(np.stack(norm, axis=1)[outside], axis=1)
+    return group, int(outside.sum())
+
+
+def initial_state(scenario: Scenario) -> tuple[SwarmState, int]:
+    """Place every group's robots (seeded), then assign groups by containment (eq. 1).
+
+    Returns the state and the number of robots that started inside no ellipse.
+    """
+    rng = np.random.default_rng(scenario.simulation.seed)
+    placed: list[np.ndarray] = []
+    radii: list[np.ndarray] = []
+    for g in scenario.groups:
+        d = g.robots.distribution
+        e = np.asarray(g.ellipse, dtype=float)
+        pts = place_robots(
+            rng,
+            g.robots.count,
+            g.robots.radius,
+            d.kind,
+            centre=d.centre if d.centre is not None else (e[0], e[1]),
+            std=d.std,
+            region=d.region,
+            inside=e if d.inside_ellipse else None,
+            clearance=d.clearance,
+            existing=np.vstack(placed) if placed else None,
+        )
+        placed.append(pts)
+        radii.append(np.full(len(pts), g.robots.radius))
+    positions = np.vstack(placed)
+    ellipses = np.array([g.ellipse for g in scenario.groups], dtype=float)
+    group, outside = assign_groups(positions, ellipses)
+    state = SwarmState(
+        positions=positions,
+        velocities=np.zeros_like(positions),
+        group=group,
+        radius=np.concatenate(radii),
+        params=ellipses.copy(),
+        rates=np.zeros_like(ellipses),
+    )
+    return state, outside

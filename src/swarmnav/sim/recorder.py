@@ -1,4 +1,5 @@
-"""A recorder that streams the run to disk in chunks, for runs too large to keep in memory.
+"""Recorders, off the hot path: ``Recorder`` keeps every ``stride``-th state in memory,
+``StreamingRecorder`` streams them to disk in chunks, for runs too large to keep in memory.
 
 Format: a folder holding ``meta.json``, ``group.npy`` and ``radius.npy`` (per robot, written
 once), and for every chunk ``k`` the files ``steps.K.npy``, ``positions.K.npy``,
@@ -22,8 +23,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from swarmnav.sim.simulator import Simulator
+from swarmnav.sim.engine import Simulator
+from swarmnav.sim.loop import ControlLoop
+
+Engine = Simulator | ControlLoop
+FloatArray = NDArray[np.float64]
 
 FIELDS = ("positions", "velocities")
 
@@ -33,6 +39,41 @@ def _save(path: Path, array: np.ndarray) -> None:
     with open(tmp, "wb") as f:
         np.save(f, array)
     os.replace(tmp, path)
+
+
+class Recorder:
+    """Keeps every ``stride``-th state: a copy, taken between steps (never inside one)."""
+
+    def __init__(self, stride: int = 10) -> None:
+        if stride < 1:
+            raise ValueError("stride must be >= 1")
+        self.stride = stride
+        self.steps: list[int] = []
+        self.positions: list[FloatArray] = []
+        self.velocities: list[FloatArray] = []
+        self.params: list[FloatArray] = []
+
+    def maybe_record(self, sim: Engine, force: bool = False) -> None:
+        """Record the state now if the step is a multiple of ``stride`` (or ``force``)."""
+        if force or sim.step_count % self.stride == 0:
+            if self.steps and self.steps[-1] == sim.step_count:
+                return
+            self.steps.append(sim.step_count)
+            self.positions.append(sim.state.positions.copy())
+            self.velocities.append(sim.state.velocities.copy())
+            self.params.append(sim.state.params.copy())
+
+    def arrays(self, sim: Engine) -> dict[str, np.ndarray]:
+        """The recording as arrays, ready for ``numpy.savez``."""
+        return {
+            "steps": np.asarray(self.steps, dtype=np.int64),
+            "time": np.asarray(self.steps, dtype=float) * sim.dt,
+            "positions": np.asarray(self.positions),
+            "velocities": np.asarray(self.velocities),
+            "params": np.asarray(self.params),
+            "group": sim.state.group.copy(),
+            "radius": sim.state.radius.copy(),
+        }
 
 
 class StreamingRecorder:
@@ -75,7 +116,7 @@ class StreamingRecorder:
         """Frames per chunk (known once the first frame is recorded)."""
         return self._chunk
 
-    def _start(self, sim: Simulator) -> None:
+    def _start(self, sim: Engine) -> None:
         st = sim.state
         n, g = st.n_robots, st.n_groups
         dtype = np.dtype(self._dtype or st.positions.dtype)
@@ -94,7 +135,7 @@ class StreamingRecorder:
             "format": "swarmnav-chunks-1",
             "n_robots": n,
             "n_groups": g,
-            "dt": sim.config.dt,
+            "dt": sim.dt,
             "stride": self.stride,
             "chunk": c,
             "dtype": dtype.str,
@@ -107,7 +148,7 @@ class StreamingRecorder:
         tmp.write_text(json.dumps(self._meta))
         os.replace(tmp, self.path / "meta.json")
 
-    def maybe_record(self, sim: Simulator, force: bool = False) -> None:
+    def maybe_record(self, sim: Engine, force: bool = False) -> None:
         """Record the state now if the step is a multiple of ``stride`` (or ``force``)."""
         if self.closed:
             raise ValueError("recorder is closed")

@@ -1,4 +1,8 @@
-"""Figures in the style of the paper: robots as discs coloured by group, ellipses outlined."""
+"""Figures in the style of the paper: robots as discs coloured by group, ellipses outlined.
+
+Figures are drawn on matplotlib's Agg canvas without pyplot: no window, no global figure
+state, and the caller's backend is left as it is.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +11,24 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection
+from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 
 from swarmnav.io import atomic_save
+from swarmnav.scenario import goal_regions
 
-COLOURS = plt.get_cmap("tab10").colors
+COLOURS = matplotlib.colormaps["tab10"].colors
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure on its own Agg canvas (no pyplot)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _extent(
@@ -38,7 +50,7 @@ def _extent(
 
 
 def draw_frame(
-    ax: plt.Axes,
+    ax: Axes,
     positions: np.ndarray,
     params: np.ndarray,
     group: np.ndarray,
@@ -77,7 +89,7 @@ def draw_frame(
     ax.set_aspect("equal")
 
 
-def draw_obstacles(ax: plt.Axes, geometry: Any) -> None:
+def draw_obstacles(ax: Axes, geometry: Any) -> None:
     """Fill a shapely (multi)polygon, holes included, in grey."""
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path as MplPath
@@ -117,7 +129,8 @@ def save_snapshots(
 ) -> Path:
     """Six panels (a)-(f) evenly spaced in time, the time under each."""
     idx = snapshot_indices(len(rec["steps"]))
-    fig, axes = plt.subplots(2, 3, figsize=(12, 8.2))
+    fig = new_figure((12, 8.2))
+    axes = fig.subplots(2, 3)
     x0, x1, y0, y1 = _extent(rec, scenario, obstacles)
     for k, ax in enumerate(axes.ravel()):
         if k >= len(idx):
@@ -134,7 +147,6 @@ def save_snapshots(
         fig.suptitle(title)
     fig.tight_layout()
     atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
     return path
 
 
@@ -151,7 +163,8 @@ def save_animation(
     n = len(rec["steps"])
     idx = np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
     x0, x1, y0, y1 = _extent(rec, scenario, obstacles)
-    fig, ax = plt.subplots(figsize=(5.5, 5.5 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.4))
+    fig = new_figure((5.5, 5.5 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.4))
+    ax = fig.add_subplot()
     frames = []
     for i in idx:
         ax.clear()
@@ -163,7 +176,6 @@ def save_animation(
         ax.tick_params(labelsize=7)
         fig.canvas.draw()
         frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]))
-    plt.close(fig)
     pal = [f.convert("P", palette=Image.Palette.ADAPTIVE, colors=64) for f in frames]
     atomic_save(
         path,
@@ -177,13 +189,11 @@ def save_animation(
 def save_comparison(results: dict[str, Any], path: Path, panels: int = 4) -> Path:
     """Snapshots of several runs of one scenario side by side, one row per method, at the same
     times (paper Figs. 6 and 7). Without an abstraction, the goal regions are drawn instead."""
-    from swarmnav.experiments.runner import goal_regions
-
     rows = list(results.items())
     t_end = max(r.recording["time"][-1] for _, r in rows)
     times = np.linspace(0.0, t_end, panels)
-    fig, axes = plt.subplots(len(rows), panels, figsize=(3.6 * panels, 3.3 * len(rows)),
-                             squeeze=False)  # fmt: skip
+    fig = new_figure((3.6 * panels, 3.3 * len(rows)))
+    axes = fig.subplots(len(rows), panels, squeeze=False)
     ext = [_extent(r.recording, None) for _, r in rows]
     x0, x1 = min(e[0] for e in ext), max(e[1] for e in ext)
     y0, y1 = min(e[2] for e in ext), max(e[3] for e in ext)
@@ -203,7 +213,6 @@ def save_comparison(results: dict[str, Any], path: Path, panels: int = 4) -> Pat
         axes[row, 0].set_ylabel(method, fontsize=11)
     fig.tight_layout()
     atomic_save(path, lambda p: fig.savefig(p, dpi=100, format="png"))
-    plt.close(fig)
     return path
 
 
@@ -217,7 +226,8 @@ def save_series_comparison(results: dict[str, Any], path: Path) -> Path:
         "cohesion": "inside own ellipse",
         "at_goal": "fraction in goal region",
     }
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.4 * len(keys), 3.4))
+    fig = new_figure((4.4 * len(keys), 3.4))
+    axes = fig.subplots(1, len(keys))
     for ax, key in zip(axes, keys, strict=True):
         for method, res in results.items():
             if key == "cohesion" and method == "uncoordinated":
@@ -229,5 +239,4 @@ def save_series_comparison(results: dict[str, Any], path: Path) -> Path:
         ax.legend(fontsize=8)
     fig.tight_layout()
     atomic_save(path, lambda p: fig.savefig(p, dpi=100, format="png"))
-    plt.close(fig)
     return path

@@ -13,7 +13,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from swarmnav.experiments.sweep import linear_fit
 from swarmnav.io import atomic_save
 
 # The paper draws coordinated dashed and uncoordinated solid.
@@ -24,12 +23,18 @@ _STYLE = {
 }
 
 
-def plot_sweep(summary: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+def plot_sweep(
+    summary: Sequence[dict[str, Any]],
+    path: str | Path,
+    title: str = "",
+    fit: dict[str, float] | None = None,
+) -> Path:
     """Mean ± standard deviation (error bars) of the iterations vs robots, one curve per
     method, and the least-squares line of the coordinated curve with its equation and R².
 
-    ``summary`` is :func:`swarmnav.experiments.sweep.summarise`'s output; sizes where a method
-    has no completed run are left out of its curve. Written atomically as PNG.
+    ``summary`` is :func:`swarmnav.experiments.summary.summarise`'s output, ``fit`` its
+    ``linear_fit`` (drawn if given); sizes where a method has no completed run are left out of
+    its curve. Written atomically as PNG.
     """
     path = Path(path)
     fig = Figure(figsize=(6.4, 4.4))
@@ -46,7 +51,6 @@ def plot_sweep(summary: Sequence[dict[str, Any]], path: str | Path, title: str =
         missed = sum(s["n_not_completed"] for s in summary if s["method"] == m)
         label = m if not missed else f"{m} ({missed} run(s) not completed, left out)"
         ax.errorbar(x, y, yerr=e, capsize=3, label=label, **_STYLE.get(m, {"marker": "o"}))
-    fit = linear_fit(summary, "coordinated")
     if fit is not None:
         xs = np.array(sorted({s["robots"] for s in summary}), dtype=float)
         ax.plot(

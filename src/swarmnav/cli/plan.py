@@ -1,34 +1,16 @@
-"""``swarmnav plan`` and ``swarmnav bench-plan``: a group's path in the 5-D space of its ellipse."""
+"""``swarmnav plan``: a group's path in the 5-D space of its ellipse."""
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any
 
 import numpy as np
 import typer
 import yaml
 
-from swarmnav.experiments.scenario import ScenarioError, load_scenario
-
-
-def _fail(message: str) -> NoReturn:
-    print(f"error: {message}", file=sys.stderr)
-    raise typer.Exit(2)
-
-
-def int_list(values: list[str], option: str, minimum: int) -> list[int]:
-    """Integers given as ``1000,10000`` (or several such words) for ``option``, each at least
-    ``minimum``; a bad one exits with a one-line error naming the option."""
-    try:
-        out = [int(x) for v in values for x in v.split(",") if x]
-    except ValueError:
-        _fail(f"{option}: expected integers, got {' '.join(values)!r}")
-    if not out or min(out) < minimum:
-        _fail(f"{option}: give at least one value, each at least {minimum}")
-    return out
+from swarmnav.cli.app import app, fail
+from swarmnav.scenario import ScenarioError, check_planner_name, load_scenario
 
 
 def _config(text: str | None, option: str) -> list[float] | None:
@@ -37,11 +19,11 @@ def _config(text: str | None, option: str) -> list[float] | None:
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        _fail(f"{option}: expected five numbers x,y,theta,s,t, got {text!r}")
+        fail(f"{option}: expected five numbers x,y,theta,s,t, got {text!r}")
     if len(values) != 5 or not np.all(np.isfinite(values)):
-        _fail(f"{option}: expected five finite numbers x,y,theta,s,t, got {text!r}")
+        fail(f"{option}: expected five finite numbers x,y,theta,s,t, got {text!r}")
     if values[3] <= 0 or values[4] <= 0:
-        _fail(f"{option}: semi-axes s and t must be > 0, got {text!r}")
+        fail(f"{option}: semi-axes s and t must be > 0, got {text!r}")
     return values
 
 
@@ -64,6 +46,7 @@ def _is_ros_map(spec: str) -> Path | None:
     return path if isinstance(data, dict) and "image" in data else None
 
 
+@app.command()
 def plan(
     scenario_or_map: Annotated[
         str, typer.Argument(help="A scenario with a map, a ROS map YAML file, or a bundled name.")
@@ -83,12 +66,14 @@ def plan(
     ] = None,
 ) -> None:
     """Plan a group's path among obstacles; write path.json and plan.png."""
-    from swarmnav.experiments.planned import group_space, plan_margin, scenario_map
+    from swarmnav.planning.group_paths import group_space, plan_margin, scenario_map
     from swarmnav.planning.maps import MapError, load_occupancy_grid
-    from swarmnav.planning.plot import plot_plan
+    from swarmnav.planning.planner import make_planner
+    from swarmnav.planning.prm import PRMPlanner, Roadmap
     from swarmnav.planning.problem import PlanningProblem
     from swarmnav.planning.space import EllipseStateSpace
     from swarmnav.planning.validity import make_checker
+    from swarmnav.viz.plan_plot import plot_plan
 
     s_cfg, g_cfg = _config(start, "--start"), _config(goal, "--goal")
     bounds = None
@@ -96,14 +81,17 @@ def plan(
         try:
             lo, hi = (float(v) for v in shape_bounds.split(","))
         except ValueError:
-            _fail(f"--shape-bounds: expected MIN,MAX, got {shape_bounds!r}")
+            fail(f"--shape-bounds: expected MIN,MAX, got {shape_bounds!r}")
         if not 0 < lo <= hi:
-            _fail(f"--shape-bounds: need 0 < MIN <= MAX, got {shape_bounds!r}")
+            fail(f"--shape-bounds: need 0 < MIN <= MAX, got {shape_bounds!r}")
         bounds = (lo, hi)
-    if planner is not None and planner != "prm" and not planner.startswith("ompl:"):
-        _fail(f"--planner: expected prm or ompl:NAME, got {planner!r}")
+    if planner is not None:
+        try:
+            check_planner_name(planner)
+        except ValueError as exc:
+            fail(f"--planner: {exc}")
     if min_area is not None and min_area < 0:
-        _fail("--min-area: must be >= 0")
+        fail("--min-area: must be >= 0")
 
     ros = _is_ros_map(scenario_or_map)
     settings: dict[str, Any] = {"planner": "prm", "vertices": 2000, "k": 10, "resolution": 0.05,
@@ -112,9 +100,9 @@ def plan(
         try:
             world = load_occupancy_grid(ros)
         except MapError as exc:
-            _fail(str(exc))
+            fail(str(exc))
         if s_cfg is None or g_cfg is None:
-            _fail(f"{scenario_or_map}: --start, --goal: a map needs both")
+            fail(f"{scenario_or_map}: --start, --goal: a map needs both")
         lo, hi = bounds or (0.1, max(s_cfg[3], s_cfg[4], g_cfg[3], g_cfg[4]) * 2)
         space_min_area = 0.0 if min_area is None else min_area
         use_margin = 0.0 if margin is None else margin
@@ -123,9 +111,9 @@ def plan(
             scenario, _ = load_scenario(scenario_or_map)
             world = scenario_map(scenario, scenario_or_map)
         except ScenarioError as exc:
-            _fail(str(exc))
+            fail(str(exc))
         if world is None:
-            _fail(f"{scenario_or_map}: map: the scenario has no map to plan in")
+            fail(f"{scenario_or_map}: map: the scenario has no map to plan in")
         group = next((g for g in scenario.groups if g.plan), scenario.groups[0])
         s_cfg = s_cfg or list(group.ellipse)
         g_cfg = g_cfg or list(group.target or group.path()[-1])
@@ -143,33 +131,28 @@ def plan(
         space = EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=space_min_area)
         problem = PlanningProblem(s_cfg, g_cfg)
     except ValueError as exc:
-        _fail(f"{scenario_or_map}: planning: {exc}")
+        fail(f"{scenario_or_map}: planning: {exc}")
     checker = make_checker(space, world, use_margin)
+    try:
+        chosen = make_planner(
+            settings["planner"], space, checker, vertices=settings["vertices"], k=settings["k"],
+            resolution=settings["resolution"], time_limit=settings["time_limit"], seed=seed,
+            world=world,
+        )  # fmt: skip
+    except (ValueError, ImportError) as exc:
+        fail(f"--planner: {exc}")
     rm = None
-    if settings["planner"] == "prm":
-        from swarmnav.planning.prm import PRMPlanner, Roadmap
-
-        prm = PRMPlanner(space, checker, n_vertices=settings["vertices"], k=settings["k"],
-                         resolution=settings["resolution"], seed=seed, world=world)  # fmt: skip
-        if roadmap is not None and roadmap.exists():
-            try:
-                prm.roadmap = Roadmap.load(roadmap)
-            except Exception as exc:
-                _fail(f"{roadmap}: roadmap: cannot be read: {exc}")
-        result = prm.plan(problem)
-        rm = prm.roadmap
+    if isinstance(chosen, PRMPlanner) and roadmap is not None and roadmap.exists():
+        try:
+            chosen.roadmap = Roadmap.load(roadmap)
+        except Exception as exc:
+            fail(f"{roadmap}: roadmap: cannot be read: {exc}")
+    result = chosen.plan(problem)
+    if isinstance(chosen, PRMPlanner):
+        rm = chosen.roadmap
         if roadmap is not None and not roadmap.exists():
             roadmap.parent.mkdir(parents=True, exist_ok=True)
             rm.save(roadmap)
-    else:
-        from swarmnav.planning.ompl_backend import plan_with_ompl
-
-        name = settings["planner"].split(":", 1)[1]
-        try:
-            result = plan_with_ompl(space, checker, problem, name, settings["time_limit"], seed,
-                                    resolution=settings["resolution"])  # fmt: skip
-        except (ValueError, ImportError) as exc:
-            _fail(f"--planner: {exc}")
     from swarmnav.io import atomic_write_json
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -181,17 +164,3 @@ def plan(
     state = f"found, length {result.length:.2f}" if result.found else "not found"
     print(f"path {state} in {result.planning_time_s:.3f} s with {result.roadmap_vertices} "
           f"vertices; results in {out_dir}/")  # fmt: skip
-
-
-def bench_plan(
-    vertices: Annotated[str, typer.Option(help="Roadmap sizes, comma-separated.")] = "1000,5000",
-    k: Annotated[int, typer.Option(help="Neighbours per vertex.", min=1)] = 10,
-    seed: Annotated[int, typer.Option(min=0)] = 0,
-    ompl_seconds: Annotated[float, typer.Option(help="OMPL PRM growing time.")] = 2.0,
-) -> None:
-    """Roadmap build and query times against OMPL's PRM, one JSON object per line."""
-    from swarmnav.planning.bench import bench_plan as run
-
-    sizes = int_list([vertices], "--vertices", 10)
-    for row in run(sizes, k=k, seed=seed, ompl_seconds=ompl_seconds):
-        print(json.dumps(row), flush=True)

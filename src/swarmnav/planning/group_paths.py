@@ -15,13 +15,12 @@ import time
 
 import numpy as np
 
-from swarmnav.experiments.scenario import Group, Scenario, ScenarioError
-from swarmnav.planning.maps import MapError, OccupancyGrid, PolygonMap, load_occupancy_grid
+from swarmnav.planning.maps import Map, MapError, PolygonMap, load_occupancy_grid
+from swarmnav.planning.planner import make_planner
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import make_checker
-
-Map = PolygonMap | OccupancyGrid
+from swarmnav.scenario import Group, Scenario, ScenarioError
 
 #: Tracking allowance added to the robots' radius in the default planning margin.
 TRACKING_ALLOWANCE = 0.2
@@ -79,17 +78,10 @@ def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanR
     checker = make_checker(space, world, plan_margin(scenario, group))
     problem = PlanningProblem(group.ellipse, group.target)
     t0 = time.perf_counter()
-    if p.planner == "prm":
-        from swarmnav.planning.prm import PRMPlanner
-
-        planner = PRMPlanner(space, checker, n_vertices=p.vertices, k=p.k,
-                             resolution=p.resolution, seed=seed, world=world)  # fmt: skip
-        result = planner.plan(problem)
-    else:
-        from swarmnav.planning.ompl_backend import plan_with_ompl
-
-        result = plan_with_ompl(space, checker, problem, p.planner.split(":", 1)[1],
-                                p.time_limit, seed, resolution=p.resolution)  # fmt: skip
+    planner = make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
+                           resolution=p.resolution, time_limit=p.time_limit, seed=seed,
+                           world=world)  # fmt: skip
+    result = planner.plan(problem)
     result.extra.setdefault("wall_time_s", time.perf_counter() - t0)
     return result
 
@@ -112,10 +104,14 @@ def densify(configs: np.ndarray, spacing: float) -> np.ndarray:
     return np.asarray(out)
 
 
-def plan_scenario(scenario: Scenario, source: str = "<scenario>") -> tuple[Scenario, dict]:
+def plan_scenario(
+    scenario: Scenario, source: str = "<scenario>", world: Map | None = None
+) -> tuple[Scenario, dict]:
     """Plan every group with ``plan: true``; return the scenario with those groups' waypoints
-    set to their densified paths, and a report per group (``found``, ``length``, ...)."""
-    world = scenario_map(scenario, source)
+    set to their densified paths, and a report per group (``found``, ``length``, ...).
+    ``world``: the scenario's map, if already loaded."""
+    if world is None:
+        world = scenario_map(scenario, source)
     report: dict[str, dict] = {}
     if world is None or not any(g.plan for g in scenario.groups):
         return scenario, report

@@ -2,7 +2,7 @@
 
 A scenario names the world, the groups (their robots, initial ellipse, target or waypoints and
 gains), the simulation settings and the completion criterion. Unknown keys are errors. Bundled
-scenarios live in ``swarmnav/experiments/scenarios/`` and are usable by name.
+scenarios live in ``swarmnav/data/scenarios/`` and are usable by name.
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import (
     BaseModel,
@@ -24,6 +24,9 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+
+#: The bundled scenarios and maps.
+DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
 class ScenarioError(Exception):
@@ -107,8 +110,8 @@ class Robots(Strict):
     distribution: Distribution = Distribution()
 
 
-class Gains(Strict):
-    """Eq. 4's gains for the group's robots."""
+class RobotGains(Strict):
+    """Eq. 4's gains for the group's robots (the ``gains`` of a group in a scenario file)."""
 
     k1: Annotated[float, Field(ge=0)] = 3.0  # aggregation (height of the wall of U)
     k2: Annotated[float, Field(ge=0)] = 1.0  # damping
@@ -117,8 +120,9 @@ class Gains(Strict):
     k_rep: Annotated[float, Field(ge=0)] = 0.01  # repulsion gain
 
 
-class Controller(Strict):
-    """The abstraction's second-order controller and how waypoints are passed."""
+class AbstractionGains(Strict):
+    """The abstraction's controller (the ``controller`` of a group in a scenario file): its PD
+    gains and limits, eq. 7's ``k3``, and how waypoints are passed (tolerances, ``hold``)."""
 
     kp: Annotated[float, Field(gt=0)] = 1.0
     kd: Annotated[float, Field(ge=0)] = 2.0
@@ -142,8 +146,8 @@ class Group(Strict):
     target: Config5 | None = None
     waypoints: list[Config5] | None = None
     plan: bool = False  # plan a path from ``ellipse`` to ``target`` among the map's obstacles
-    gains: Gains = Gains()
-    controller: Controller = Controller()
+    gains: RobotGains = RobotGains()
+    controller: AbstractionGains = AbstractionGains()
 
     @field_validator("ellipse", "target")
     @classmethod
@@ -198,6 +202,14 @@ class MapSpec(Strict):
         return self
 
 
+def check_planner_name(name: str) -> str:
+    """``name`` if it names a planner, ``prm`` or ``ompl:NAME``, else ``ValueError`` saying what
+    is allowed (an unknown OMPL name is found when the planner is made)."""
+    if name != "prm" and not (name.startswith("ompl:") and len(name) > 5):
+        raise ValueError(f"expected prm or ompl:NAME (e.g. ompl:RRTConnect), got {name!r}")
+    return name
+
+
 class Planning(Strict):
     """How groups with ``plan: true`` get their path (paper §3.3)."""
 
@@ -217,9 +229,7 @@ class Planning(Strict):
     @field_validator("planner")
     @classmethod
     def _planner_name(cls, v: str) -> str:
-        if v != "prm" and not (v.startswith("ompl:") and len(v) > 5):
-            raise ValueError("planner must be 'prm' or 'ompl:NAME', e.g. ompl:RRTConnect")
-        return v
+        return check_planner_name(v)
 
     @model_validator(mode="after")
     def _shape(self) -> Planning:
@@ -299,10 +309,19 @@ class Scenario(Strict):
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def goal_regions(scenario: Scenario) -> np.ndarray:
+    """Each group's goal region ``(G, 5)``: its last waypoint, scaled by
+    ``completion.goal_scale``."""
+    goals = np.array([g.path()[-1] for g in scenario.groups], dtype=float)
+    goals[:, 3:] *= scenario.completion.goal_scale
+    return goals
+
+
 # -- loading -------------------------------------------------------------------------------------
 
 
-def _field_path(loc: tuple[Any, ...]) -> str:
+def field_path(loc: tuple[Any, ...]) -> str:
+    """A pydantic error location in the scenario file's words: ``groups[0].robots.count``."""
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -315,7 +334,8 @@ def _field_path(loc: tuple[Any, ...]) -> str:
     return out or "(root)"
 
 
-def _problem(err: dict[str, Any]) -> str:
+def problem_text(err: dict[str, Any]) -> str:
+    """A pydantic error's message on one line, without pydantic's prefixes."""
     msg = str(err.get("msg", "invalid"))
     for prefix in ("Value error, ", "Assertion failed, "):
         if msg.startswith(prefix):
@@ -327,12 +347,12 @@ def _problem(err: dict[str, Any]) -> str:
 
 def bundled_names() -> list[str]:
     """Names of the bundled scenarios."""
-    folder = resources.files("swarmnav.experiments") / "scenarios"
+    folder = DATA_DIR / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
 def bundled_path(name: str) -> Path:
-    return Path(str(resources.files("swarmnav.experiments") / "scenarios" / f"{name}.yaml"))
+    return DATA_DIR / "scenarios" / f"{name}.yaml"
 
 
 def parse_scenario(data: Any, file: str) -> Scenario:
@@ -345,7 +365,7 @@ def parse_scenario(data: Any, file: str) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise ScenarioError(file, _field_path(tuple(err["loc"])), _problem(err)) from None
+        raise ScenarioError(file, field_path(tuple(err["loc"])), problem_text(err)) from None
 
 
 def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
@@ -389,7 +409,7 @@ def _resolve_grid(scenario: Scenario, path: Path, name: str) -> Scenario:
     if not candidate.is_absolute():
         candidate = (path.parent / candidate).resolve()
     if not candidate.exists():
-        bundled = Path(str(resources.files("swarmnav.experiments") / "maps" / f"{grid}.yaml"))
+        bundled = DATA_DIR / "maps" / f"{grid}.yaml"
         if bundled.exists():
             candidate = bundled
         else:
@@ -422,7 +442,7 @@ def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:
             g["waypoints"] = [[*w[:3], w[3] * f, w[4] * f] for w in g["waypoints"]]
         dist = g["robots"]["distribution"]
         dist["std"] = [v * f for v in dist["std"]]
-        # The wall of U keeps its thickness relative to the ellipse (METHOD.md §10).
+        # The wall of U keeps its thickness relative to the ellipse (see docs/method.md).
         g["gains"]["gamma"] = g["gains"]["gamma"] / (f * f)
     data["name"] = f"{scenario.name}"
     return Scenario.model_validate(data)

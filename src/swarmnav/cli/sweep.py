@@ -1,4 +1,4 @@
-"""The ``sweep`` and ``plot-sweep`` commands (paper Fig. 8), registered by ``swarmnav.cli``.
+"""The ``sweep`` and ``plot-sweep`` commands (paper Fig. 8).
 
 Bad input never gives a traceback: one line ``error: FILE_OR_OPTION: FIELD: PROBLEM`` on
 standard error and exit status 2. A sweep whose runs raised exits with status 1 (the other runs
@@ -10,28 +10,16 @@ from __future__ import annotations
 import sqlite3
 import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from swarmnav.experiments.scenario import ScenarioError, load_scenario
-
-_err = Console(stderr=True)
-_out = Console()
-
-
-def _fail(message: str, code: int = 2) -> NoReturn:
-    # Plain print, not rich: exactly one line, never wrapped or styled.
-    print(f"error: {message}", file=sys.stderr)
-    raise typer.Exit(code)
-
-
-def _say(text: str) -> None:
-    # No wrapping (one result a line, also in a pipe) and no markup from scenario names.
-    _out.print(text, soft_wrap=True, markup=False, highlight=False)
+from swarmnav.cli.app import app, fail, say
+from swarmnav.cli.app import err as _err
+from swarmnav.cli.app import out as _out
+from swarmnav.scenario import ScenarioError, load_scenario
 
 
 def _fmt(v: float | None, spec: str = ".1f") -> str:
@@ -66,14 +54,15 @@ def _fit_line(fit: dict[str, float] | None) -> str:
 
 
 def _open_store(db: Path) -> Any:
-    from swarmnav.experiments.sweep import ResultStore
+    from swarmnav.experiments.store import ResultStore
 
     try:
         return ResultStore(db)
     except (sqlite3.Error, OSError) as exc:
-        _fail(f"{db}: (database): cannot open: {exc}")
+        fail(f"{db}: (database): cannot open: {exc}")
 
 
+@app.command()
 def sweep(
     scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
     robots: Annotated[
@@ -100,40 +89,39 @@ def sweep(
     ] = None,
 ) -> None:
     """Fig. 8: run a scenario for many robot counts, seeds and methods; store every run."""
+    from swarmnav.experiments.summary import linear_fit, summarise
     from swarmnav.experiments.sweep import (
         SweepError,
-        linear_fit,
         parse_robots,
         plan_sweep,
         run_sweep,
-        summarise,
         sweep_hash,
     )
 
     try:
         scen, _ = load_scenario(scenario)
     except ScenarioError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     try:
         counts = parse_robots(robots)
     except ValueError as exc:
-        _fail(f"--robots: {exc}")
+        fail(f"--robots: {exc}")
     if seeds < 1:
-        _fail(f"--seeds: {seeds}: must be >= 1")
+        fail(f"--seeds: {seeds}: must be >= 1")
     if steps is not None and steps < 1:
-        _fail(f"--steps: {steps}: must be >= 1")
+        fail(f"--steps: {steps}: must be >= 1")
     if workers is not None and workers < 1:
-        _fail(f"--workers: {workers}: must be >= 1")
+        fail(f"--workers: {workers}: must be >= 1")
     if dask_local is not None and dask_local < 1:
-        _fail(f"--dask-local: {dask_local}: must be >= 1")
+        fail(f"--dask-local: {dask_local}: must be >= 1")
     if scheduler is not None and dask_local is not None:
-        _fail("--scheduler: --dask-local: give one of them, not both")
+        fail("--scheduler: --dask-local: give one of them, not both")
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     try:
         scen = scen.with_overrides(max_steps=steps)
         plan_sweep(scen, counts, seeds, method_list)  # validates everything before a run
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     _open_store(db).close()
 
     progress = Progress(
@@ -167,7 +155,7 @@ def sweep(
                 progress=report,
             )
     except SweepError as exc:
-        _fail(f"sweep: {exc}", code=1)
+        fail(f"sweep: {exc}", code=1)
     except KeyboardInterrupt:
         print("interrupted; the finished runs are stored: run the same command to resume",
               file=sys.stderr)  # fmt: skip
@@ -175,18 +163,19 @@ def sweep(
     except (OSError, TimeoutError, RuntimeError) as exc:
         if scheduler is None and dask_local is None:
             raise
-        _fail(f"--scheduler: {scheduler or 'local cluster'}: {exc}".replace("\n", " "))
+        fail(f"--scheduler: {scheduler or 'local cluster'}: {exc}".replace("\n", " "))
 
     with _open_store(db) as store:
         summary = summarise(store.rows(key))
-    _say(
+    say(
         f"{scen.name} (scenario hash {key}): {outcome.total} runs, {outcome.skipped} already in "
         f"{db}, {outcome.ran} run now"
     )
     _out.print(_summary_table(summary))
-    _say(_fit_line(linear_fit(summary)))
+    say(_fit_line(linear_fit(summary)))
 
 
+@app.command("plot-sweep")
 def plot_sweep_cmd(
     db: Annotated[Path, typer.Argument(help="The SQLite result store of a sweep.")],
     out: Annotated[Path, typer.Option("--out", help="The figure (PNG).")] = Path("fig8.png"),
@@ -198,27 +187,27 @@ def plot_sweep_cmd(
     ] = None,
 ) -> None:
     """Fig. 8 from a sweep's store: mean ± std of iterations vs robots; gains and the fit."""
-    from swarmnav.experiments.sweep import export_csv, gains, linear_fit, summarise
+    from swarmnav.experiments.summary import export_csv, gains, linear_fit, summarise
     from swarmnav.viz.sweep_plot import plot_sweep
 
     if not db.is_file():
-        _fail(f"{db}: (file): no such result store")
+        fail(f"{db}: (file): no such result store")
     with _open_store(db) as store:
         sweeps = store.hashes()
         if not sweeps:
-            _fail(f"{db}: runs: the store holds no runs")
+            fail(f"{db}: runs: the store holds no runs")
         if scenario_hash is None:
             if len(sweeps) > 1:
                 known = ", ".join(f"{h} ({name}, {n} runs)" for h, name, n in sweeps)
-                _fail(f"{db}: --scenario-hash: the store holds several sweeps: {known}")
+                fail(f"{db}: --scenario-hash: the store holds several sweeps: {known}")
             scenario_hash = sweeps[0][0]
         elif scenario_hash not in {h for h, _, _ in sweeps}:
             known = ", ".join(h for h, _, _ in sweeps)
-            _fail(f"{db}: --scenario-hash: {scenario_hash!r} not in the store ({known})")
+            fail(f"{db}: --scenario-hash: {scenario_hash!r} not in the store ({known})")
         rows = store.rows(scenario_hash)
     name = next(name for h, name, _ in sweeps if h == scenario_hash)
     summary = summarise(rows)
-    plot_sweep(summary, out, title=f"{name}: iterations vs robots")
+    plot_sweep(summary, out, title=f"{name}: iterations vs robots", fit=linear_fit(summary))
     if csv is not None:
         export_csv(rows, csv)
     t = Table(title=f"{name} ({scenario_hash}): gain of coordination")
@@ -235,6 +224,6 @@ def plot_sweep_cmd(
     _out.print(t)
     missed = sum(s["n_not_completed"] for s in summary)
     if missed:
-        _say(f"{missed} run(s) did not complete: left out of the means (counted above)")
-    _say(_fit_line(linear_fit(summary)))
-    _say(f"figure: {out}" + (f", runs: {csv}" if csv is not None else ""))
+        say(f"{missed} run(s) did not complete: left out of the means (counted above)")
+    say(_fit_line(linear_fit(summary)))
+    say(f"figure: {out}" + (f", runs: {csv}" if csv is not None else ""))

@@ -1,0 +1,114 @@
+"""The ``swarmnav`` application, its shared choices and its one error helper.
+
+Bad input never gives a traceback: the message is one line, ``error: FILE_OR_OPTION: FIELD:
+PROBLEM``, on standard error, and the exit status is 2. A usage error (an unknown option, a
+value of the wrong type) is given the same way, without typer's usage box.
+"""
+
+from __future__ import annotations
+
+import sys
+from enum import StrEnum
+from typing import NoReturn
+
+import typer
+
+try:  # typer carries its own copy of click (0.24 and later), whose exceptions it raises
+    from typer._click import exceptions as click_errors
+except ImportError:  # pragma: no cover - older typer on the real click
+    from click import exceptions as click_errors
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Hierarchical navigation of robotic swarms: groups as ellipses (Santos & Chaimowicz).",
+)
+err = Console(stderr=True)
+out = Console(highlight=False, soft_wrap=True)
+
+
+class Method(StrEnum):
+    """How groups are steered (see the README, "Methods")."""
+
+    coordinated = "coordinated"
+    uncoordinated = "uncoordinated"
+    abstraction_only = "abstraction-only"
+
+
+class Engine(StrEnum):
+    numba = "numba"
+    reference = "reference"
+
+
+class Comparison(StrEnum):
+    rvo2 = "rvo2"
+
+
+def fail(message: str, code: int = 2) -> NoReturn:
+    """Print ``error: message`` on one line and exit with ``code`` (2: the user's input)."""
+    # Plain print, not rich: exactly one line, never wrapped or styled.
+    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
+    raise typer.Exit(code)
+
+
+def say(text: str) -> None:
+    """One result line on standard output (no wrapping, no markup from scenario names)."""
+    out.print(text, soft_wrap=True, markup=False, highlight=False)
+
+
+def step_progress() -> Progress:
+    """A progress bar of steps on standard error (shown only on a terminal)."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+        disable=not err.is_terminal,
+    )
+
+
+def int_list(values: list[str], option: str, minimum: int) -> list[int]:
+    """Integers given as ``1000,10000`` (or several such words) for ``option``, each at least
+    ``minimum``; a bad one exits with a one-line error naming the option."""
+    try:
+        numbers = [int(x) for v in values for x in v.split(",") if x]
+    except ValueError:
+        fail(f"{option}: expected integers, got {' '.join(values)!r}")
+    if not numbers or min(numbers) < minimum:
+        fail(f"{option}: give at least one value, each at least {minimum}")
+    return numbers
+
+
+def usage_line(exc: Exception) -> str:
+    """A usage error as ``OPTION: PROBLEM`` on one line."""
+    param = getattr(exc, "param", None)
+    opts = getattr(param, "opts", None) or []
+    name = next((o for o in opts if o.startswith("--")), str(getattr(param, "name", "")).upper())
+    if isinstance(exc, click_errors.MissingParameter) and param is not None:
+        return f"{name}: missing"
+    if isinstance(exc, click_errors.BadParameter) and param is not None:
+        message = str(exc.message).removeprefix("Value error, ")
+        return f"{name}: {message}"
+    if isinstance(exc, click_errors.NoSuchOption):
+        return f"{exc.option_name}: no such option"
+    return exc.format_message() if hasattr(exc, "format_message") else str(exc)
+
+
+def main() -> None:
+    """The console entry point: runs the app, turns usage errors into one line, exit 2."""
+    if len(sys.argv) == 1:
+        sys.argv.append("--help")
+    try:
+        code = app(standalone_mode=False)
+    except click_errors.UsageError as exc:
+        print(f"error: {' '.join(usage_line(exc).split())}", file=sys.stderr)
+        sys.exit(2)
+    except (typer.Abort, KeyboardInterrupt):
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    sys.exit(code or 0)

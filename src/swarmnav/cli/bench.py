@@ -1,0 +1,80 @@
+"""``swarmnav bench`` and ``swarmnav bench-plan``: figures, one JSON object per line."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from swarmnav.cli.app import Comparison, Engine, Method, app, fail, int_list
+from swarmnav.scenario import ScenarioError, load_scenario
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": False})
+def bench(
+    ctx: typer.Context,
+    robots: Annotated[
+        str, typer.Option(help="Robot counts: --robots 1000 10000, or 1000,10000.")
+    ] = "1000,10000",
+    groups: Annotated[
+        str, typer.Option(help="Number of groups, or several to compare: 1,100.")
+    ] = "1",
+    steps: Annotated[int, typer.Option(help="Timed steps per size.", min=1)] = 50,
+    repeat: Annotated[
+        int, typer.Option(help="Rounds per size, interleaved; then a median line.", min=1)
+    ] = 1,
+    engine: Annotated[Engine, typer.Option(help="The engine.")] = Engine.numba,
+    compare: Annotated[
+        Comparison | None, typer.Option(help="Also run each size through another simulator.")
+    ] = None,
+    scenario: Annotated[
+        str | None,
+        typer.Option(help="Time the whole run of a scenario (a bundled name or a file) instead."),
+    ] = None,
+    method: Annotated[
+        Method | None, typer.Option(help="With --scenario: the method (default: both kinds).")
+    ] = None,
+    busy: Annotated[
+        bool,
+        typer.Option("--busy", help="With --scenario: also time each run beside a CPU-bound "
+                     "process (interleaved with the quiet runs)."),
+    ] = False,
+) -> None:
+    """Measure simulator throughput; print one JSON object per line."""
+    from swarmnav.experiments import bench as b
+
+    if scenario is not None:
+        try:
+            load_scenario(scenario)
+        except ScenarioError as exc:
+            fail(str(exc))
+        methods = [method.value] if method is not None else None
+        for line in b.run_scenario_bench(scenario, methods, repeat=repeat, busy=busy):
+            print(json.dumps(line), flush=True)
+        return
+    sizes = int_list([robots, *ctx.args], "--robots", 1)
+    counts = int_list([groups], "--groups", 1)
+    other = None if compare is None else compare.value
+    if other == "rvo2":
+        try:
+            import pyrvo  # noqa: F401
+        except ImportError:
+            fail("--compare: rvo2 needs the pyrvo package (pip install 'swarmnav[bench]')")
+    for line in b.run_bench(sizes, counts, steps, engine.value, compare=other, repeat=repeat):
+        print(json.dumps(line), flush=True)
+
+
+@app.command("bench-plan")
+def bench_plan(
+    vertices: Annotated[str, typer.Option(help="Roadmap sizes, comma-separated.")] = "1000,5000",
+    k: Annotated[int, typer.Option(help="Neighbours per vertex.", min=1)] = 10,
+    seed: Annotated[int, typer.Option(min=0)] = 0,
+    ompl_seconds: Annotated[float, typer.Option(help="OMPL PRM growing time.")] = 2.0,
+) -> None:
+    """Roadmap build and query times against OMPL's PRM, one JSON object per line."""
+    from swarmnav.planning.bench import bench_plan as run
+
+    sizes = int_list([vertices], "--vertices", 10)
+    for row in run(sizes, k=k, seed=seed, ompl_seconds=ompl_seconds):
+        print(json.dumps(row), flush=True)

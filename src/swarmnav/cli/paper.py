@@ -1,0 +1,54 @@
+"""``swarmnav paper`` and ``swarmnav demo``: every experiment of the paper, and a report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from swarmnav.cli.app import app, err, fail, say
+from swarmnav.scenario import ScenarioError
+
+
+@app.command()
+def paper(
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/paper"),
+    quick: Annotated[bool, typer.Option("--quick", help="A smaller scalability sweep.")] = False,
+    workers: Annotated[
+        int | None, typer.Option(help="Processes for the sweep (default: cores).", min=1)
+    ] = None,
+) -> None:
+    """Run every experiment of the paper; write DIR/report.html (resumable)."""
+    from swarmnav.experiments.paper import run_paper
+
+    with Progress(
+        TextColumn("[bold]scalability sweep"), BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"), TimeRemainingColumn(),
+        console=err, transient=True, disable=not err.is_terminal,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("sweep", total=None)
+
+        def progress(done: int, total: int, eta: float | None = None) -> None:
+            bar.update(task, completed=done, total=total)
+
+        try:
+            report = run_paper(
+                out_dir,
+                quick=quick,
+                workers=workers,
+                log=lambda msg: err.print(msg, markup=False),
+                progress=progress,
+            )
+        except ScenarioError as exc:
+            fail(str(exc))
+    say(f"report: {report}")
+
+
+@app.command()
+def demo(
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results"),
+) -> None:
+    """The main job on bundled defaults: ``swarmnav paper --quick``."""
+    paper(out_dir, quick=True, workers=None)

@@ -1,0 +1,315 @@
+"""The paper's hierarchy as one object: a controller separate from the robots it drives.
+
+A ``Controller`` holds every group's abstraction (its ellipse, the ellipse's rates, its
+waypoints and their bookkeeping) and the gains of both levels. It advances the abstractions
+itself (``advance``: eq. 7's congestion forces, the PD laws towards the waypoints, their limits),
+and, given measured robot positions and velocities, returns each robot's command
+(``commands``: eq. 4's acceleration against its own group's ellipse, and the method's own
+terms). It never integrates a robot: whatever moves the robots (swarmnav's double integrator,
+a differential-drive model, a fleet of real robots) takes the commands and reports back.
+
+Loop, for any robots::
+
+    u = controller.commands(positions, velocities, group, radius)
+    robots.apply(u, dt)                # the robots' own business
+    controller.advance(dt)
+
+The engine for large swarms (``swarmnav.sim.engine.Simulator``) runs the same controller fused
+with a double integrator: the same ``advance``, and eq. 4 computed inside the integration pass.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmnav.control.abstraction import (
+    advance_waypoints,
+    clip_norm,
+    integrate_abstraction,
+    pd_accel,
+)
+from swarmnav.control.abstraction_kernels import advance_groups
+from swarmnav.control.group_kernels import deviation_forces
+from swarmnav.control.robot import goal_seeking, robot_control_reference
+from swarmnav.control.robot_kernels import group_table, robot_control
+from swarmnav.scenario import METHODS, Group
+
+if TYPE_CHECKING:
+    from swarmnav.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+
+#: Below this many robots, ``commands`` runs its compiled kernels on one thread.
+SERIAL_COMMANDS_BELOW = 4096
+
+GroupHook = Callable[["Controller"], ArrayLike]
+
+
+class Controller:
+    """Eq. 4 for the robots and eqs. 5-7 with the PD laws for the groups' abstractions.
+
+    ``groups`` are scenario groups (``swarmnav.scenario.Group``: initial ellipse, waypoints or
+    target, gains); ``method`` one of ``METHODS``:
+
+    * ``coordinated``: the paper's hierarchy, eq. 7's congestion term on (``k3`` per group);
+    * ``uncoordinated``: no abstraction (``k1 = 0``, the ellipses stay where they start); each
+      robot is attracted on its own towards its group's goal region (``goal_seeking``);
+    * ``abstraction-only``: the ellipses move to their goals with no congestion term.
+
+    ``goals`` are the groups' goal regions (the last waypoint, its semi-axes times
+    ``goal_scale``). ``engine``: ``"numba"`` (compiled kernels) or ``"reference"`` (the
+    straightforward NumPy forms, for tests and comparisons).
+
+    State, all ``(G, ...)`` arrays: ``params`` (the ellipses ``[x, y, theta, s, t]``),
+    ``rates``, ``waypoint_index``, ``hold_left``, ``arrived``. ``params`` and ``rates`` are new
+    arrays after each ``advance`` (one kept from before does not change under its holder).
+    ``group_hook(controller) -> (G, 2)`` adds a force of your own to every group's centre (with
+    eq. 7's term, before the ``max_group_accel`` limit).
+    """
+
+    def __init__(
+        self,
+        groups: Sequence[Group],
+        method: str = "coordinated",
+        goal_scale: float = 1.0,
+        engine: str = "numba",
+        group_hook: GroupHook | None = None,
+    ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
+        if engine not in ("numba", "reference"):
+            raise ValueError(f"unknown engine {engine!r} (numba or reference)")
+        if not groups:
+            raise ValueError("a controller needs at least one group")
+        self.groups = list(groups)
+        self.method = method
+        self.engine = engine
+        self.group_hook = group_hook
+        g = self.groups
+        uncoordinated = method == "uncoordinated"
+        gains = [x.gains for x in g]
+        self.k1 = np.array([0.0 if uncoordinated else x.k1 for x in gains])
+        self.k2 = np.array([x.k2 for x in gains], dtype=float)
+        self.gamma = np.array([x.gamma for x in gains], dtype=float)
+        self.delta = np.array([x.delta for x in gains], dtype=float)
+        self.k_rep = np.array([x.k_rep for x in gains], dtype=float)
+        ab = [x.controller for x in g]
+        self.kp = np.array([a.kp for a in ab], dtype=float)
+        self.kd = np.array([a.kd for a in ab], dtype=float)
+        self.max_speed = np.array([a.max_speed for a in ab], dtype=float)
+        self.max_accel = np.array([a.max_accel for a in ab], dtype=float)
+        self.max_group_accel = np.array([a.max_group_accel for a in ab], dtype=float)
+        self.max_angular_speed = np.array([a.max_angular_speed for a in ab], dtype=float)
+        self.max_shape_rate = np.array([a.max_shape_rate for a in ab], dtype=float)
+        self.hold = np.array([a.hold for a in ab], dtype=float)
+        self.position_tol = np.array([a.position_tol for a in ab], dtype=float)
+        self.angle_tol = np.array([a.angle_tol for a in ab], dtype=float)
+        self.shape_tol = np.array([a.shape_tol for a in ab], dtype=float)
+        self.pass_factor = np.array([a.pass_factor for a in ab], dtype=float)
+        #: An arrival (and a hold) asks the centre to have slowed below this.
+        self.speed_tol = self.max_speed * 0.1
+        # Waypoints padded into one (G, W, 5) array: the bookkeeping is vectorised over groups.
+        # Without an abstraction the ellipses stay where they start.
+        paths = [[x.ellipse] if uncoordinated else x.path() for x in g]
+        self.n_waypoints = np.array([len(p) for p in paths], dtype=np.int64)
+        self.waypoints = np.zeros((len(g), int(self.n_waypoints.max()), 5))
+        for gi, p in enumerate(paths):
+            self.waypoints[gi, : len(p)] = p
+        self.goals = np.array([x.path()[-1] for x in g], dtype=float)
+        self.goals[:, 3:] *= goal_scale
+        #: The uncoordinated baseline's attraction: on, with each group's k2 * max_speed.
+        self.goal_seeking = uncoordinated
+        self.goal_gain = self.k2 * self.max_speed
+        self.congestion_gain = (
+            np.array([a.k3 for a in ab], dtype=float) if method == "coordinated" else None
+        )
+        self.params = np.array([x.ellipse for x in g], dtype=float)
+        self.rates = np.zeros_like(self.params)
+        self.waypoint_index = np.zeros(len(g), dtype=np.int64)
+        self.hold_left = self.hold.copy()
+        self.arrived = np.zeros(len(g), dtype=bool)
+        #: Of the last ``commands`` call: the smallest distance between two robots within
+        #: ``delta`` of each other, and the smallest gap between robots of different groups.
+        self.last_min_pair_distance = math.inf
+        self.last_min_intergroup_gap = math.inf
+        self._table = group_table(self.params, self.k1, self.k2, self.gamma, self.delta,
+                                  self.k_rep)  # fmt: skip
+        self._dev = np.zeros((len(g), 2))
+        self._no_hook = np.zeros((len(g), 2))
+        self._no_k3 = np.zeros(len(g))  # stands for k3 when the term is off (one compiled form)
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> Controller:
+        """The controller of a scenario: its groups, method, goal scale and engine."""
+        return cls(
+            scenario.groups,
+            scenario.method,
+            goal_scale=scenario.completion.goal_scale,
+            engine=scenario.simulation.engine,
+        )
+
+    # -- parameters ----------------------------------------------------------------------------
+    @property
+    def n_groups(self) -> int:
+        return len(self.groups)
+
+    @property
+    def congestion_gain(self) -> FloatArray | None:
+        """Eq. 7's ``k3`` per group, ``(G,)``, or None: no congestion term."""
+        return self._k3
+
+    @congestion_gain.setter
+    def congestion_gain(self, value: ArrayLike | None) -> None:
+        if value is None:
+            self._k3 = None
+            return
+        k3 = np.asarray(value, dtype=float)
+        if k3.ndim > 1 or (k3.ndim == 1 and len(k3) != self.n_groups):
+            raise ValueError(f"congestion_gain: expected one k3 per group ({self.n_groups})")
+        if not np.all(np.isfinite(k3)):
+            raise ValueError("congestion_gain must be finite")
+        self._k3 = np.ascontiguousarray(np.broadcast_to(k3, self.n_groups))
+
+    def table(self) -> FloatArray:
+        """The ``(G, 13)`` table of the groups' current ellipses and eq. 4's gains that the
+        compiled kernels read (``control.robot_kernels.group_table``)."""
+        return group_table(np.ascontiguousarray(self.params, dtype=float), self.k1, self.k2,
+                           self.gamma, self.delta, self.k_rep, out=self._table)  # fmt: skip
+
+    def current_targets(self) -> FloatArray:
+        """Each group's current waypoint, ``(G, 5)``."""
+        rows = np.arange(self.n_groups)
+        return self.waypoints[rows, np.minimum(self.waypoint_index, self.n_waypoints - 1)]
+
+    # -- the robots ----------------------------------------------------------------------------
+    def commands(
+        self,
+        positions: ArrayLike,
+        velocities: ArrayLike,
+        group: ArrayLike,
+        radius: ArrayLike,
+        extra: ArrayLike | None = None,
+    ) -> FloatArray:
+        """Each robot's command ``(N, 2)``: eq. 4's acceleration against its group's current
+        ellipse, plus the method's own term (the uncoordinated attraction) and ``extra``.
+
+        ``positions`` and ``velocities`` are the robots' measured states ``(N, 2)``, ``group``
+        their groups ``(N,)``, ``radius`` their radii ``(N,)``. The smallest distances this
+        call saw are kept in ``last_min_pair_distance`` and ``last_min_intergroup_gap``.
+        """
+        pos = np.ascontiguousarray(positions, dtype=np.float64)
+        vel = np.ascontiguousarray(velocities, dtype=np.float64)
+        grp = np.ascontiguousarray(group, dtype=np.int64)
+        rad = np.ascontiguousarray(radius, dtype=np.float64)
+        if pos.ndim != 2 or pos.shape[1:] != (2,) or vel.shape != pos.shape:
+            raise ValueError("positions and velocities must be (N, 2) arrays of the same shape")
+        if grp.shape != (len(pos),) or rad.shape != (len(pos),):
+            raise ValueError("group and radius need one value per robot")
+        if len(grp) and (grp.min() < 0 or grp.max() >= self.n_groups):
+            raise ValueError(f"group must be in 0 .. {self.n_groups - 1}")
+        args = (pos, vel, grp, rad, self.params, self.k1, self.k2, self.gamma, self.delta,
+                self.k_rep)  # fmt: skip
+        if self.engine == "reference":
+            u, min_d, gap = robot_control_reference(*args)
+        else:
+            u, min_d, gap = robot_control(*args, serial=len(pos) < SERIAL_COMMANDS_BELOW)
+        self.last_min_pair_distance, self.last_min_intergroup_gap = min_d, gap
+        # The terms are summed first, then added (the order the fused engine adds them in).
+        terms = []
+        if self.goal_seeking:
+            terms.append(goal_seeking(pos, grp, self.goals, self.max_speed, self.k2))
+        if extra is not None:
+            terms.append(np.asarray(extra, dtype=float))
+        if terms:
+            u += sum(terms)
+        return u
+
+    # -- the groups ----------------------------------------------------------------------------
+    def group_accel(self) -> FloatArray:
+        """Every abstraction's acceleration, ``(G, 5)``, in the NumPy form.
+
+        The PD law's centre acceleration is limited to ``max_accel`` first, so that the group
+        forces (eq. 7's ``k3 sum D`` and the hook's, limited together to ``max_group_accel``)
+        are not swamped by a far goal.
+        """
+        a = pd_accel(self.params, self.rates, self.current_targets(), self.kp, self.kd)
+        a[:, :2] = clip_norm(a[:, :2], self.max_accel)
+        if self._k3 is not None or self.group_hook is not None:
+            extra = (np.zeros((self.n_groups, 2)) if self._k3 is None
+                     else deviation_forces(self.params, self._k3))  # fmt: skip
+            if self.group_hook is not None:
+                extra = extra + self.group_hook(self)
+            a[:, :2] += clip_norm(extra, self.max_group_accel)
+        return a
+
+    def advance(self, dt: float) -> None:
+        """Advance every abstraction by ``dt``: the group forces, the PD laws and their limits,
+        semi-implicit Euler, then the waypoint rule."""
+        if self.engine == "reference":
+            self._advance_numpy(dt)
+        else:
+            self.advance_compiled(dt, self._hook_forces())
+
+    def _hook_forces(self) -> FloatArray | None:
+        if self.group_hook is None:
+            return None
+        return np.ascontiguousarray(
+            np.broadcast_to(self.group_hook(self), (self.n_groups, 2)), dtype=float
+        )
+
+    def _advance_numpy(self, dt: float) -> None:
+        a = self.group_accel()
+        self.params, self.rates = integrate_abstraction(
+            self.params, self.rates, a, dt, self.max_speed,
+            self.max_accel + self.max_group_accel, self.max_angular_speed, self.max_shape_rate,
+        )  # fmt: skip
+        last = self.waypoint_index >= self.n_waypoints - 1
+        advance_waypoints(
+            self.params, self.rates, self.current_targets(), last, self.waypoint_index,
+            self.hold_left, self.arrived, self.hold, self.position_tol, self.angle_tol,
+            self.shape_tol, self.pass_factor, self.speed_tol, dt,
+        )  # fmt: skip
+
+    def advance_compiled(self, dt: float, hook: FloatArray | None = None) -> None:
+        """``advance`` in one compiled call (``abstraction_kernels.advance_groups``), with
+        ``hook`` ``(G, 2)`` as the extra group force (None: none)."""
+        params = np.ascontiguousarray(self.params, dtype=float)
+        rates = np.ascontiguousarray(self.rates, dtype=float)
+        p_out, r_out = np.empty_like(params), np.empty_like(rates)
+        k3 = self._no_k3 if self._k3 is None else self._k3
+        if not advance_groups(*self.group_arrays(params, rates, hook, k3), dt, p_out, r_out):
+            raise ValueError("ellipse parameters must be finite with positive semi-axes")
+        self.params, self.rates = p_out, r_out
+
+    def group_arrays(
+        self, params: FloatArray, rates: FloatArray, hook: FloatArray | None, k3: FloatArray
+    ) -> tuple[Any, ...]:
+        """The arguments of ``advance_groups`` before ``dt``, in its order."""
+        return (
+            params, rates, self.waypoints, self.n_waypoints, self.waypoint_index,
+            self.hold_left, self.hold, self.arrived, self._no_hook if hook is None else hook,
+            hook is not None, k3, self._k3 is not None, self._dev, self.kp, self.kd,
+            self.max_accel, self.max_group_accel, self.max_speed, self.max_angular_speed,
+            self.max_shape_rate, self.position_tol, self.angle_tol, self.shape_tol,
+            self.pass_factor, self.speed_tol,
+        )  # fmt: skip
+
+    def step(
+        self,
+        positions: ArrayLike,
+        velocities: ArrayLike,
+        group: ArrayLike,
+        radius: ArrayLike,
+        dt: float,
+        extra: ArrayLike | None = None,
+    ) -> FloatArray:
+        """``commands`` for the robots as measured now, then ``advance(dt)``; returns the
+        commands (the robots are to apply them for ``dt``)."""
+        u = self.commands(positions, velocities, group, radius, extra)
+        self.advance(dt)
+        return u

@@ -1,0 +1,555 @@
+"""The compiled forms of eq. 4 (numba): what the engine runs, tested equal to
+``swarmnav.control.robot``'s straightforward ones to rounding.
+
+``robot_control`` (one call over cell lists) has the reference's contract. The engine's hot
+loop is ``listed_pair_forces`` (each pair of a Verlet list once, its force added to both robots)
+then ``control_step`` (each robot's own terms fused with the integration). The compiled kernels
+differ from the reference only in rounding: ``sqrt`` for ``hypot``, reciprocals for divisions,
+exact shortcuts where a term is exactly zero (``NEGLIGIBLE_ARG``). Every parallel kernel has a
+serial twin (``*_serial``, see ``swarmnav._jit``) for small swarms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmnav._jit import parallel_kernel, serial_kernel
+from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
+from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
+from swarmnav.geometry.ellipse import CENTRE_CUTOFF
+
+FloatArray = NDArray[np.float64]
+
+#: Robots whose grad U is computed together: their square roots and divisions in SIMD lanes.
+GRAD_BATCH = 128
+#: Rows of the scratch a batch needs (see _own_terms_batch).
+_GRAD_ROWS = 14
+
+
+# exp in SIMD lanes (libm's is a call per value): 2^n exp(r), n = round(x / ln 2), with
+# Cody and Waite's two-part ln 2 and a degree-13 Taylor polynomial on |r| <= ln(2) / 2
+# (truncation below 1e-17 relative); within 2 ulps of libm over the range used (tested).
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+#: 1.5 * 2^52: added to a float below 2^51, rounds it to an integer held in the low bits.
+_ROUND = 6755399441055744.0
+_ROUND_BITS = 0x4338000000000000
+#: Below this, 2^n would be subnormal: exp is taken as exp(-708) (< 4e-308) there.
+_EXP_FLOOR = -708.0
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def exp_batch(m, x, bits):  # pragma: no cover - compiled
+    """``x[:m] = exp(x[:m])`` in loops the compiler vectorises; ``bits`` (int64, >= m) is
+    scratch. Arguments below -708 give exp(-708)."""
+    two_n = bits.view(np.float64)
+    for q in range(m):
+        v = max(x[q], _EXP_FLOOR)
+        t = v * _LOG2E + _ROUND
+        n = t - _ROUND
+        two_n[q] = t
+        x[q] = (v - n * _LN2_HI) - n * _LN2_LO
+    for q in range(m):
+        bits[q] = (bits[q] - _ROUND_BITS + 1023) << 52
+    for q in range(m):
+        r = x[q]
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        x[q] = p * two_n[q]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _grad_u_batch(m, sc, bits):  # pragma: no cover - compiled
+    """grad U for the ``m`` points of a batch: geometry.ellipse.potential_grad's formula,
+    arranged for speed, in loops without a branch but the exponential's (so that the compiler
+    puts them in SIMD lanes).
+
+    ``sc`` rows: 0-1 the points in their ellipse's frame (lx, ly), 2 s, 3 t, 4 gamma, 5 cos
+    theta, 6 sin theta; results in rows 7-8 (gx, gy); 9-13 scratch. ``sqrt(x*x + y*y)`` instead
+    of ``hypot`` (4x cheaper; no overflow at robot scales), and reciprocals (both from one
+    division) instead of nine divisions: the same values to a few ulps, which the tests
+    against the NumPy reference bound. Only points with ``0 < rho`` are given (see
+    ``_own_terms_batch``).
+    """
+    lx, ly, s, t, gamma, c, sn = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6]
+    gx, gy, rho_, ph_, u_, inv_rho_, inv_dh_ = sc[7], sc[8], sc[9], sc[10], sc[11], sc[12], sc[13]
+    for q in range(m):
+        r2 = lx[q] * lx[q] + ly[q] * ly[q]
+        rho = math.sqrt(r2)
+        # D = |(t cos u, s sin u)| = w / rho with w = |(t lx, s ly)|: 1 / rho and 1 / D from
+        # one division.
+        w = math.sqrt(lx[q] * lx[q] * t[q] * t[q] + ly[q] * ly[q] * s[q] * s[q])
+        inv_rw = 1.0 / (rho * w)
+        inv_dh = r2 * inv_rw
+        ph = rho - s[q] * t[q] * inv_dh
+        rho_[q] = rho
+        ph_[q] = ph
+        u_[q] = -gamma[q] * ph * ph
+        inv_rho_[q] = w * inv_rw
+        inv_dh_[q] = inv_dh
+    exp_batch(m, u_, bits)
+    for q in range(m):
+        rho = rho_[q]
+        ph = ph_[q]
+        st = s[q] * t[q]
+        inv_rho = inv_rho_[q]
+        inv_dh = inv_dh_[q]
+        ux = lx[q] * inv_rho
+        uy = ly[q] * inv_rho
+        inv_dh3 = inv_dh * inv_dh * inv_dh
+        ax = ux * inv_dh - ux * t[q] * t[q] * inv_dh3
+        ay = uy * inv_dh - uy * s[q] * s[q] * inv_dh3
+        cutoff = CENTRE_CUTOFF * min(s[q], t[q])
+        scale = -2.0 * gamma[q] * ph * u_[q]
+        # Within the cutoff, the linear scale-down near the centre, 1/rho frozen there.
+        near = rho < cutoff
+        scale = scale * (rho / cutoff) if near else scale
+        inv = (1.0 / cutoff) if near else inv_rho
+        gxl = scale * (ux - st * ax * inv)
+        gyl = scale * (uy - st * ay * inv)
+        gx[q] = c[q] * gxl - sn[q] * gyl
+        gy[q] = sn[q] * gxl + c[q] * gyl
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _batch_scratch():  # pragma: no cover - compiled
+    # The scratch of _own_terms_batch, one per task: (idx, sc, ox, oy).
+    return (np.empty((3, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
+            np.empty(GRAD_BATCH), np.empty(GRAD_BATCH))  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
+    # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
+    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (3, GRAD_BATCH) and sc are
+    # scratch. table columns: x, y, cos, sin, s, t,
+    # gamma, k1, k2, delta, k_rep, and the squared radii inside / outside which U is
+    # negligible (NEGLIGIBLE_ARG): most robots of a large group skip grad U altogether.
+    m = 0
+    for k in range(b0, b1):
+        g = grp[k]
+        dx = pos[k, 0] - table[g, 0]
+        dy = pos[k, 1] - table[g, 1]
+        c = table[g, 2]
+        sn = table[g, 3]
+        lx = c * dx + sn * dy
+        ly = -sn * dx + c * dy
+        r2 = lx * lx + ly * ly
+        # Gathered without a branch: which robots need grad U is unpredictable.
+        idx[0, m] = k - b0
+        idx[1, m] = g
+        sc[0, m] = lx
+        sc[1, m] = ly
+        need = (table[g, 7] != 0.0) & (r2 > 0.0) & (r2 >= table[g, 11]) & (r2 <= table[g, 12])
+        m += 1 if need else 0
+        ox[k - b0] = 0.0
+        oy[k - b0] = 0.0
+    for q in range(m):
+        g = idx[1, q]
+        sc[2, q] = table[g, 4]
+        sc[3, q] = table[g, 5]
+        sc[4, q] = table[g, 6]
+        sc[5, q] = table[g, 2]
+        sc[6, q] = table[g, 3]
+    _grad_u_batch(m, sc, idx[2])
+    for q in range(m):
+        ox[idx[0, q]] = sc[7, q]
+        oy[idx[0, q]] = sc[8, q]
+    for k in range(b0, b1):
+        g = grp[k]
+        k1 = table[g, 7]
+        k2 = table[g, 8]
+        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0]
+        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor):  # pragma: no cover - compiled
+    # |F_r| / d for a pair closer than delta (so gap <= gap0 and F_r is on, 0 at equality):
+    # k_rep (1/gg - 1/gap0) / gg^2 / d, with one division instead of four.
+    gap0 = delta - ri - rj
+    gg = max(gap, floor)
+    return k_rep * (gap0 - gg) / (gg * gg * gg * gap0 * d)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pragma: no cover
+    # F_r on the robot of slot k (group g, radius ri) from a robot at (dx, dy) = its offset
+    # from the other, with its own group's delta and k_rep; True if within its delta.
+    delta = table[g, 9]
+    if d2 >= delta * delta:
+        return False
+    best2[k] = min(best2[k], d2)
+    if d > 0.0:
+        w = sign * _repulsion_weight(d, gap, delta, ri, rj, table[g, 10], GAP_FLOOR * ri)
+        acc[k, 0] += dx * w
+        acc[k, 1] += dy * w
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _pair_terms(
+    k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2, gap_other
+):  # pragma: no cover - compiled
+    # One pair closer than the largest delta: slot k (group gi, radius ri, delta, k_rep) and
+    # slot kk (robot j), (dx, dy) from j to k. F_r is added to both robots (Newton's third
+    # law: each pair once) and their nearest squared distances updated; returns the smallest
+    # gap seen between robots of different groups.
+    gj = grp[j]
+    rj = rad[j]
+    d = math.sqrt(d2)
+    gap = d - ri - rj
+    if gj == gi and rj == ri:
+        # The common case: the same gains and radii, so the same force both ways.
+        if d2 < delta * delta:
+            best2[k] = min(best2[k], d2)
+            best2[kk] = min(best2[kk], d2)
+            if d > 0.0:
+                w = _repulsion_weight(d, gap, delta, ri, rj, k_rep, GAP_FLOOR * ri)
+                fx = dx * w
+                fy = dy * w
+                acc[k, 0] += fx
+                acc[k, 1] += fy
+                acc[kk, 0] -= fx
+                acc[kk, 1] -= fy
+    else:
+        # Each robot feels the other within its own delta, with its own gains.
+        near_i = _one_side(k, d2, dx, dy, d, gap, ri, rj, gi, table, acc, best2, 1.0)
+        near_j = _one_side(kk, d2, dx, dy, d, gap, rj, ri, gj, table, acc, best2, -1.0)
+        if (near_i or near_j) and gj != gi:
+            gap_other = min(gap_other, gap)
+    return gap_other
+
+
+def pair_forces(
+    positions: FloatArray,
+    group: NDArray[np.int64],
+    radius: FloatArray,
+    cells: CellList,
+    table: FloatArray,
+    acc: FloatArray,
+    best2: FloatArray,
+    serial: bool = False,
+) -> float:
+    """Sum of F_r on every robot over the cell list, each pair computed once (numba; on
+    threads unless ``serial``).
+
+    Slot ``k`` of the cell list (robot ``cells.order[k]``) gets its sum added to ``acc[k]``
+    ``(N, 2)`` and its squared distance to its nearest neighbour within its delta min-ed into
+    ``best2[k]``; returns the smallest gap between robots of different groups within the delta
+    of either (``inf`` if none). ``table`` is ``group_table``'s; cells of side >= every delta.
+    The simulator's pass: the robots copied in cell order, a Verlet list of the pairs within
+    the largest delta, ``listed_pair_forces``. Deterministic: the sums do not depend on the
+    number of threads.
+    """
+    order = cells.order
+    pos = np.ascontiguousarray(positions[order], dtype=np.float64)
+    reach = float(table[:, 9].max(initial=0.0))
+    verlet = VerletList(len(pos))
+    verlet.build(pos, cells.start, cells.nx, cells.ny, reach, parallel=not serial)
+    row_gap = np.full(cells.ny, np.inf)
+    pairs = listed_pair_forces_serial if serial else listed_pair_forces
+    for parity in (0, 1):
+        pairs(
+            pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
+            cells.start, cells.nx, cells.ny, verlet.offsets, verlet.row_end, verlet.partners,
+            table, reach * reach, acc, best2, row_gap, parity,
+        )  # fmt: skip
+    return float(row_gap.min(initial=np.inf))
+
+
+def listed_pair_forces(
+    pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc, best2, row_gap,
+    parity,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Sum of F_r over a Verlet list (``geometry.cells.VerletList``) of robots stored sorted
+    by cell, each pair within the largest delta (``cut2`` its square) once, its force added to
+    both robots (Newton's third law): slot ``k``'s candidates are
+    ``partners[offsets[k]:offsets[k + 1]]`` (``row_end[cy]`` ends a row's last slot's), all in
+    its own row of cells or the next.
+
+    A call takes the rows of one ``parity``: a row writes only to its own slots and to the next
+    row's, so rows of one parity never write to the same slots and run in parallel, each in
+    order: every slot's sum is built in the same order whatever the number of threads.
+    ``row_gap[row]`` gets the row's smallest gap between robots of different groups.
+    """
+    for r in numba.prange((ny - parity + 1) // 2):
+        cy = 2 * r + parity
+        gap_other = np.inf
+        k0 = start[cy * nx]
+        k_end = start[(cy + 1) * nx]
+        # First the row's listed pairs within cut2, gathered without a branch (which ones are
+        # is unpredictable, and most listed pairs are not), then their forces: the same pairs
+        # in the same order as one loop with a branch, so the same sums.
+        q0 = offsets[k0] if k0 < k_end else 0
+        q1 = row_end[cy] if k0 < k_end else 0
+        near_k = np.empty(q1 - q0 + 1, dtype=np.int32)
+        near_j = np.empty(q1 - q0 + 1, dtype=np.int32)
+        m = 0
+        for k in range(k0, k_end):
+            q_end = offsets[k + 1] if k + 1 < k_end else row_end[cy]
+            px = pos[k, 0]
+            py = pos[k, 1]
+            for q in range(offsets[k], q_end):
+                kk = partners[q]
+                dx = px - pos[kk, 0]
+                dy = py - pos[kk, 1]
+                near_k[m] = k
+                near_j[m] = kk
+                m += dx * dx + dy * dy < cut2
+        for t in range(m):
+            k = near_k[t]
+            kk = near_j[t]
+            dx = pos[k, 0] - pos[kk, 0]
+            dy = pos[k, 1] - pos[kk, 1]
+            gi = grp[k]
+            gap_other = _pair_terms(
+                k, kk, kk, dx, dy, dx * dx + dy * dy, gi, rad[k], table[gi, 9], table[gi, 10],
+                grp, rad, table, acc, best2, gap_other,
+            )  # fmt: skip
+        row_gap[cy] = gap_other
+
+
+listed_pair_forces_serial = serial_kernel(listed_pair_forces)
+listed_pair_forces = parallel_kernel(listed_pair_forces)
+
+
+def _add_own_terms(
+    positions, velocities, group, table, slot_of, acc, best2, u, cmin_d, chunk
+):  # pragma: no cover - compiled
+    # u[i] = own terms + acc[slot_of[i]]; per chunk the nearest neighbour distance.
+    n = positions.shape[0]
+    for c in numba.prange(cmin_d.shape[0]):
+        best = np.inf
+        idx, sc, ox, oy = _batch_scratch()
+        hi = min(n, (c + 1) * chunk)
+        for b0 in range(c * chunk, hi, GRAD_BATCH):
+            b1 = min(hi, b0 + GRAD_BATCH)
+            _own_terms_batch(b0, b1, positions, velocities, group, table, idx, sc, ox, oy)
+            for i in range(b0, b1):
+                k = slot_of[i]
+                u[i, 0] = ox[i - b0] + acc[k, 0]
+                u[i, 1] = oy[i - b0] + acc[k, 1]
+                best = min(best, best2[k])
+        cmin_d[c] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
+
+
+_add_own_terms_serial = serial_kernel(_add_own_terms)
+_add_own_terms = parallel_kernel(_add_own_terms)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no cover - compiled
+    """Semi-implicit Euler's new velocity: ``|u|`` limited to ``max_accel``, then ``v + u dt``
+    limited to ``max_speed`` (a limit <= 0 means none). The squared tests, a little below the
+    limits, only spare the slow exact test (hypot) far from them."""
+    if max_accel > 0.0 and ux * ux + uy * uy > max_accel * max_accel * (1.0 - 1e-12):
+        a = math.hypot(ux, uy)
+        if a > max_accel:
+            ux *= max_accel / a
+            uy *= max_accel / a
+    vx = vx + ux * dt
+    vy = vy + uy * dt
+    if max_speed > 0.0 and vx * vx + vy * vy > max_speed * max_speed * (1.0 - 1e-12):
+        v = math.hypot(vx, vy)
+        if v > max_speed:
+            vx *= max_speed / v
+            vy *= max_speed / v
+    return vx, vy
+
+
+def control_step(
+    pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
+    r_max, d_bound, pos_built, flag, chunks, chunk,
+):  # fmt: skip  # pragma: no cover - compiled
+    """The simulator's pass after the pair passes: the rest of eq. 4 and the integration, in
+    place, robot by robot (slot ``k`` is robot ``ids[k]``).
+
+    The control is the robot's own terms plus ``acc[k]`` (F_r, summed by the pair passes;
+    ``acc`` and ``best2`` are reset for the next step as they are read), plus ``extra[ids[k]]``
+    when ``has_extra``, then ``limited_velocity``. ``flag[k]`` = 1 where the robot may overlap
+    another after the move, assuming no robot moves more than ``d_bound`` this step (its
+    nearest neighbour within delta, ``best2[k]``, is closer than ``r + r_max + 2 d_bound``, or
+    than ``+ own displacement + d_bound`` without a speed limit; an overlapping pair has both
+    its robots flagged). Per chunk ``c`` of ``chunk`` slots, ``chunks[c]``: the nearest
+    neighbour distance, the largest displacement this step, the number flagged, and the
+    largest distance from ``pos_built`` (the positions the Verlet list was built on).
+    """
+    n = pos.shape[0]
+    for c in numba.prange(chunks.shape[0]):
+        best = np.inf
+        dmax = 0.0
+        nflag = 0
+        far2 = 0.0
+        idx, sc, ox, oy = _batch_scratch()
+        hi = min(n, (c + 1) * chunk)
+        for b0 in range(c * chunk, hi, GRAD_BATCH):
+            b1 = min(hi, b0 + GRAD_BATCH)
+            _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy)
+            for k in range(b0, b1):
+                ux = ox[k - b0] + acc[k, 0]
+                uy = oy[k - b0] + acc[k, 1]
+                b2 = best2[k]
+                acc[k, 0] = 0.0
+                acc[k, 1] = 0.0
+                best2[k] = np.inf
+                best = min(best, b2)
+                if has_extra:
+                    ux += extra[ids[k], 0]
+                    uy += extra[ids[k], 1]
+                vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
+                px = pos[k, 0] + vx * dt
+                py = pos[k, 1] + vy * dt
+                vel[k, 0] = vx
+                vel[k, 1] = vy
+                pos[k, 0] = px
+                pos[k, 1] = py
+                ex = px - pos_built[k, 0]
+                ey = py - pos_built[k, 1]
+                far2 = max(far2, ex * ex + ey * ey)
+                # Displacement: bounded by d_bound under a speed limit, else measured.
+                disp = d_bound if max_speed > 0.0 else math.hypot(vx, vy) * dt
+                dmax = max(dmax, disp)
+                reach = (rad[k] + r_max + disp + d_bound) * (1.0 + 1e-9)
+                # The nearest neighbour within delta stands for the nearest candidate as long as
+                # reach <= delta; otherwise the robot is flagged anyway.
+                # (Without a branch: which robots are flagged is unpredictable.)
+                f = (reach > table[grp[k], 9]) | (b2 < reach * reach)
+                flag[k] = f
+                nflag += f
+        chunks[c, 0] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
+        chunks[c, 1] = dmax
+        chunks[c, 2] = nflag
+        chunks[c, 3] = math.sqrt(far2)
+
+
+control_step_serial = serial_kernel(control_step)
+control_step = parallel_kernel(control_step)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def ellipse_columns(params, table):  # pragma: no cover - compiled
+    """``group_table``'s ellipse-dependent columns from ``params`` ``(G, 5)``, in place."""
+    for g in range(params.shape[0]):
+        s = params[g, 3]
+        t = params[g, 4]
+        table[g, 0] = params[g, 0]
+        table[g, 1] = params[g, 1]
+        table[g, 2] = math.cos(params[g, 2])
+        table[g, 3] = math.sin(params[g, 2])
+        table[g, 4] = s
+        table[g, 5] = t
+        gamma = table[g, 6]
+        m = math.sqrt(NEGLIGIBLE_ARG / gamma) if gamma > 0 else np.inf
+        inner = min(s, t) - m
+        table[g, 11] = inner * inner if inner > 0 else -1.0
+        outer = max(s, t) + m
+        table[g, 12] = outer * outer
+
+
+def group_table(
+    ellipses: FloatArray,
+    k1: FloatArray,
+    k2: FloatArray,
+    gamma: FloatArray,
+    delta: FloatArray,
+    k_rep: FloatArray,
+    out: FloatArray | None = None,
+) -> FloatArray:
+    """Pack per-group parameters into the ``(G, 13)`` table the compiled kernels read.
+
+    Columns: x, y, cos theta, sin theta, s, t, gamma, k1, k2, delta, k_rep, and the squared
+    radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``). With ``out`` (a
+    table made earlier with the same gains) only the ellipse's columns are rewritten, in place.
+    """
+    e = np.asarray(ellipses, dtype=float)
+    if out is None:
+        out = np.empty((len(e), 13))
+        out[:, 6] = gamma
+        out[:, 7] = k1
+        out[:, 8] = k2
+        out[:, 9] = delta
+        out[:, 10] = k_rep
+    ellipse_columns(np.ascontiguousarray(e.reshape(-1, 5)), out)
+    return out
+
+
+def robot_control(
+    positions: FloatArray,
+    velocities: FloatArray,
+    group: NDArray[np.int64],
+    radius: FloatArray,
+    ellipses: FloatArray,
+    k1: FloatArray,
+    k2: FloatArray,
+    gamma: FloatArray,
+    delta: FloatArray,
+    k_rep: FloatArray,
+    out: FloatArray | None = None,
+    serial: bool = False,
+) -> tuple[FloatArray, float, float]:
+    """Eq. 4 for every robot over cell lists (numba; on threads unless ``serial``). Same
+    contract as ``control.robot.robot_control_reference``."""
+    table = group_table(ellipses, k1, k2, gamma, delta, k_rep)
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    n = len(positions)
+    cl = build_cell_list(positions, float(np.max(delta)), parallel=not serial)
+    u = np.empty_like(positions) if out is None else out
+    acc = np.zeros((n, 2))
+    best2 = np.full(n, np.inf)
+    gap_other = pair_forces(positions, group, radius, cl, table, acc, best2, serial)
+    cmin_d = np.full(n_chunks(n), np.inf)
+    slot_of = np.empty(n, dtype=np.int64)
+    slot_of[cl.order] = np.arange(n)
+    own = _add_own_terms_serial if serial else _add_own_terms
+    own(
+        positions, np.ascontiguousarray(velocities, dtype=np.float64), group, table, slot_of,
+        acc, best2, u, cmin_d, CHUNK,
+    )  # fmt: skip
+    if n == 0:
+        return u, math.inf, math.inf
+    return u, float(cmin_d.min()), gap_other
+
+
+
+
+@numba.njit(cache=True, error_model="numpy")
+def goal_seeking_into(pos, grp, ids, goals, gain, out):  # pragma: no cover - compiled
+    """``robot.goal_seeking`` for robots stored in slots: robot ``ids[k]`` (at ``pos[k]``, of
+    group ``grp[k]``) gets its attraction in ``out[ids[k]]``; ``goals (G, 5)`` the goal
+    regions, ``gain (G,)`` each group's ``k2 * speed``. The reference's arithmetic, in its
+    order (plus 0.0, as the sum of the terms starts from 0 there)."""
+    for k in range(pos.shape[0]):
+        g = grp[k]
+        dx = pos[k, 0] - goals[g, 0]
+        dy = pos[k, 1] - goals[g, 1]
+        c = math.cos(goals[g, 2])
+        sn = math.sin(goals[g, 2])
+        lx = c * dx + sn * dy
+        ly = -sn * dx + c * dy
+        inside = (lx / goals[g, 3]) ** 2 + (ly / goals[g, 4]) ** 2 < 1.0
+        tx = goals[g, 0] - pos[k, 0]
+        ty = goals[g, 1] - pos[k, 1]
+        dist = math.hypot(tx, ty)
+        w = 0.0 if inside or dist == 0.0 else gain[g] / max(dist, 1e-12)
+        out[ids[k], 0] = 0.0 + tx * w
+        out[ids[k], 1] = 0.0 + ty * w

@@ -1,0 +1,199 @@
+"""The result store of sweeps: one SQLite file, one row per run, resumable.
+
+The key of a run is ``(scenario_hash, robots, seed, method)``. Every write is one short
+transaction (WAL journal), so a sweep killed at any moment loses at most the runs in flight.
+SQLite in WAL mode needs a local file system (not NFS): put the database on a local disk.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from swarmnav.scenario import Scenario
+
+#: The columns of one run in the store and in the CSV export (besides the metrics JSON).
+RUN_COLUMNS: tuple[str, ...] = (
+    "scenario_hash",
+    "scenario",
+    "robots",
+    "seed",
+    "method",
+    "completed",
+    "completion_step",
+    "steps",
+    "contacts",
+    "wall_time_s",
+    "congestion",
+    "min_pair_distance",
+)
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    scenario_hash TEXT NOT NULL,
+    scenario TEXT NOT NULL,
+    robots INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    method TEXT NOT NULL,
+    completed INTEGER NOT NULL,
+    completion_step INTEGER,
+    steps INTEGER,
+    contacts INTEGER,
+    wall_time_s REAL,
+    congestion INTEGER,
+    min_pair_distance REAL,
+    metrics TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    PRIMARY KEY (scenario_hash, robots, seed, method)
+);
+CREATE TABLE IF NOT EXISTS scenarios (
+    scenario_hash TEXT PRIMARY KEY,
+    name TEXT NOT NULL,
+    yaml TEXT NOT NULL
+);
+"""
+
+Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
+
+
+def _retry_locked(
+    action: Callable[[], object],
+    timeout_s: float,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> None:
+    """Run ``action``, again after a short wait (5 ms, doubling up to 0.2 s) while SQLite says
+    the file is locked or busy, for at most ``timeout_s`` by ``clock``."""
+    deadline = clock() + timeout_s
+    wait = 0.005
+    while True:
+        try:
+            action()
+            return
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or clock() >= deadline:
+                raise
+        sleep(wait)
+        wait = min(2 * wait, 0.2)
+
+
+class ResultStore:
+    """Runs of sweeps in an SQLite file, one row per ``(scenario_hash, robots, seed, method)``.
+
+    WAL mode lets readers read while a writer writes; the busy timeout makes concurrent writers
+    (several sweeps on one file) wait for each other instead of failing. Every write is one
+    short ``BEGIN IMMEDIATE`` transaction.
+    """
+
+    def __init__(self, path: str | Path, timeout_s: float = 60.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # isolation_level=None: no implicit transactions; we open them explicitly.
+        self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+        self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+        # Switching a new file to WAL needs an exclusive lock, and SQLite may answer "locked"
+        # at once, without its busy handler, while another writer opens the same file: retry.
+        _retry_locked(lambda: self.conn.execute("PRAGMA journal_mode = WAL"), timeout_s)
+        _retry_locked(self._create_schema, timeout_s)
+
+    def _create_schema(self) -> None:
+        with self.transaction():
+            for stmt in _SCHEMA.split(";"):
+                if stmt.strip():
+                    self.conn.execute(stmt)
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.conn.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction. IMMEDIATE takes the write lock at once, so the busy timeout
+        applies here rather than failing on a lock upgrade half-way through."""
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield self.conn
+        except BaseException:
+            self.conn.execute("ROLLBACK")
+            raise
+        self.conn.execute("COMMIT")
+
+    def add_scenario(self, scenario_hash: str, scenario: Scenario) -> None:
+        """Remember the base scenario of a hash (to reproduce or inspect a sweep later)."""
+        with self.transaction() as c:
+            c.execute(
+                "INSERT OR IGNORE INTO scenarios VALUES (?, ?, ?)",
+                (scenario_hash, scenario.name, scenario.to_yaml()),
+            )
+
+    def insert(
+        self, scenario_hash: str, robots: int, seed: int, method: str, metrics: dict[str, Any]
+    ) -> bool:
+        """Store one run (one transaction). False if the key was already there (kept as is)."""
+        completed = bool(metrics.get("completed"))
+        row = (
+            scenario_hash,
+            str(metrics.get("scenario", "")),
+            int(robots),
+            int(seed),
+            str(method),
+            int(completed),
+            metrics.get("completion_step"),
+            metrics.get("steps"),
+            metrics.get("contacts"),
+            metrics.get("wall_time_s"),
+            metrics.get("congestion"),
+            metrics.get("min_pair_distance"),
+            json.dumps(metrics, sort_keys=True),
+            datetime.now(UTC).isoformat(timespec="seconds"),
+        )
+        with self.transaction() as c:
+            cur = c.execute(f"INSERT OR IGNORE INTO runs VALUES ({', '.join('?' * 14)})", row)
+            return cur.rowcount == 1
+
+    def done_keys(self, scenario_hash: str) -> set[Key]:
+        """The ``(robots, seed, method)`` already stored for a scenario hash."""
+        cur = self.conn.execute(
+            "SELECT robots, seed, method FROM runs WHERE scenario_hash = ?", (scenario_hash,)
+        )
+        return {(int(r), int(s), str(m)) for r, s, m in cur}
+
+    def rows(self, scenario_hash: str | None = None) -> list[dict[str, Any]]:
+        """Stored runs as dicts (``RUN_COLUMNS`` plus ``metrics``, parsed), sorted by key."""
+        cols = ", ".join((*RUN_COLUMNS, "metrics"))
+        sql = f"SELECT {cols} FROM runs"
+        args: tuple[Any, ...] = ()
+        if scenario_hash is not None:
+            sql += " WHERE scenario_hash = ?"
+            args = (scenario_hash,)
+        sql += " ORDER BY scenario_hash, robots, method, seed"
+        out = []
+        for values in self.conn.execute(sql, args):
+            row = dict(zip((*RUN_COLUMNS, "metrics"), values, strict=True))
+            row["completed"] = bool(row["completed"])
+            row["metrics"] = json.loads(row["metrics"])
+            out.append(row)
+        return out
+
+    def hashes(self) -> list[tuple[str, str, int]]:
+        """``(scenario_hash, scenario name, number of runs)`` of each sweep in the store."""
+        cur = self.conn.execute(
+            "SELECT scenario_hash, MIN(scenario), COUNT(*) FROM runs GROUP BY scenario_hash "
+            "ORDER BY scenario_hash"
+        )
+        return [(str(h), str(n), int(k)) for h, n, k in cur]
+
+    def integrity(self) -> str:
+        return str(self.conn.execute("PRAGMA integrity_check").fetchone()[0])

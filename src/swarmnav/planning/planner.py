@@ -1,0 +1,59 @@
+"""The planner seam, in the spirit of OMPL: a state space, a validity checker, a problem and a
+planner that answers it, so that a planner can be swapped without touching the rest.
+
+``make_planner(name, space, checker, ...)`` is the one place planner names are read: ``"prm"``
+(this project's batched PRM with A*) or ``"ompl:NAME"`` (one of OMPL's planners, on the same
+space and validity test; needs the optional ``ompl`` package).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from swarmnav.planning.maps import Map
+from swarmnav.planning.problem import PlanningProblem, PlanResult
+from swarmnav.planning.space import EllipseStateSpace
+from swarmnav.planning.validity import ValidityChecker
+from swarmnav.scenario import check_planner_name
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Anything that plans a group's path: ``plan(problem) -> PlanResult``."""
+
+    name: str
+
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        """A path from ``problem.start`` to ``problem.goal``, or ``found: False``."""
+        ...
+
+
+def make_planner(
+    name: str,
+    space: EllipseStateSpace,
+    checker: ValidityChecker,
+    *,
+    vertices: int = 2000,
+    k: int = 10,
+    resolution: float = 0.05,
+    time_limit: float = 10.0,
+    seed: int | None = 0,
+    world: Map | None = None,
+) -> Planner:
+    """The planner ``name`` for ``space`` and ``checker``.
+
+    ``prm``: ``PRMPlanner`` with ``vertices`` vertices joined to their ``k`` nearest
+    neighbours, motions checked every ``resolution``, passages sampled on ``world``.
+    ``ompl:NAME``: ``OmplPlanner`` (``ompl_backend.PLANNERS``), given ``time_limit`` seconds.
+    Raises ``ValueError`` for an unknown name, ``ImportError`` if OMPL is missing.
+    """
+    check_planner_name(name)
+    if name == "prm":
+        from swarmnav.planning.prm import PRMPlanner
+
+        return PRMPlanner(space, checker, n_vertices=vertices, k=k, resolution=resolution,
+                          seed=seed, world=world)  # fmt: skip
+    from swarmnav.planning.ompl_backend import OmplPlanner
+
+    return OmplPlanner(name.split(":", 1)[1], space, checker, time_limit=time_limit, seed=seed,
+                       resolution=resolution)  # fmt: skip

@@ -1,0 +1,476 @@
+"""The fused engine: a controller and double-integrator robots in one compiled step.
+
+A step, at fixed ``dt``:
+1. every robot's control (eq. 4) against its own group's current ellipse, plus the
+   controller's own terms (the uncoordinated attraction) and an optional ``robot_hook``;
+2. the robots' double-integrator physics (semi-implicit Euler) and rigid-body contacts;
+3. the controller's ``advance``: every group's abstraction towards its current waypoint, with
+   eq. 7's congestion forces, and the waypoint bookkeeping.
+
+This is ``Controller.commands``, a double integrator and ``Controller.advance`` (what
+``swarmnav.sim.loop.ControlLoop`` runs for any robots), with eq. 4 fused into the integration
+pass and the robots kept in cell order: the form that runs a million robots.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from types import SimpleNamespace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmnav.control.controller import Controller
+from swarmnav.control.robot_kernels import (
+    control_step,
+    control_step_serial,
+    ellipse_columns,
+    goal_seeking_into,
+    listed_pair_forces,
+    listed_pair_forces_serial,
+)
+from swarmnav.geometry.cells import (
+    CHUNK,
+    VerletList,
+    assign_cells,
+    assign_cells_serial,
+    bounds_of,
+    bounds_of_serial,
+    counting_sort,
+    grid_for,
+    n_chunks,
+)
+from swarmnav.geometry.ellipse import contains
+from swarmnav.scenario import Simulation
+from swarmnav.sim import kernels, physics
+from swarmnav.sim.state import ROBOT_FIELDS, SLOT, StateView, SwarmState
+
+FloatArray = NDArray[np.float64]
+
+#: The Verlet list's skin, as a fraction of the cutoff: the list holds the pairs closer than
+#: (1 + VERLET_SKIN) x cutoff and is rebuilt once a robot has moved half the skin.
+VERLET_SKIN = 0.5
+#: From this many robots on, the engine runs its kernels on threads (see ``threads_for``).
+PARALLEL_FROM = 8192
+
+_PARALLEL = SimpleNamespace(
+    bounds=bounds_of, assign=assign_cells, permute=kernels.permute_robots,
+    gather=kernels.gather, gather_changes=kernels.gather_changes, scatter=kernels.scatter,
+    max_distance=kernels.max_distance, pairs=listed_pair_forces, control=control_step,
+)  # fmt: skip
+_SERIAL = SimpleNamespace(
+    bounds=bounds_of_serial, assign=assign_cells_serial, permute=kernels.permute_robots_serial,
+    gather=kernels.gather_serial, gather_changes=kernels.gather_changes_serial,
+    scatter=kernels.scatter_serial, max_distance=kernels.max_distance_serial,
+    pairs=listed_pair_forces_serial, control=control_step_serial,
+)  # fmt: skip
+
+
+def uses_threads(n_robots: int) -> bool:
+    """Whether the engine runs its kernels on threads for ``n_robots``: below
+    ``PARALLEL_FROM`` a step is too short for threads to pay (waking them costs more than
+    they save, and on a busy machine a thread that is not scheduled at once stalls the step)."""
+    return n_robots >= PARALLEL_FROM
+
+
+class _Robots:
+    """The compiled engine's robot arrays, in slot order (sorted by cell at each rebuild)."""
+
+    __slots__ = ("grp", "ids", "pos", "rad", "vel")
+
+    def __init__(self, n: int) -> None:
+        self.pos = np.empty((n, 2))
+        self.vel = np.empty((n, 2))
+        self.grp = np.empty(n, dtype=np.int64)
+        self.rad = np.empty(n)
+        self.ids = np.empty(n, dtype=np.int64)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return self.pos, self.vel, self.grp, self.rad, self.ids
+
+
+class Simulator:
+    """Steps a swarm: ``controller``'s hierarchy fused with double-integrator robots.
+
+    ``state`` gives the robots (and the groups' ellipses and rates, which the controller takes
+    over); ``simulation`` the time step and the robots' speed and acceleration limits.
+    ``robot_hook(sim) -> (N, 2)`` adds to every robot's control before integration (it sees the
+    state at the start of the step, like the control law). ``parallel`` forces the kernels on
+    threads (True) or not (False); by default ``uses_threads(n_robots)`` decides. Results are
+    the same bits either way.
+
+    The compiled step, with no Python loop over robots, pairs or groups:
+
+    1. when needed, a rebuild: a stable counting sort of the robots by cell (side
+       ``(1 + VERLET_SKIN) * max(delta, 2 r_max)``), the robots' arrays permuted into that
+       order (memory locality), and a Verlet list of the pairs closer than that side
+       (``geometry.cells.VerletList``). It is needed on the first step, after positions
+       were changed from outside, and once a robot has moved half the skin from where it was
+       at the last rebuild (every pair now within delta was then within delta + skin);
+    2. the repulsion (``robot_kernels.listed_pair_forces``): every listed pair within delta
+       once, its force added to both robots (two passes over alternate rows of cells);
+    3. one pass (``robot_kernels.control_step``): the rest of eq. 4, the integration in
+       place, the contact flags, each robot's distance from its rebuild position;
+    4. the contact pass (``physics.resolve_listed``) on the rebuild's cell list, visiting
+       only the flagged robots (usually none or few). That list holds every overlapping pair
+       as long as ``2 (r_max + largest distance from the rebuild positions) <= cell side``:
+       with the defaults (side 0.9 m, r = 0.2 m) while that distance is <= 0.25 m, and it is
+       rebuilt by 0.15 m. It is checked every sweep; the pass bins the robots afresh when it
+       fails, and the lists are rebuilt on the next step;
+    5. the controller's ``advance``, in one compiled call over groups.
+
+    Every robot's forces are summed in an order fixed by the lists: the same seed gives the
+    same trajectory bit for bit, whatever the number of threads; it matches the NumPy
+    reference (``ControlLoop`` with the reference engine) to rounding.
+
+    Since the robots are stored in cell order, ``sim.state`` hands out their arrays in the
+    original order, gathered when read; what is read may be modified in place (or replaced) and
+    is taken back before the next step. ``sim.state.params`` is the controller's.
+    """
+
+    def __init__(
+        self,
+        state: SwarmState,
+        controller: Controller,
+        simulation: Simulation | None = None,
+        robot_hook: Callable[[Simulator], FloatArray] | None = None,
+        parallel: bool | None = None,
+    ) -> None:
+        if controller.n_groups != state.n_groups:
+            raise ValueError(
+                f"the controller has {controller.n_groups} groups, the state {state.n_groups}"
+            )
+        if controller.engine != "numba":
+            raise ValueError("the fused engine runs compiled kernels: use a numba controller "
+                             "(or ControlLoop for the reference engine)")  # fmt: skip
+        self.controller = controller
+        self.simulation = simulation or Simulation()
+        cfg = self.simulation
+        self.dt = float(cfg.dt)
+        self.max_speed = float(cfg.max_speed)
+        self.max_accel = float(cfg.max_accel)
+        self.contact_sweeps = physics.CONTACT_SWEEPS
+        self.robot_hook = robot_hook
+        self.step_count = 0
+        # Accumulated measurements.
+        self.rebuilds = 0  # of the cell and Verlet lists
+        self.contacts = 0
+        self.unresolved_overlaps = 0
+        self.min_pair_distance = math.inf
+        self.min_intergroup_gap = math.inf  # between robots of different groups, within delta
+        #: Set to a dict to accumulate seconds per phase of the step (profiling; off by default).
+        self.phase_times: dict[str, float] | None = None
+        self._forced_parallel = parallel
+        self._extra_goal = np.zeros((0, 2))
+        controller.params = np.array(state.params, dtype=float)
+        controller.rates = np.array(state.rates, dtype=float)
+        self._adopt(state)
+
+    # -- the robots' arrays ------------------------------------------------------------------
+    @property
+    def n_robots(self) -> int:
+        return self._n
+
+    @property
+    def parallel(self) -> bool:
+        """Whether the kernels run on threads (see ``uses_threads``)."""
+        return self._k is _PARALLEL
+
+    def _adopt(self, state: SwarmState) -> None:
+        """Take ``state`` as the swarm; set up the engine's arrays and scratch."""
+        n = len(state.positions)
+        self._n = n
+        par = uses_threads(n) if self._forced_parallel is None else self._forced_parallel
+        self._k = _PARALLEL if par else _SERIAL
+        self._view = StateView(self)
+        for name in ROBOT_FIELDS:
+            SLOT[name].__set__(self._view, _layout(name, getattr(state, name)))
+        # The robots' arrays, in the order of the cell list of the last rebuild (see the class
+        # docstring), and the positions they had then.
+        self._cur = _Robots(n)
+        c = self._cur
+        c.pos[:] = state.positions
+        c.vel[:] = state.velocities
+        c.grp[:] = state.group
+        c.rad[:] = state.radius
+        c.ids[:] = np.arange(n)
+        self._set_radius(c.rad)
+        self._pos_built = np.zeros((n, 2))
+        # The cell list and the Verlet list of the last rebuild.
+        self._cell = np.zeros(n, dtype=np.int64)
+        self._order = np.zeros(n, dtype=np.int64)
+        self._start = np.zeros(2, dtype=np.int64)
+        self._verlet = VerletList(n)
+        self._grid: tuple[float, float, float, int, int] = (0.0, 0.0, 1.0, 1, 1)
+        self._far = 0.0  # largest distance of a robot from where it was at the last rebuild
+        self._list_valid = False
+        # F_r summed per slot by the pair passes (reset as they are read); scratch.
+        self._acc = np.zeros((n, 2))
+        self._best2 = np.full(n, np.inf)
+        self._flag = np.zeros(n, dtype=np.uint8)
+        self._hit = np.zeros(n, dtype=np.bool_)
+        self._lst2 = np.zeros(n, dtype=np.int64)
+        self._dpos = np.zeros((n, 2))
+        self._dvel = np.zeros((n, 2))
+        self._extra = np.zeros((0, 2))
+        self._chunks = np.zeros((n_chunks(n), 4))
+        self._row_gap = np.zeros(1)
+        self._fresh = set(ROBOT_FIELDS)  # user-order arrays up to date
+        self._handed: set[str] = set()  # user-order arrays read since the last step
+
+    def _set_radius(self, radius: FloatArray) -> None:
+        self._r_max = float(np.max(radius, initial=0))
+        # The pair passes look at pairs closer than the largest delta; the Verlet list holds
+        # the pairs closer than that plus the skin, and so does the cell list it is built on
+        # (which the contact pass needs >= 2 r_max + twice the robots' displacement).
+        delta = self.controller.delta
+        self._cut2 = float(delta.max(initial=0)) ** 2
+        cutoff = max(float(delta.max(initial=0)), 2.0 * self._r_max) or 1.0
+        if cutoff != getattr(self, "_cell_cutoff", None):
+            self._cell_cutoff = cutoff
+            self._skin = VERLET_SKIN * cutoff
+            self._list_valid = False
+
+    @property
+    def state(self) -> SwarmState:
+        """The swarm, robots in their original order (see the class docstring)."""
+        return self._view
+
+    @state.setter
+    def state(self, value: SwarmState) -> None:
+        if value.n_groups != self.controller.n_groups:
+            raise ValueError("a new state must have the controller's number of groups")
+        self.controller.params = np.array(value.params, dtype=float)
+        self.controller.rates = np.array(value.rates, dtype=float)
+        self._adopt(value)
+
+    def _view_get(self, name: str) -> np.ndarray:
+        if name == "params":
+            return self.controller.params
+        if name == "rates":
+            return self.controller.rates
+        arr = SLOT[name].__get__(self._view)
+        if name not in self._fresh:
+            self._k.scatter(self._internal(name), self._cur.ids, arr)
+            self._fresh.add(name)
+        self._handed.add(name)
+        return arr
+
+    def _view_set(self, name: str, value: np.ndarray) -> None:
+        if name in ("params", "rates"):
+            setattr(self.controller, name, np.asarray(value, dtype=float))
+            return
+        SLOT[name].__set__(self._view, value)
+        self._handed.add(name)
+        self._fresh.add(name)
+
+    def _internal(self, name: str) -> np.ndarray:
+        c = self._cur
+        return {"positions": c.pos, "velocities": c.vel, "group": c.grp, "radius": c.rad}[name]
+
+    def _take_back(self) -> None:
+        """Before a step: robot arrays handed out may have been modified; take them back."""
+        for name in self._handed:
+            user = SLOT[name].__get__(self._view)
+            mine = self._internal(name)
+            if np.shape(user) != mine.shape:
+                raise ValueError(f"state.{name} changed shape; build a new Simulator")
+            user = np.ascontiguousarray(user, dtype=mine.dtype)
+            if name == "positions":
+                # Reading is not writing: only robots moved away from their rebuild positions
+                # can spend the lists (the usual half-skin rule then decides).
+                if self._k.gather_changes(user, self._cur.ids, mine) and self._list_valid:
+                    self._far = self._k.max_distance(mine, self._pos_built)
+                continue
+            self._k.gather(user, self._cur.ids, mine)
+            if name == "radius":
+                self._set_radius(self._cur.rad)
+        self._handed.clear()
+
+    def _rebuild(self) -> None:
+        """Sort the robots by cell (in place: the arrays are permuted) and build the Verlet
+        list on their positions (first step, after the positions were changed from outside,
+        or once a robot has moved half the skin since the last rebuild)."""
+        c = self._cur
+        k = self._k
+        n = self._n
+        reach = self._cell_cutoff + self._skin
+        nx, ny, x0, y0, size = grid_for(*k.bounds(c.pos, CHUNK), n, reach, 4)
+        if len(self._start) < nx * ny + 1:
+            self._start = np.zeros(max(nx * ny + 1, int(1.25 * len(self._start))), np.int64)
+        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
+        k.assign(c.pos, x0, y0, size, nx, ny, self._cell)
+        counting_sort(self._cell, nx * ny, start, self._order)
+        # Permute every robot array by the scratch of its type (acc and best2 are at rest).
+        k.permute(self._order, c.pos, c.vel, c.grp, c.rad, c.ids, self._pos_built,
+                  self._dvel, self._lst2, self._best2)  # fmt: skip
+        self._verlet.build(c.pos, start, nx, ny, reach, parallel=self.parallel)
+        self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
+        if len(self._row_gap) < ny:
+            self._row_gap = np.zeros(max(ny, int(1.25 * len(self._row_gap))))
+        self._far = 0.0
+        self._list_valid = True
+        self.rebuilds += 1
+
+    def memory_bytes(self) -> dict[str, int | float]:
+        """Bytes held, per part: the state handed out, the engine's robot arrays (and the
+        positions of the last rebuild), the cell and Verlet lists, and the scratch of a step
+        (group-level arrays, O(G), included); ``bytes_per_robot`` is their sum over the number
+        of robots. Nothing else is allocated per step except O(G) arrays."""
+        ctl = self.controller
+        out: dict[str, int | float] = {
+            "state": sum(SLOT[f].__get__(self._view).nbytes for f in ROBOT_FIELDS)
+            + ctl.params.nbytes
+            + ctl.rates.nbytes,
+            "engine": sum(a.nbytes for a in self._cur.arrays()) + self._pos_built.nbytes,
+            "cells": sum(a.nbytes for a in (self._cell, self._order, self._start))
+            + self._verlet.nbytes,
+        }
+        scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
+                   self._dvel, self._extra, self._extra_goal, self._chunks,
+                   self._row_gap]  # fmt: skip
+        out["scratch"] = sum(a.nbytes for a in scratch)
+        out["groups"] = sum(
+            a.nbytes
+            for a in (ctl.waypoints, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl._table)
+        )
+        total = int(sum(out.values()))
+        out["total"] = total
+        out["bytes_per_robot"] = total / max(self._n, 1)
+        return out
+
+    def _lap(self, phase: str, t0: float) -> float:
+        t = time.perf_counter()
+        if self.phase_times is not None:
+            self.phase_times[phase] = self.phase_times.get(phase, 0.0) + t - t0
+        return t
+
+    # -- the step ----------------------------------------------------------------------------
+    def step(self) -> None:
+        """One step of every robot and every group."""
+        self._step_robots()
+        t0 = time.perf_counter()
+        ctl = self.controller
+        ctl.advance_compiled(self.dt, ctl._hook_forces())
+        self.step_count += 1
+        self._lap("groups", t0)
+
+    def _robot_extra(self) -> tuple[FloatArray, bool]:
+        """The terms added to eq. 4 (in robot order): the controller's own, then the hook's."""
+        ctl = self.controller
+        extra = None
+        if ctl.goal_seeking:
+            if self._extra_goal.shape != (self._n, 2):
+                self._extra_goal = np.zeros((self._n, 2))
+            c = self._cur
+            goal_seeking_into(c.pos, c.grp, c.ids, ctl.goals, ctl.goal_gain, self._extra_goal)
+            extra = self._extra_goal
+        if self.robot_hook is not None:
+            hook = np.broadcast_to(self.robot_hook(self), (self._n, 2))
+            # Summed from 0, as the terms are summed in the controller's commands.
+            extra = (0 + hook) if extra is None else extra + hook
+        if extra is None:
+            return self._extra, False
+        return np.ascontiguousarray(extra, dtype=np.float64), True
+
+    def _step_robots(self) -> None:
+        t0 = time.perf_counter()
+        self._take_back()
+        extra, has_extra = self._robot_extra()
+        ellipse_columns(np.ascontiguousarray(self.controller.params, dtype=float),
+                        self.controller._table)  # fmt: skip
+        t0 = self._lap("hook", t0)
+        if not self._list_valid or self._far > 0.5 * self._skin:
+            # A pair now within delta was within delta + skin at the rebuild while no robot
+            # has moved more than half the skin since.
+            self._rebuild()
+        t0 = self._lap("rebuild", t0)
+        c = self._cur
+        k = self._k
+        table = self.controller._table
+        _, _, size, nx, ny = self._grid
+        start = self._start[: nx * ny + 1]
+        row_gap = self._row_gap[:ny]
+        v = self._verlet
+        for parity in (0, 1):
+            k.pairs(
+                c.pos, c.grp, c.rad, start, nx, ny, v.offsets, v.row_end, v.partners, table,
+                self._cut2, self._acc, self._best2, row_gap, parity,
+            )  # fmt: skip
+        # No robot moves more than max_speed * dt: the contact flags assume it.
+        d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
+        k.control(
+            c.pos, c.vel, c.grp, c.rad, c.ids, self._acc, self._best2, table, extra,
+            has_extra, self.dt, self.max_speed, self.max_accel, self._r_max, d_bound,
+            self._pos_built, self._flag, self._chunks, CHUNK,
+        )  # fmt: skip
+        t0 = self._lap("control", t0)
+        # The handed-out positions and velocities are out of date now (a hook may have read
+        # them during the step): they are gathered again when read, and not taken back.
+        self._fresh.difference_update(("positions", "velocities"))
+        self._handed.difference_update(("positions", "velocities"))
+        if not self._n:
+            return
+        min_d, gap, moved, nflag, self._far = kernels.reduce_chunks(self._chunks, row_gap)
+        self.min_pair_distance = min(self.min_pair_distance, min_d)
+        self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
+        # The contact pass runs on the rebuild's cell list (robots still in its order). That
+        # list holds every overlapping pair as long as 2 (r_max + far) <= cell side (with the
+        # defaults 0.5 <= 0.72 while far <= half the skin); the pass checks it every sweep
+        # and bins the robots afresh when it fails, which spends the list: rebuild then.
+        flagged = moved <= d_bound
+        stale = 2.0 * (self._r_max + self._far) > size * (1.0 - 1e-9)
+        if stale or not flagged or nflag > 0:
+            contacts, left, rebinned = physics.resolve_listed(
+                c.pos, c.vel, c.rad, c.ids, self._order, True, start, self._cell, nx, ny, size,
+                self._flag, flagged, self._r_max, self._far, self.contact_sweeps, self._cell,
+                self._lst2, self._dpos, self._dvel, self._hit, self.parallel,
+            )  # fmt: skip
+            self.contacts += contacts
+            self.unresolved_overlaps += left
+            if rebinned:
+                self._list_valid = False
+            elif contacts:
+                self._far = k.max_distance(c.pos, self._pos_built)
+        self._lap("contacts", t0)
+
+    # -- measurements ------------------------------------------------------------------------
+    @property
+    def arrived(self) -> NDArray[np.bool_]:
+        """Which groups have arrived at their last waypoint (the controller's)."""
+        return self.controller.arrived
+
+    def cohesion(self) -> float:
+        """Fraction of robots inside their own group's ellipse now."""
+        return cohesion(self.state)
+
+    def final_min_pair_distance(self) -> float:
+        """Exact smallest distance between any two robots now (cKDTree, any range)."""
+        return min_pair_distance(self.state.positions)
+
+
+def _layout(name: str, a: np.ndarray) -> np.ndarray:
+    # The kernels want C-contiguous float64 / int64 arrays; same values either way.
+    dtype = np.int64 if name == "group" else np.float64
+    if isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def cohesion(state: SwarmState) -> float:
+    """Fraction of robots inside their own group's ellipse."""
+    e = state.params[state.group]
+    inside = contains(state.positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+    return float(inside.mean()) if len(inside) else 1.0
+
+
+def min_pair_distance(positions: FloatArray) -> float:
+    """Exact smallest distance between any two of ``positions`` (cKDTree, any range)."""
+    from scipy.spatial import cKDTree
+
+    if len(positions) < 2:
+        return math.inf
+    d, _ = cKDTree(positions).query(positions, k=2)
+    return float(d[:, 1].min())

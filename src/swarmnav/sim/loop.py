@@ -1,0 +1,129 @@
+"""A controller driving any robot model: the general form of a step.
+
+``ControlLoop`` measures the robots, asks the controller for their commands, has the robots
+apply them, then advances the controller: ``swarmnav.sim.engine.Simulator`` does the same for
+double integrators, fused and compiled. With ``DoubleIntegrator(engine="reference")`` and a
+reference controller it is the straightforward engine the compiled one is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmnav.control.controller import Controller
+from swarmnav.scenario import Simulation
+from swarmnav.sim.engine import Simulator, cohesion, min_pair_distance
+from swarmnav.sim.robots import DoubleIntegrator, RobotModel
+from swarmnav.sim.state import StateView, SwarmState
+
+FloatArray = NDArray[np.float64]
+
+
+class ControlLoop:
+    """``controller`` driving ``robots`` (a ``RobotModel``) at time step ``dt``.
+
+    ``group[i]`` is the group robot ``i`` follows. ``robot_hook(loop) -> (N, 2)`` adds to every
+    robot's command (after the controller's own terms). The interface is the engine's: ``step``,
+    ``state`` (the robots' arrays and the controller's ellipses), ``step_count``, ``contacts``,
+    ``min_pair_distance`` and the rest.
+    """
+
+    def __init__(
+        self,
+        controller: Controller,
+        robots: RobotModel,
+        group: ArrayLike,
+        dt: float,
+        robot_hook: Callable[[ControlLoop], FloatArray] | None = None,
+    ) -> None:
+        self.controller = controller
+        self.robots = robots
+        self.group = np.ascontiguousarray(group, dtype=np.int64)
+        if self.group.shape != (len(robots.positions),):
+            raise ValueError("group needs one value per robot")
+        self.dt = float(dt)
+        self.robot_hook = robot_hook
+        self.step_count = 0
+        self.min_pair_distance = math.inf
+        self.min_intergroup_gap = math.inf
+        self.phase_times: dict[str, float] | None = None
+        self._view = StateView(self)
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robots.positions)
+
+    @property
+    def state(self) -> SwarmState:
+        """The robots' arrays (the model's own) and the controller's ellipses."""
+        return self._view
+
+    def _view_get(self, name: str) -> np.ndarray:
+        if name == "group":
+            return self.group
+        if name in ("params", "rates"):
+            return getattr(self.controller, name)
+        return getattr(self.robots, name)
+
+    def _view_set(self, name: str, value: np.ndarray) -> None:
+        if name == "group":
+            self.group = np.ascontiguousarray(value, dtype=np.int64)
+        elif name in ("params", "rates"):
+            setattr(self.controller, name, np.asarray(value, dtype=float))
+        else:
+            setattr(self.robots, name, value)
+
+    @property
+    def contacts(self) -> int:
+        return int(getattr(self.robots, "contacts", 0))
+
+    @property
+    def unresolved_overlaps(self) -> int:
+        return int(getattr(self.robots, "unresolved_overlaps", 0))
+
+    @property
+    def arrived(self) -> NDArray[np.bool_]:
+        return self.controller.arrived
+
+    def step(self) -> None:
+        """Measure, command, apply for ``dt``, advance the controller."""
+        r = self.robots
+        extra = None if self.robot_hook is None else self.robot_hook(self)
+        u = self.controller.commands(r.positions, r.velocities, self.group, r.radius, extra)
+        self.min_pair_distance = min(self.min_pair_distance,
+                                     self.controller.last_min_pair_distance)  # fmt: skip
+        self.min_intergroup_gap = min(self.min_intergroup_gap,
+                                      self.controller.last_min_intergroup_gap)  # fmt: skip
+        r.apply(u, self.dt)
+        self.controller.advance(self.dt)
+        self.step_count += 1
+
+    def cohesion(self) -> float:
+        """Fraction of robots inside their own group's ellipse now."""
+        return cohesion(self.state)
+
+    def final_min_pair_distance(self) -> float:
+        """Exact smallest distance between any two robots now (cKDTree, any range)."""
+        return min_pair_distance(self.robots.positions)
+
+
+def make_engine(
+    state: SwarmState,
+    controller: Controller,
+    simulation: Simulation | None = None,
+    robot_hook: Callable | None = None,
+) -> Simulator | ControlLoop:
+    """The engine ``simulation.engine`` names for ``state`` and ``controller``: the fused
+    ``Simulator`` (``"numba"``), or ``ControlLoop`` over a reference ``DoubleIntegrator``."""
+    sim = simulation or Simulation()
+    if sim.engine == "numba":
+        return Simulator(state, controller, sim, robot_hook=robot_hook)
+    controller.params = np.array(state.params, dtype=float)
+    controller.rates = np.array(state.rates, dtype=float)
+    robots = DoubleIntegrator(state.positions, state.velocities, state.radius, sim.max_speed,
+                              sim.max_accel, engine="reference")  # fmt: skip
+    return ControlLoop(controller, robots, state.group, sim.dt, robot_hook=robot_hook)

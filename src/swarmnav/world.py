@@ -1,0 +1,344 @@
+"""A world to drive from your own code: a controller, robots, a map and observers.
+
+    import swarmnav
+
+    world = swarmnav.make("deviation-2groups", seed=3)
+    while not world.done():
+        world.step()
+    print(world.metrics()["completion_step"])
+
+``make`` takes a bundled scenario's name, a scenario file or a ``Scenario``, and overrides of
+its method and ``simulation`` fields. The world plans the path of every ``plan: true`` group on
+the map before its first step, keeps the robots out of the obstacles, tests completion after
+every step and records every ``record_stride``-th state. ``run()`` steps it to the end;
+``metrics()`` gives what ``swarmnav run`` writes to ``metrics.json``.
+
+A world is a ``Controller`` (``world.controller``) driving robots: by default swarmnav's double
+integrators, fused with the controller in the compiled engine, or any ``RobotModel`` given as
+``robots=`` (then the world measures them, sends the commands and lets them move).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+from scipy.spatial import cKDTree
+
+from swarmnav.control.controller import Controller
+from swarmnav.control.obstacles import ObstacleField, obstacle_repulsion, resolve_obstacle_contacts
+from swarmnav.geometry.ellipse import contains
+from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
+from swarmnav.scenario import (
+    Scenario,
+    ScenarioError,
+    field_path,
+    goal_regions,
+    load_scenario,
+    problem_text,
+)
+from swarmnav.sim.engine import Simulator
+from swarmnav.sim.loop import ControlLoop, make_engine
+from swarmnav.sim.placement import assign_groups, initial_state
+from swarmnav.sim.recorder import Recorder
+from swarmnav.sim.robots import RobotModel
+from swarmnav.sim.state import SwarmState
+
+Progress = Callable[[int, int], None]
+
+#: The time series a world samples every ``record_stride`` steps (``series_*`` in
+#: trajectory.npz).
+SERIES = ("time", "cohesion", "coherence", "mean_speed", "at_goal", "congested")
+
+
+@dataclass
+class RunResult:
+    """What a run produced: its metrics, its recording and the world at the end."""
+
+    metrics: dict[str, Any]
+    recording: dict[str, np.ndarray]
+    world: World
+    scenario: Scenario
+    series: dict[str, list[float]] = field(default_factory=dict)
+    obstacles: Any = None  # shapely geometry of the map's obstacles, for figures
+
+    @property
+    def sim(self) -> Simulator | ControlLoop:
+        """The world's engine at the end of the run."""
+        return self.world.engine
+
+
+def coherence(positions: np.ndarray, group: np.ndarray) -> float:
+    """Fraction of robots whose nearest neighbour belongs to their own group."""
+    if len(positions) < 2:
+        return 1.0
+    _, idx = cKDTree(positions).query(positions, k=2)
+    return float((group[idx[:, 1]] == group).mean())
+
+
+def in_goal(positions: np.ndarray, robot_goals: np.ndarray) -> np.ndarray:
+    """Which robots are inside their goal region (``robot_goals``: ``(N, 5)``, one per robot)."""
+    e = robot_goals
+    return contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+
+
+class World:
+    """A scenario's world: its map, its controller, its robots and what is measured of them.
+
+    Build it with ``swarmnav.make``. ``source`` names the scenario in error messages.
+    """
+
+    def __init__(
+        self, scenario: Scenario, source: str = "<scenario>", robots: RobotModel | None = None
+    ) -> None:
+        self.source = source
+        self.plans: dict[str, dict] = {}
+        self.map = scenario_map(scenario, source)
+        self.obstacles: ObstacleField | None = None
+        if self.map is not None:
+            scenario, self.plans = plan_scenario(scenario, source, self.map)
+            found = ObstacleField(obstacle_polygons(self.map))
+            self.obstacles = None if found.empty else found
+        self.path_found = all(p["found"] for p in self.plans.values())
+        if not self.path_found:
+            # Nothing to run: a group has no path.
+            scenario = scenario.with_overrides(max_steps=1)
+        self.scenario = scenario
+        self.controller = Controller.from_scenario(scenario)
+        hook = self._obstacle_term() if self.obstacles is not None else None
+        state, self.robots_outside = initial_state(scenario)
+        if robots is None:
+            self.engine: Simulator | ControlLoop = make_engine(
+                state, self.controller, scenario.simulation, robot_hook=hook
+            )
+            self._own_robots = True
+        else:
+            group, self.robots_outside = assign_groups(robots.positions, self.controller.params)
+            self.engine = ControlLoop(self.controller, robots, group, scenario.simulation.dt,
+                                      robot_hook=hook)  # fmt: skip
+            self._own_robots = False
+        self.recorder = Recorder(scenario.simulation.record_stride)
+        self.recorder.maybe_record(self.engine, force=True)
+        self.series: dict[str, list[float]] = {k: [] for k in SERIES}
+        # What is measured after every step.
+        self._group = self.engine.state.group.copy()  # fixed for the whole run (eq. 1)
+        self._robot_goals = goal_regions(scenario)[self._group]
+        self.completion_step: int | None = None
+        self.group_done: list[int | None] = [None] * self.controller.n_groups
+        self.congestion = 0
+        self.obstacle_contacts = 0
+        self.wall_time_s = 0.0
+
+    def _obstacle_term(self) -> Callable[[Any], np.ndarray]:
+        p = self.scenario.planning
+        field = self.obstacles
+
+        def term(engine: Any) -> np.ndarray:
+            st = engine.state
+            n = len(st.radius)
+            delta, k_rep = np.full(n, p.obstacle_delta), np.full(n, p.obstacle_k_rep)
+            return obstacle_repulsion(field, st.positions, st.radius, delta, k_rep)
+
+        return term
+
+    # -- reading -------------------------------------------------------------------------------
+    @property
+    def state(self) -> SwarmState:
+        """Positions, velocities, group and radius of every robot, and the groups' ellipses
+        (``params``, also ``ellipses``), as the engine has them now."""
+        return self.engine.state
+
+    @property
+    def step_count(self) -> int:
+        return self.engine.step_count
+
+    @property
+    def dt(self) -> float:
+        return self.scenario.simulation.dt
+
+    def done(self) -> bool:
+        """True once the run is over: completed (when the scenario stops on completion), at
+        ``max_steps``, or not runnable because a group's path was not found."""
+        sim = self.scenario.simulation
+        if not self.path_found or self.engine.step_count >= sim.max_steps:
+            return True
+        return self.completion_step is not None and sim.stop_on_completion
+
+    # -- stepping ------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> int:
+        """Advance by up to ``n`` steps (fewer if the run ends first); returns the steps made."""
+        t0 = time.perf_counter()
+        made = 0
+        while made < n and not self.done():
+            self._step_once()
+            made += 1
+        self.wall_time_s += time.perf_counter() - t0
+        return made
+
+    def run(self, progress: Progress | None = None) -> RunResult:
+        """Step to the end of the run; ``progress(step, max_steps)`` is called now and then."""
+        total = self.scenario.simulation.max_steps
+        while not self.done():
+            self.step(20 - self.engine.step_count % 20)
+            if progress is not None:
+                progress(self.engine.step_count, total)
+        if progress is not None:
+            progress(self.engine.step_count, self.engine.step_count)
+        return self.result()
+
+    def _step_once(self) -> None:
+        eng = self.engine
+        eng.step()
+        if self.obstacles is not None and self._own_robots:
+            st = eng.state
+            self.obstacle_contacts += resolve_obstacle_contacts(
+                self.obstacles, st.positions, st.velocities, st.radius
+            )
+        self.recorder.maybe_record(eng)
+        self._observe()
+
+    def _observe(self) -> None:
+        eng = self.engine
+        c = self.scenario.completion
+        step = eng.step_count
+        positions = eng.state.positions
+        at_goal = in_goal(positions, self._robot_goals)
+        v = eng.state.velocities
+        speed = np.hypot(v[:, 0], v[:, 1])
+        congested = (speed < c.congestion_speed) & ~at_goal
+        self.congestion += int(congested.sum())
+        # A group is done at the first step none of its robots is outside its goal region.
+        missing = np.bincount(self._group, weights=~at_goal, minlength=self.controller.n_groups)
+        for gi in np.flatnonzero(missing == 0):
+            if self.group_done[gi] is None:
+                self.group_done[gi] = step
+        if step % self.scenario.simulation.record_stride == 0:
+            s = self.series
+            s["time"].append(step * self.dt)
+            s["cohesion"].append(eng.cohesion())
+            s["coherence"].append(coherence(positions, self._group))
+            s["mean_speed"].append(float(speed.mean()) if len(speed) else 0.0)
+            s["at_goal"].append(float(at_goal.mean()) if len(at_goal) else 1.0)
+            s["congested"].append(float(congested.mean()) if len(congested) else 0.0)
+        if self.completion_step is None and self._complete(at_goal, speed):
+            self.completion_step = step
+
+    def _complete(self, at_goal: np.ndarray, speed: np.ndarray) -> bool:
+        c = self.scenario.completion
+        if c.kind == "goal_region":
+            return bool(at_goal.all())
+        if not self.controller.arrived.all():
+            return False
+        mean_speed = float(speed.mean()) if len(speed) else 0.0
+        return mean_speed < c.speed and self.engine.cohesion() >= c.cohesion
+
+    # -- results -------------------------------------------------------------------------------
+    def metrics(self) -> dict[str, Any]:
+        """The run's measurements so far: the keys of ``metrics.json`` (see the README)."""
+        eng = self.engine
+        sc = self.scenario
+        st = eng.state
+        radii = np.unique(st.radius)
+        min_d = min(eng.min_pair_distance, eng.final_min_pair_distance())
+        gap = eng.min_intergroup_gap
+        names = [g.name for g in sc.groups]
+        uncoordinated = sc.method == "uncoordinated"
+        steps = eng.step_count
+        wall = self.wall_time_s
+        return {
+            "scenario": sc.name,
+            "scenario_hash": sc.content_hash(),
+            "method": sc.method,
+            "n_robots": st.n_robots,
+            "n_groups": st.n_groups,
+            "steps": steps,
+            "completed": self.completion_step is not None,
+            "completion_step": self.completion_step,
+            "min_pair_distance": None if math.isinf(min_d) else min_d,
+            "robot_radius": float(radii[0]) if len(radii) == 1 else [float(r) for r in radii],
+            "contacts": eng.contacts,
+            "unresolved_overlaps": eng.unresolved_overlaps,
+            # Inside the own group's ellipse; undefined without an abstraction.
+            "cohesion": None if uncoordinated else eng.cohesion(),
+            "coherence": coherence(st.positions, st.group),
+            "min_coherence": min(self.series["coherence"], default=1.0),
+            "min_cohesion": None
+            if uncoordinated
+            else min(self.series["cohesion"], default=eng.cohesion()),
+            "group_completion_steps": dict(zip(names, self.group_done, strict=True)),
+            "congestion": self.congestion,
+            "min_intergroup_gap": None if math.isinf(gap) else gap,
+            "robot_obstacle_contacts": self.obstacle_contacts,
+            "plans": self.plans,
+            "robots_outside_initial_ellipses": self.robots_outside,
+            "wall_time_s": wall,
+            "robot_steps_per_s": st.n_robots * steps / wall if wall > 0 else None,
+            "seed": sc.simulation.seed,
+            "dt": sc.simulation.dt,
+            "engine": sc.simulation.engine,
+        }
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """Every ``record_stride``-th state and the current one, as arrays (trajectory.npz's
+        ``steps``, ``time``, ``positions``, ``velocities``, ``params``, ``group``, ``radius``)."""
+        self.recorder.maybe_record(self.engine, force=True)
+        return self.recorder.arrays(self.engine)
+
+    def result(self) -> RunResult:
+        """The metrics, the recording and the series now."""
+        metrics = self.metrics()
+        rec = self.recording()
+        obstacles = None if self.obstacles is None else self.obstacles.geometry
+        series = {k: list(v) for k, v in self.series.items()}
+        return RunResult(metrics, rec, self, self.scenario, series, obstacles)
+
+    def render(self, ax: Any = None) -> Any:
+        """Draw the current state on ``ax`` (a matplotlib Axes; by default a new figure's, on
+        the Agg canvas: no pyplot, no window, the caller's backend untouched); returns ``ax``."""
+        from swarmnav.viz.figures import draw_frame, new_figure
+
+        if ax is None:
+            ax = new_figure((6.0, 6.0)).add_subplot()
+        st = self.state
+        obstacles = None if self.obstacles is None else self.obstacles.geometry
+        draw_frame(ax, st.positions, st.params, st.group, st.radius, obstacles)
+        ax.set_title(f"{self.scenario.name}: t = {self.step_count * self.dt:.1f} s")
+        ax.autoscale_view()
+        return ax
+
+
+def make(
+    scenario: str | Path | Scenario, robots: RobotModel | None = None, **overrides: Any
+) -> World:
+    """The world of ``scenario`` (a bundled name, a YAML path or a ``Scenario``).
+
+    ``overrides``: ``method`` and any ``simulation`` field (``seed``, ``max_steps``, ``dt``,
+    ``engine``, ...). ``robots``: a ``RobotModel`` to drive instead of swarmnav's double
+    integrators (its robots' groups are the ellipses they start in). Bad input raises
+    ``ScenarioError`` (``FILE: FIELD: PROBLEM``).
+    """
+    if isinstance(scenario, Scenario):
+        sc, source = scenario, "<scenario>"
+    else:
+        sc, _ = load_scenario(scenario)
+        source = str(scenario)
+    method = overrides.pop("method", None)
+    try:
+        sc = sc.with_overrides(method=method, **overrides)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ScenarioError(source, field_path(tuple(err["loc"])), problem_text(err)) from None
+    return World(sc, source, robots)
+
+
+def run_scenario(
+    scenario: Scenario, progress: Progress | None = None, source: str = "<scenario>"
+) -> RunResult:
+    """Run a scenario to its end: ``World(scenario, source).run(progress)``."""
+    return World(scenario, source).run(progress)
