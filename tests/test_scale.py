@@ -480,3 +480,72 @@ def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
             ref.state.positions[0] += 2.0
         ref.step()
     np.testing.assert_allclose(sims[2].state.positions, ref.state.positions, rtol=0, atol=1e-9)
+
+
+def test_serial_twins_give_the_bits_of_the_threaded_kernels():
+    # Small swarms run the serial twins, large ones the threaded kernels: same trajectory.
+    state, specs = _small_swarm(seed=11, n=300, groups=4)
+    runs = []
+    for parallel in (True, False):
+        controller = Controller(specs)
+        sim = Simulator(_copy_state(state), controller, Simulation(dt=0.05), parallel=parallel)
+        assert sim.parallel is parallel and sim.threads is None
+        frames = []
+        for _ in range(80):
+            sim.step()
+            frames.append((sim.state.positions.copy(), sim.state.params.copy()))
+        runs.append((frames, sim.contacts, sim.rebuilds))
+    (a, ca, ra), (b, cb, rb) = runs
+    assert ca == cb and ra == rb > 1
+    for (pa, ga), (pb, gb) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(ga, gb)
+
+
+def test_compiled_stretches_of_steps_equal_single_steps():
+    # run_compiled makes many steps in one compiled loop (rebuilding between loops); the same
+    # steps one by one give the same bits, and it stops where it is told to.
+    from swarmnav.sim.kernels import RAN, STRIDE
+
+    state, specs = _small_swarm(seed=12, n=200, groups=3)
+    a = Simulator(_copy_state(state), Controller(specs), Simulation(dt=0.05))
+    b = Simulator(_copy_state(state), Controller(specs), Simulation(dt=0.05))
+    g = state.n_groups
+    observer = (state.params.copy(), 0.03, np.zeros(g, np.int64), np.full(g, -1, np.int64),
+                np.zeros(1, np.int64), 0, 0.05, 0.95)  # fmt: skip
+    made, why, _ = a.run_compiled(37, observer, 10**9, False, None)
+    assert (made, why) == (37, RAN)
+    made, why, _ = a.run_compiled(50, observer, 20, False, None)
+    assert (made, why) == (3, STRIDE) and a.step_count == 40
+    for _ in range(40):
+        b.step()
+    np.testing.assert_array_equal(a.state.positions, b.state.positions)
+    np.testing.assert_array_equal(a.state.velocities, b.state.velocities)
+    np.testing.assert_array_equal(a.state.params, b.state.params)
+    assert (a.contacts, a.rebuilds, a.min_pair_distance) == (b.contacts, b.rebuilds,
+                                                             b.min_pair_distance)  # fmt: skip
+    assert a.rebuilds > 1
+
+
+def test_the_thread_chooser_keeps_the_faster_way():
+    from swarmnav.sim.engine import ThreadChooser
+
+    def run(serial_s, threads_s, steps=600):
+        c = ThreadChooser(first=32, every=128, probe=8, window=16)
+        used = []
+        for _ in range(steps):
+            par = c.choose()
+            used.append(par)
+            c.record(par, threads_s if par else serial_s)
+        return c, used
+
+    c, used = run(serial_s=1.0, threads_s=0.5)  # threads pay: they stay on
+    assert c.parallel and c.switches == 0 and not all(used)  # ... after probing one thread
+    assert sum(not u for u in used) <= 8 * (600 // 128 + 1)
+    c, used = run(serial_s=1.0, threads_s=10.0)  # a busy machine: one thread from the probe on
+    assert not c.parallel and c.switches == 1 and used[-100:].count(True) <= 8
+    # A stretch of steps is recorded at once.
+    c = ThreadChooser(first=0, probe=8)
+    assert c.choose() is False and c.steps_before_change() == 8
+    c.record(False, 8 * 0.1, steps=8)
+    assert c.parallel is True  # no time on threads yet: nothing to compare with, no switch

@@ -44,7 +44,17 @@ from swarmnav.scenario import (
     problem_text,
 )
 from swarmnav.sim.engine import Simulator
+from swarmnav.sim.kernels import AMBIGUOUS, STRIDE
 from swarmnav.sim.loop import ControlLoop, make_engine
+from swarmnav.sim.observers import (
+    COMPLETE,
+    GOAL_REGION,
+    SETTLED,
+    nearest_in_own_group,
+    observe_step,
+    series_counts,
+)
+from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
 from swarmnav.sim.placement import assign_groups, initial_state
 from swarmnav.sim.recorder import Recorder
 from swarmnav.sim.robots import RobotModel
@@ -55,6 +65,8 @@ Progress = Callable[[int, int], None]
 #: The time series a world samples every ``record_stride`` steps (``series_*`` in
 #: trajectory.npz).
 SERIES = ("time", "cohesion", "coherence", "mean_speed", "at_goal", "congested")
+#: Below this many robots the compiled sampler finds nearest neighbours by brute force.
+NEAREST_BRUTE_FORCE = 2048
 
 
 @dataclass
@@ -130,10 +142,20 @@ class World:
         self._group = self.engine.state.group.copy()  # fixed for the whole run (eq. 1)
         self._robot_goals = goal_regions(scenario)[self._group]
         self.completion_step: int | None = None
-        self.group_done: list[int | None] = [None] * self.controller.n_groups
-        self.congestion = 0
+        g = self.controller.n_groups
+        self._group_done = np.full(g, -1, dtype=np.int64)  # -1: not yet
+        self._congestion = np.zeros(1, dtype=np.int64)
+        c = scenario.completion
+        kind = GOAL_REGION if c.kind == "goal_region" else SETTLED
+        #: observe_step's arguments: what is measured after a step, kept in place.
+        self._observer = (goal_regions(scenario), float(c.congestion_speed),
+                          np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
+                          float(c.speed), float(c.cohesion))  # fmt: skip
         self.obstacle_contacts = 0
         self.wall_time_s = 0.0
+        #: Run whole stretches of steps in compiled code where the engine allows it (the
+        #: same results as stepping one by one; off: every step from Python).
+        self.compiled = True
 
     def _obstacle_term(self) -> Callable[[Any], np.ndarray]:
         p = self.scenario.planning
@@ -171,13 +193,40 @@ class World:
         return self.completion_step is not None and sim.stop_on_completion
 
     # -- stepping ------------------------------------------------------------------------------
+    @property
+    def congestion(self) -> int:
+        """Robot-steps spent slower than ``completion.congestion_speed`` outside the goal."""
+        return int(self._congestion[0])
+
+    @property
+    def group_done(self) -> list[int | None]:
+        """Each group's completion step (None until every robot of it is in its goal region)."""
+        return [None if k < 0 else int(k) for k in self._group_done]
+
     def step(self, n: int = 1) -> int:
         """Advance by up to ``n`` steps (fewer if the run ends first); returns the steps made."""
         t0 = time.perf_counter()
         made = 0
+        sim = self.scenario.simulation
         while made < n and not self.done():
-            self._step_once()
-            made += 1
+            eng = self.engine
+            fast = (self.compiled and self.obstacles is None and isinstance(eng, Simulator)
+                    and eng.wants_compiled())  # fmt: skip
+            if not fast:
+                self._step_once()
+                made += 1
+                continue
+            todo = min(n - made, sim.max_steps - eng.step_count)
+            got, why, self.completion_step = eng.run_compiled(
+                todo, self._observer, sim.record_stride, sim.stop_on_completion,
+                self.completion_step,
+            )  # fmt: skip
+            made += got
+            if why == AMBIGUOUS:
+                self._decide_completion()
+            if got and eng.step_count % sim.record_stride == 0:
+                self.recorder.maybe_record(eng)
+                self._sample_compiled()
         self.wall_time_s += time.perf_counter() - t0
         return made
 
@@ -201,9 +250,32 @@ class World:
                 self.obstacles, st.positions, st.velocities, st.radius
             )
         self.recorder.maybe_record(eng)
-        self._observe()
+        if self.compiled and isinstance(eng, Simulator):
+            self._observe_compiled()
+        else:
+            self._observe()
+
+    def _observe_compiled(self) -> None:
+        """This step's observations by ``observe_step``, on the fused engine's own arrays."""
+        eng = self.engine
+        eng.sync()  # the obstacles' contact pass may have moved robots through eng.state
+        c = eng._cur
+        goals, slow, missing, done, congestion, kind, speed, cohesion = self._observer
+        step = eng.step_count
+        found = observe_step(
+            c.pos, c.vel, c.grp, goals, slow, missing, done, step, congestion,
+            self.completion_step is None, kind, speed, cohesion, self.controller.arrived,
+            self.controller.params,
+        )  # fmt: skip
+        if step % self.scenario.simulation.record_stride == 0:
+            self._sample_compiled()
+        if found == COMPLETE:
+            self.completion_step = step
+        elif found == UNDECIDED:
+            self._decide_completion()
 
     def _observe(self) -> None:
+        """This step's observations, in NumPy (the readable form of ``observe_step``)."""
         eng = self.engine
         c = self.scenario.completion
         step = eng.step_count
@@ -212,22 +284,56 @@ class World:
         v = eng.state.velocities
         speed = np.hypot(v[:, 0], v[:, 1])
         congested = (speed < c.congestion_speed) & ~at_goal
-        self.congestion += int(congested.sum())
+        self._congestion[0] += int(congested.sum())
         # A group is done at the first step none of its robots is outside its goal region.
         missing = np.bincount(self._group, weights=~at_goal, minlength=self.controller.n_groups)
-        for gi in np.flatnonzero(missing == 0):
-            if self.group_done[gi] is None:
-                self.group_done[gi] = step
+        done = self._group_done
+        done[(missing == 0) & (done < 0)] = step
         if step % self.scenario.simulation.record_stride == 0:
-            s = self.series
-            s["time"].append(step * self.dt)
-            s["cohesion"].append(eng.cohesion())
-            s["coherence"].append(coherence(positions, self._group))
-            s["mean_speed"].append(float(speed.mean()) if len(speed) else 0.0)
-            s["at_goal"].append(float(at_goal.mean()) if len(at_goal) else 1.0)
-            s["congested"].append(float(congested.mean()) if len(congested) else 0.0)
+            n = len(speed)
+            self._sample(
+                eng.cohesion(), coherence(positions, self._group),
+                float(speed.mean()) if n else 0.0, float(at_goal.mean()) if n else 1.0,
+                float(congested.mean()) if n else 0.0,
+            )  # fmt: skip
         if self.completion_step is None and self._complete(at_goal, speed):
             self.completion_step = step
+
+    def _sample(self, cohesion: float, coherence: float, mean_speed: float, at_goal: float,
+                congested: float) -> None:  # fmt: skip
+        s = self.series
+        s["time"].append(self.engine.step_count * self.dt)
+        s["cohesion"].append(cohesion)
+        s["coherence"].append(coherence)
+        s["mean_speed"].append(mean_speed)
+        s["at_goal"].append(at_goal)
+        s["congested"].append(congested)
+
+    def _sample_compiled(self) -> None:
+        """The series' sample of this step from the fused engine's own arrays (compiled)."""
+        eng = self.engine
+        c = eng._cur
+        n = len(c.pos)
+        if not n:
+            self._sample(1.0, 1.0, 0.0, 1.0, 0.0)
+            return
+        speed = np.empty(n)
+        goals, slow = self._observer[0], self._observer[1]
+        inside, at_goal, congested = series_counts(c.pos, c.vel, c.grp, c.ids, goals, slow,
+                                                   self.controller.params, speed)  # fmt: skip
+        if n < NEAREST_BRUTE_FORCE:
+            near = nearest_in_own_group(c.pos, c.grp) / n if n > 1 else 1.0
+        else:
+            near = coherence(eng.state.positions, self._group)
+        self._sample(inside / n, near, float(speed.mean()), at_goal / n, congested / n)
+
+    def _decide_completion(self) -> None:
+        """The completion test of this step, in NumPy (when the compiled one could not tell)."""
+        st = self.engine.state
+        v = st.velocities
+        at_goal = in_goal(st.positions, self._robot_goals)
+        if self.completion_step is None and self._complete(at_goal, np.hypot(v[:, 0], v[:, 1])):
+            self.completion_step = self.engine.step_count
 
     def _complete(self, at_goal: np.ndarray, speed: np.ndarray) -> bool:
         c = self.scenario.completion

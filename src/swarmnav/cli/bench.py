@@ -37,8 +37,11 @@ def bench(
     ] = None,
     busy: Annotated[
         bool,
-        typer.Option("--busy", help="With --scenario: also time each run beside a CPU-bound "
-                     "process (interleaved with the quiet runs)."),
+        typer.Option(
+            "--busy",
+            help="With --scenario: also time each run beside a CPU-bound "
+            "process (interleaved with the quiet runs).",
+        ),
     ] = False,
 ) -> None:
     """Measure simulator throughput; print one JSON object per line."""

@@ -530,8 +530,6 @@ def robot_control(
     return u, float(cmin_d.min()), gap_other
 
 
-
-
 @numba.njit(cache=True, error_model="numpy")
 def goal_seeking_into(pos, grp, ids, goals, gain, out):  # pragma: no cover - compiled
     """``robot.goal_seeking`` for robots stored in slots: robot ``ids[k]`` (at ``pos[k]``, of

@@ -132,7 +132,6 @@ def counting_sort(cell, ncell, start, order):  # pragma: no cover - compiled
     start[0] = 0
 
 
-
 bounds_of = parallel_kernel(_bounds)
 bounds_of_serial = serial_kernel(_bounds)
 assign_cells = parallel_kernel(_assign)
@@ -168,8 +167,9 @@ class CellGrid:
             raise ValueError("cutoff must be positive")
         if len(positions) != self.n:
             raise ValueError(f"expected {self.n} positions, got {len(positions)}")
-        bounds, assign = (bounds_of, assign_cells) if parallel else (bounds_of_serial,
-                                                                      assign_cells_serial)
+        bounds, assign = (
+            (bounds_of, assign_cells) if parallel else (bounds_of_serial, assign_cells_serial)
+        )
         bx0, by0, bx1, by1 = bounds(positions, CHUNK)
         nx, ny, xmin, ymin, size = grid_for(
             bx0, by0, bx1, by1, self.n, float(cutoff), self.max_cells_per_robot
@@ -334,7 +334,6 @@ def _fill_rows(
                                         partners)  # fmt: skip
         row_end[cy] = m
         need[cy] = count
-
 
 
 fill_rows = parallel_kernel(_fill_rows)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from types import SimpleNamespace
 
@@ -52,8 +53,11 @@ FloatArray = NDArray[np.float64]
 #: The Verlet list's skin, as a fraction of the cutoff: the list holds the pairs closer than
 #: (1 + VERLET_SKIN) x cutoff and is rebuilt once a robot has moved half the skin.
 VERLET_SKIN = 0.5
-#: From this many robots on, the engine runs its kernels on threads (see ``threads_for``).
-PARALLEL_FROM = 8192
+#: From this many robots on, the engine may run its kernels on threads (``ThreadChooser``);
+#: below, a step is too short for threads to pay (waking them costs more than they save, and
+#: on a busy machine a thread that is not scheduled at once stalls the step), and whole runs
+#: go through the compiled loop (``run_compiled``).
+PARALLEL_FROM = 1024
 
 _PARALLEL = SimpleNamespace(
     bounds=bounds_of, assign=assign_cells, permute=kernels.permute_robots,
@@ -69,10 +73,63 @@ _SERIAL = SimpleNamespace(
 
 
 def uses_threads(n_robots: int) -> bool:
-    """Whether the engine runs its kernels on threads for ``n_robots``: below
-    ``PARALLEL_FROM`` a step is too short for threads to pay (waking them costs more than
-    they save, and on a busy machine a thread that is not scheduled at once stalls the step)."""
+    """Whether the engine may run its kernels on threads for ``n_robots`` (``PARALLEL_FROM``)."""
     return n_robots >= PARALLEL_FROM
+
+
+class ThreadChooser:
+    """Keeps a run on threads only while threads pay, by timing both ways now and then.
+
+    Threads start on. After ``first`` steps, and every ``every`` steps after that, the next
+    ``probe`` steps run on one thread; the faster way (by mean step time over the last
+    ``window`` steps of each, the other by ``margin`` or more) runs until the next probe. On a
+    machine whose other core is busy, a step on two threads can take ten times a step on one:
+    this keeps such a run no slower than on one thread. Results do not depend on the choice
+    (the kernels and their serial twins give the same bits).
+    """
+
+    def __init__(
+        self, first: int = 256, every: int = 1024, probe: int = 16, window: int = 64,
+        margin: float = 0.9,
+    ) -> None:  # fmt: skip
+        self.parallel = True
+        self.first, self.every, self.probe, self.margin = first, every, probe, margin
+        self._times: dict[bool, deque[float]] = {True: deque(maxlen=window),
+                                                 False: deque(maxlen=window)}  # fmt: skip
+        self._steps = 0
+        self._next_probe = first
+        self._probe_left = 0
+        #: How many times the choice changed.
+        self.switches = 0
+
+    def choose(self) -> bool:
+        """Whether the next step runs on threads."""
+        if self._probe_left == 0 and self._steps >= self._next_probe:
+            self._probe_left = self.probe
+        return self.parallel if self._probe_left == 0 else not self.parallel
+
+    def steps_before_change(self) -> int:
+        """Steps the current choice holds for at least (a probe's steps, or until one)."""
+        if self._probe_left:
+            return self._probe_left
+        return max(1, self._next_probe - self._steps)
+
+    def record(self, parallel: bool, seconds: float, steps: int = 1) -> None:
+        """``steps`` steps took ``seconds``, on threads or not."""
+        if steps <= 0:
+            return
+        self._steps += steps
+        self._times[parallel].extend([seconds / steps] * min(steps, self._times[parallel].maxlen))
+        if parallel == self.parallel or self._probe_left == 0:
+            return
+        self._probe_left = max(0, self._probe_left - steps)
+        if self._probe_left:
+            return
+        mine, other = self._times[self.parallel], self._times[not self.parallel]
+        if mine and other and sum(other) / len(other) < self.margin * sum(mine) / len(mine):
+            self.parallel = not self.parallel
+            self.switches += 1
+        self._next_probe = self._steps + self.every
 
 
 class _Robots:
@@ -98,8 +155,9 @@ class Simulator:
     over); ``simulation`` the time step and the robots' speed and acceleration limits.
     ``robot_hook(sim) -> (N, 2)`` adds to every robot's control before integration (it sees the
     state at the start of the step, like the control law). ``parallel`` forces the kernels on
-    threads (True) or not (False); by default ``uses_threads(n_robots)`` decides. Results are
-    the same bits either way.
+    threads (True) or not (False); by default a swarm of ``PARALLEL_FROM`` robots or more runs
+    on threads while they pay (``ThreadChooser``, in ``threads``), a smaller one on one thread.
+    Results are the same bits either way.
 
     The compiled step, with no Python loop over robots, pairs or groups:
 
@@ -175,8 +233,13 @@ class Simulator:
 
     @property
     def parallel(self) -> bool:
-        """Whether the kernels run on threads (see ``uses_threads``)."""
+        """Whether the kernels run on threads now."""
         return self._k is _PARALLEL
+
+    def sync(self) -> None:
+        """Take back what was written into ``state``'s robot arrays since the last step (as the
+        next step would), so that the engine's own arrays are current."""
+        self._take_back()
 
     def _adopt(self, state: SwarmState) -> None:
         """Take ``state`` as the swarm; set up the engine's arrays and scratch."""
@@ -184,6 +247,8 @@ class Simulator:
         self._n = n
         par = uses_threads(n) if self._forced_parallel is None else self._forced_parallel
         self._k = _PARALLEL if par else _SERIAL
+        #: Chooses threads or not while the run goes (None: fixed).
+        self.threads = ThreadChooser() if par and self._forced_parallel is None else None
         self._view = StateView(self)
         for name in ROBOT_FIELDS:
             SLOT[name].__set__(self._view, _layout(name, getattr(state, name)))
@@ -350,12 +415,19 @@ class Simulator:
     # -- the step ----------------------------------------------------------------------------
     def step(self) -> None:
         """One step of every robot and every group."""
+        chooser = self.threads
+        if chooser is not None:
+            par = chooser.choose()
+            self._k = _PARALLEL if par else _SERIAL
+            start = time.perf_counter()
         self._step_robots()
         t0 = time.perf_counter()
         ctl = self.controller
         ctl.advance_compiled(self.dt, ctl._hook_forces())
         self.step_count += 1
         self._lap("groups", t0)
+        if chooser is not None:
+            chooser.record(par, time.perf_counter() - start)
 
     def _robot_extra(self) -> tuple[FloatArray, bool]:
         """The terms added to eq. 4 (in robot order): the controller's own, then the hook's."""
@@ -435,6 +507,90 @@ class Simulator:
             elif contacts:
                 self._far = k.max_distance(c.pos, self._pos_built)
         self._lap("contacts", t0)
+
+    # -- many steps at once ------------------------------------------------------------------
+    def can_run_compiled(self) -> bool:
+        """Whether ``run_compiled`` applies: no Python hook."""
+        return self.robot_hook is None and self.controller.group_hook is None
+
+    def wants_compiled(self) -> bool:
+        """Whether the next steps are best made by ``run_compiled`` (one thread) rather than by
+        ``step`` (threads)."""
+        if not self.can_run_compiled():
+            return False
+        return not self.parallel if self.threads is None else not self.threads.choose()
+
+    def run_compiled(
+        self,
+        n: int,
+        observer: tuple,
+        stride: int,
+        stop: bool,
+        completion_step: int | None,
+    ) -> tuple[int, int, int | None]:
+        """Up to ``n`` steps in compiled loops (``sim.kernels.run_steps``), the lists rebuilt
+        between them as needed; returns ``(steps made, why it stopped, completion step)``.
+
+        ``observer``: ``sim.observers.observe_step``'s arguments (goal regions, congestion
+        speed, scratch, each group's completion step, the congestion count, the completion
+        test's kind and thresholds), updated in place; ``stride``: stop after a step that is a
+        multiple of it (its observers are the caller's); ``stop``: stop on completion.
+        """
+        if not self.can_run_compiled():
+            raise ValueError("run_compiled needs an engine without Python hooks")
+        if self.threads is not None:
+            n = min(n, self.threads.steps_before_change())
+        begin = time.perf_counter()
+        kept = self._k
+        self._k = _SERIAL  # a rebuild between the loops runs on one thread too
+        self._take_back()
+        ctl = self.controller
+        params = np.array(ctl.params, dtype=float)
+        rates = np.array(ctl.rates, dtype=float)
+        k3 = ctl._no_k3 if ctl.congestion_gain is None else ctl.congestion_gain
+        groups = (ctl._table, *ctl.group_arrays(params, rates, None, k3), np.empty_like(params),
+                  np.empty_like(rates))  # fmt: skip
+        if ctl.goal_seeking and self._extra_goal.shape != (self._n, 2):
+            self._extra_goal = np.zeros((self._n, 2))
+        extra = self._extra_goal if ctl.goal_seeking else self._extra
+        goal_terms = (ctl.goal_seeking, ctl.goals, ctl.goal_gain)
+        c = self._cur
+        robots = c.pos, c.vel, c.grp, c.rad, c.ids
+        limits = (self.dt, self.max_speed, self.max_accel, self._r_max, self._cut2,
+                  0.5 * self._skin, self.contact_sweeps, int(stride), bool(stop))  # fmt: skip
+        done = -1 if completion_step is None else int(completion_step)
+        made, status = 0, kernels.RAN
+        while made < n:
+            fstate = np.array([self._far, self.min_pair_distance, self.min_intergroup_gap])
+            istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
+                               int(self._list_valid), done], dtype=np.int64)  # fmt: skip
+            _, _, size, nx, ny = self._grid
+            v = self._verlet
+            lists = (self._start, self._cell, self._order, nx, ny, size, v.offsets, v.row_end,
+                     v.partners)  # fmt: skip
+            scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
+                       self._row_gap, self._lst2, self._dpos, self._dvel, self._hit, extra)  # fmt: skip
+            got, status = kernels.run_steps(n - made, robots, lists, scratch, limits, fstate,
+                                            istate, groups, goal_terms, observer)  # fmt: skip
+            made += got
+            self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
+            self._list_valid = bool(istate[3])
+            done = int(istate[4])
+            self._far = float(fstate[0])
+            self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])
+            if status != kernels.REBUILD:
+                break
+            self._rebuild()
+        self._k = kept
+        ctl.params, ctl.rates = params, rates
+        if self.threads is not None:
+            self.threads.record(False, time.perf_counter() - begin, made)
+        # The handed-out positions and velocities are out of date now.
+        self._fresh.difference_update(("positions", "velocities"))
+        self._handed.difference_update(("positions", "velocities"))
+        if status == kernels.INVALID:
+            raise ValueError("ellipse parameters must be finite with positive semi-axes")
+        return made, status, None if done < 0 else done
 
     # -- measurements ------------------------------------------------------------------------
     @property

@@ -1,5 +1,6 @@
 """The engine's own compiled helpers (numba): gathers and scatters between the engine's
-cell-ordered arrays and the robot order, a rebuild's permutation, reductions.
+cell-ordered arrays and the robot order, a rebuild's permutation, reductions, and
+``run_steps``, which makes whole steps of a small swarm with no Python between them.
 
 Each parallel helper has a serial twin (``*_serial``, see ``swarmnav._jit``).
 """
@@ -12,7 +13,17 @@ import numba
 import numpy as np
 
 from swarmnav._jit import parallel_kernel, serial_kernel
+from swarmnav.control.abstraction_kernels import advance_groups
+from swarmnav.control.robot_kernels import (
+    control_step_serial,
+    ellipse_columns,
+    goal_seeking_into,
+    listed_pair_forces_serial,
+)
 from swarmnav.geometry.cells import CHUNK
+from swarmnav.sim.observers import COMPLETE, observe_step
+from swarmnav.sim.observers import AMBIGUOUS as _UNDECIDED
+from swarmnav.sim.physics import resolve_listed
 
 
 def gather(src, idx, out):  # pragma: no cover - compiled
@@ -113,3 +124,127 @@ scatter_serial = serial_kernel(scatter)
 scatter = parallel_kernel(scatter)
 max_distance_serial = serial_kernel(max_distance)
 max_distance = parallel_kernel(max_distance)
+
+
+#: What ``run_steps`` stopped on.
+RAN, REBUILD, STRIDE, COMPLETED, AMBIGUOUS, INVALID = 0, 1, 2, 3, 4, 5
+
+
+@numba.njit(cache=True, error_model="numpy")
+def run_steps(
+    n_steps, robots, lists, scratch, limits, fstate, istate, groups, goal_terms, observer,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Up to ``n_steps`` whole steps of the fused engine, serial, with no Python between them:
+    the steps of ``Simulator.step`` and ``World``'s observers, in their order, on the serial
+    kernels. Returns ``(steps made, why it stopped)``:
+
+    * ``RAN``: all ``n_steps`` made;
+    * ``REBUILD``: the next step needs a rebuild of the lists (nothing of it made yet);
+    * ``STRIDE``: the last step made is a multiple of the stride (the caller records and
+      samples it; it may also have completed the run);
+    * ``COMPLETED``: the last step completed the run and the run stops on completion;
+    * ``AMBIGUOUS``: the last step's completion is too close to tell (the caller decides);
+    * ``INVALID``: an ellipse is no longer valid (nothing of that step's groups was kept).
+
+    ``robots``: the engine's robot arrays; ``lists``: the grid and the Verlet list;
+    ``scratch``: the engine's scratch; ``limits``: scalars; ``fstate`` (far, min pair
+    distance, min intergroup gap) and ``istate`` (step, contacts, unresolved overlaps, lists
+    valid, completion step or -1) are read and written; ``groups``: ``advance_groups``'s
+    arguments; ``goal_terms``: the uncoordinated attraction; ``observer``: ``observe_step``'s.
+    """
+    pos, vel, grp, rad, ids = robots
+    start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
+    pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra = scratch
+    dt, max_speed, max_accel, r_max, cut2, half_skin, sweeps, stride, stop = limits
+    (
+        table,
+        params,
+        rates,
+        wp,
+        n_wp,
+        idx,
+        hold_left,
+        hold,
+        arrived,
+        hook,
+        has_hook,
+        k3,
+        congestion_on,
+        dev,
+        kp,
+        kd,
+        g_max_accel,
+        g_max_group_accel,
+        g_max_speed,
+        max_ang,
+        max_shape,
+        pos_tol,
+        ang_tol,
+        shape_tol,
+        pass_factor,
+        speed_tol,
+        p_out,
+        r_out,
+    ) = groups
+    seeking, goals, gain = goal_terms
+    (obs_goals, slow, missing, group_done, congestion, kind, c_speed, c_cohesion) = observer
+    start = start_all[: nx * ny + 1]
+    row_gap = row_gap_all[:ny]
+    d_bound = max_speed * dt * (1.0 + 1e-9) if max_speed > 0 else np.inf
+    n = pos.shape[0]
+    for made in range(n_steps):
+        ellipse_columns(params, table)
+        if istate[3] == 0 or fstate[0] > half_skin:
+            return made, REBUILD
+        if seeking:
+            goal_seeking_into(pos, grp, ids, goals, gain, extra)
+        for parity in (0, 1):
+            listed_pair_forces_serial(
+                pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc,
+                best2, row_gap, parity,
+            )  # fmt: skip
+        control_step_serial(
+            pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
+            max_accel, r_max, d_bound, pos_built, flag, chunks, CHUNK,
+        )  # fmt: skip
+        if n:
+            min_d, gap, moved, nflag, far = reduce_chunks(chunks, row_gap)
+            fstate[0] = far
+            fstate[1] = min(fstate[1], min_d)
+            fstate[2] = min(fstate[2], gap)
+            flagged = moved <= d_bound
+            stale = 2.0 * (r_max + far) > size * (1.0 - 1e-9)
+            if stale or not flagged or nflag > 0:
+                contacts, left, rebinned = resolve_listed(
+                    pos, vel, rad, ids, order, True, start, cell, nx, ny, size, flag, flagged,
+                    r_max, far, sweeps, cell, lst2, dpos, dvel, hit, False,
+                )  # fmt: skip
+                istate[1] += contacts
+                istate[2] += left
+                if rebinned:
+                    istate[3] = 0
+                elif contacts:
+                    fstate[0] = max_distance_serial(pos, pos_built)
+        if not advance_groups(
+            params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3,
+            congestion_on, dev, kp, kd, g_max_accel, g_max_group_accel, g_max_speed, max_ang,
+            max_shape, pos_tol, ang_tol, shape_tol, pass_factor, speed_tol, dt, p_out, r_out,
+        ):  # fmt: skip
+            return made, INVALID
+        params[:] = p_out
+        rates[:] = r_out
+        istate[0] += 1
+        step = istate[0]
+        found = observe_step(
+            pos, vel, grp, obs_goals, slow, missing, group_done, step, congestion,
+            istate[4] < 0, kind, c_speed, c_cohesion, arrived, params,
+        )  # fmt: skip
+        if found == _UNDECIDED:
+            return made + 1, AMBIGUOUS
+        if found == COMPLETE:
+            istate[4] = step
+        if step % stride == 0:
+            return made + 1, STRIDE
+        if found == COMPLETE and stop:
+            return made + 1, COMPLETED
+    return n_steps, RAN

@@ -1,0 +1,135 @@
+"""What is measured after every step, compiled: no Python over robots between steps.
+
+``observe_step`` counts, for the robots as they are after a step, those in their group's goal
+region, the congested ones (slower than ``congestion_speed`` and not yet in their goal region),
+the groups whose every robot is in its goal region (the step is kept as the group's completion
+step), and tests completion:
+
+* ``goal_region``: every robot is inside its group's goal region;
+* ``settled``: every group has arrived at its last waypoint, the robots' mean speed is below
+  ``speed`` and at least ``cohesion`` of them are inside their own ellipse.
+
+The mean speed is summed in slot order, where NumPy sums pairwise in robot order: the two
+agree to about ``N`` ulps, so a mean within ``SPEED_MARGIN`` of the threshold is left to the
+caller to decide exactly (``AMBIGUOUS``). Every other test is exact: the same arithmetic as
+``swarmnav.geometry.ellipse.contains`` and ``numpy.hypot``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: Completion kinds, as the compiled observer takes them.
+GOAL_REGION, SETTLED = 0, 1
+#: What ``observe_step`` found: not complete, complete, or too close to tell in slot order.
+NOT_COMPLETE, COMPLETE, AMBIGUOUS = 0, 1, 2
+#: A mean speed within this relative distance of the threshold is decided by the caller.
+SPEED_MARGIN = 1e-9
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _inside(px, py, e):  # pragma: no cover - compiled
+    # geometry.ellipse.contains for one point and one ellipse row, the same arithmetic.
+    dx = px - e[0]
+    dy = py - e[1]
+    c = math.cos(e[2])
+    sn = math.sin(e[2])
+    lx = c * dx + sn * dy
+    ly = -sn * dx + c * dy
+    return (lx / e[3]) ** 2 + (ly / e[4]) ** 2 < 1.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def observe_step(
+    pos, vel, grp, goals, slow, missing, group_done, step, congestion, check, kind, speed,
+    cohesion, arrived, params,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Count the step's observations in place and test completion (see the module).
+
+    ``goals (G, 5)``: the goal regions; ``missing (G,)`` scratch; ``group_done (G,)``: each
+    group's completion step, -1 until it has one; ``congestion[0]`` accumulates the congested
+    robots. With ``check``, returns ``COMPLETE``, ``NOT_COMPLETE`` or ``AMBIGUOUS``; without,
+    ``NOT_COMPLETE``.
+    """
+    n = pos.shape[0]
+    g = goals.shape[0]
+    for q in range(g):
+        missing[q] = 0
+    slow_count = 0
+    away = 0
+    total_speed = 0.0
+    for k in range(n):
+        q = grp[k]
+        at_goal = _inside(pos[k, 0], pos[k, 1], goals[q])
+        v = math.hypot(vel[k, 0], vel[k, 1])
+        total_speed += v
+        if not at_goal:
+            missing[q] += 1
+            away += 1
+            if v < slow:
+                slow_count += 1
+    congestion[0] += slow_count
+    for q in range(g):
+        if missing[q] == 0 and group_done[q] < 0:
+            group_done[q] = step
+    if not check:
+        return NOT_COMPLETE
+    if kind == GOAL_REGION:
+        return COMPLETE if away == 0 else NOT_COMPLETE
+    for q in range(g):
+        if not arrived[q]:
+            return NOT_COMPLETE
+    mean = total_speed / n if n else 0.0
+    if abs(mean - speed) <= SPEED_MARGIN * speed:
+        return AMBIGUOUS
+    if not mean < speed:
+        return NOT_COMPLETE
+    inside = 0
+    for k in range(n):
+        inside += _inside(pos[k, 0], pos[k, 1], params[grp[k]])
+    share = inside / n if n else 1.0
+    return COMPLETE if share >= cohesion else NOT_COMPLETE
+
+
+@numba.njit(cache=True, error_model="numpy")
+def series_counts(pos, vel, grp, ids, goals, slow, params, speed):  # pragma: no cover - compiled
+    """What a sample of the series counts: the robots inside their own ellipse, in their goal
+    region, and congested; ``speed[ids[k]]`` gets robot ``ids[k]``'s speed (robot order, for
+    the caller's mean, summed as NumPy sums)."""
+    inside = 0
+    at_goal = 0
+    congested = 0
+    for k in range(pos.shape[0]):
+        q = grp[k]
+        v = math.hypot(vel[k, 0], vel[k, 1])
+        speed[ids[k]] = v
+        inside += _inside(pos[k, 0], pos[k, 1], params[q])
+        there = _inside(pos[k, 0], pos[k, 1], goals[q])
+        at_goal += there
+        congested += (v < slow) and not there
+    return inside, at_goal, congested
+
+
+@numba.njit(cache=True, error_model="numpy")
+def nearest_in_own_group(pos, grp):  # pragma: no cover - compiled
+    """How many robots have their nearest neighbour (brute force; the first of equals) in their
+    own group: ``coherence`` times the number of robots."""
+    n = pos.shape[0]
+    same = 0
+    for i in range(n):
+        best = np.inf
+        who = -1
+        for j in range(n):
+            if j == i:
+                continue
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+                who = j
+        same += who >= 0 and grp[who] == grp[i]
+    return same
