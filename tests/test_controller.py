@@ -68,7 +68,7 @@ def test_commands_are_eq_4_for_the_measured_robots(rng):
     pos = state.positions + rng.normal(scale=0.05, size=state.positions.shape)
     vel = rng.normal(scale=0.2, size=pos.shape)
     u = controller.commands(pos, vel, state.group, state.radius)
-    ref, min_d, gap = robot_control_reference(
+    ref, min_d, _ = robot_control_reference(
         pos, vel, state.group, state.radius, controller.params, controller.k1, controller.k2,
         controller.gamma, controller.delta, controller.k_rep,
     )  # fmt: skip

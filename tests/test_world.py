@@ -87,9 +87,9 @@ def test_make_takes_names_files_and_scenarios_and_reports_bad_overrides(tmp_path
     for spec in ("arc", path, sc):
         w = swarmnav.make(spec, max_steps=5)
         assert w.scenario.name == "arc" and w.scenario.simulation.max_steps == 5
-    with pytest.raises(ScenarioError, match="simulation.dt"):
+    with pytest.raises(ScenarioError, match=r"simulation\.dt"):
         swarmnav.make("arc", dt=-1)
-    with pytest.raises(ScenarioError, match="simulation.colour: unknown key"):
+    with pytest.raises(ScenarioError, match=r"simulation\.colour: unknown key"):
         swarmnav.make("arc", colour="red")
     with pytest.raises(ScenarioError, match="method"):
         swarmnav.make("arc", method="telepathy")
@@ -136,7 +136,7 @@ def test_render_draws_on_a_given_axes_or_its_own_figure_without_pyplot():
 
 
 def test_importing_swarmnav_is_light():
-    code = "import sys, swarmnav; print(sorted(m for m in ('numba', 'matplotlib') if m in sys.modules))"
+    code = "import sys, swarmnav; print([m for m in ('numba', 'matplotlib') if m in sys.modules])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
 

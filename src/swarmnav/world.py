@@ -44,8 +44,9 @@ from swarmnav.scenario import (
     problem_text,
 )
 from swarmnav.sim.engine import Simulator
-from swarmnav.sim.kernels import AMBIGUOUS, STRIDE
+from swarmnav.sim.kernels import AMBIGUOUS
 from swarmnav.sim.loop import ControlLoop, make_engine
+from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
 from swarmnav.sim.observers import (
     COMPLETE,
     GOAL_REGION,
@@ -54,7 +55,6 @@ from swarmnav.sim.observers import (
     observe_step,
     series_counts,
 )
-from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
 from swarmnav.sim.placement import assign_groups, initial_state
 from swarmnav.sim.recorder import Recorder
 from swarmnav.sim.robots import RobotModel

@@ -309,7 +309,128 @@ def run_bench(
                 yield summarise(theirs_runs[g], ratios, "swarmnav_over_rvo2")
 
 
+# -- whole runs of a scenario -------------------------------------------------------------------
+
+
+def bench_scenario_once(spec: str, method: str | None) -> dict[str, Any]:
+    """One whole run of scenario ``spec`` through ``World.run``, in this process, timed from
+    its first step to its last (planning and the loading of compiled kernels excluded: a short
+    run of the same scenario comes first)."""
+    import numba
+
+    from swarmnav.world import make
+
+    make(spec, method=method, max_steps=40).run()  # loads (or compiles) every kernel used
+    world = make(spec, method=method)
+    t0 = time.perf_counter()
+    world.run()
+    wall = time.perf_counter() - t0
+    m = world.metrics()
+    eng = world.engine
+    threaded = bool(getattr(eng, "parallel", False))
+    return {
+        "benchmark": "scenario",
+        "scenario": m["scenario"],
+        "method": m["method"],
+        "robots": m["n_robots"],
+        "groups": m["n_groups"],
+        "steps": m["steps"],
+        "completed": m["completed"],
+        "us_per_step": round(1e6 * wall / max(m["steps"], 1), 2),
+        "wall_s": round(wall, 4),
+        "threads": numba.get_num_threads() if threaded else 1,
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "peak_rss_mb": _peak_rss_mb(),
+    }
+
+
+def _scenario_child(spec: str, method: str | None, busy: bool) -> dict[str, Any]:
+    """``bench_scenario_once`` in a fresh process; with ``busy``, beside a CPU-bound one."""
+    cmd = [sys.executable, "-m", "swarmnav.experiments.bench", "--scenario", spec,
+           method or "-"]  # fmt: skip
+    env = {**os.environ}
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    hog = None
+    if busy:
+        hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+    if out.returncode != 0:
+        raise RuntimeError(f"benchmark of {spec} ({method}) failed: {out.stderr[-800:]}")
+    line = json.loads(out.stdout.strip().splitlines()[-1])
+    line["busy"] = busy
+    return line
+
+
+def scenario_methods(spec: str) -> list[str]:
+    """The methods a scenario is timed with by default: coordinated and uncoordinated when it
+    has several groups (the paper's comparison), else its own."""
+    from swarmnav.scenario import load_scenario
+
+    sc, _ = load_scenario(spec)
+    if len(sc.groups) > 1:
+        return ["coordinated", "uncoordinated"]
+    return [sc.method]
+
+
+def run_scenario_bench(
+    spec: str, methods: list[str] | None = None, repeat: int = 1, busy: bool = False
+) -> Iterator[dict[str, Any]]:
+    """Yield one line per whole run of scenario ``spec``, each from a fresh process.
+
+    A round runs every method in turn, quiet, and with ``busy`` again right after beside a
+    CPU-bound process (its line carries ``busy_over_quiet``, its time per step over the quiet
+    run's just before). With ``repeat > 1``, after the rounds, one median line per method and
+    condition (``"statistic": "median"``).
+    """
+    methods = methods or scenario_methods(spec)
+    runs: dict[tuple[str, bool], list[dict[str, Any]]] = {}
+    ratios: dict[str, list[float]] = {m: [] for m in methods}
+    for r in range(repeat):
+        for m in methods:
+            quiet = _scenario_child(spec, m, False)
+            if repeat > 1:
+                quiet["run"] = r + 1
+            runs.setdefault((m, False), []).append(quiet)
+            yield quiet
+            if busy:
+                loaded = _scenario_child(spec, m, True)
+                if repeat > 1:
+                    loaded["run"] = r + 1
+                ratio = round(loaded["us_per_step"] / quiet["us_per_step"], 2)
+                loaded["busy_over_quiet"] = ratio
+                ratios[m].append(ratio)
+                runs.setdefault((m, True), []).append(loaded)
+                yield loaded
+    if repeat == 1:
+        return
+    for (m, loaded), lines in runs.items():
+        us = [x["us_per_step"] for x in lines]
+        same = ("benchmark", "scenario", "method", "robots", "groups", "steps", "threads", "cpus",
+                "busy")  # fmt: skip
+        out = {
+            **{k: lines[-1][k] for k in same},
+            "statistic": "median",
+            "runs": len(lines),
+            "us_per_step": round(statistics.median(us), 2),
+            "us_per_step_runs": us,
+        }
+        if loaded:
+            out["busy_over_quiet"] = round(statistics.median(ratios[m]), 2)
+            out["busy_over_quiet_runs"] = ratios[m]
+        yield out
+
+
 if __name__ == "__main__":
+    if sys.argv[1] == "--scenario":
+        spec_, method_ = sys.argv[2], sys.argv[3]
+        print(json.dumps(bench_scenario_once(spec_, None if method_ == "-" else method_)))
+        sys.exit(0)
     n_, g_, s_, e_ = sys.argv[1:5]
     if e_ == "rvo2":
         result = bench_rvo2(int(n_), int(g_), int(s_))

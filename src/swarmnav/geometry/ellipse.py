@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 #: Inside this fraction of min(s, t) around the centre, ``potential_grad`` is scaled down linearly
-#: to zero: the tangential part of grad phi grows like 1/||q|| there (METHOD.md §10), and eq. 3
-#: sets U = 0 at the exact centre anyway.
+#: to zero: the tangential part of grad phi grows like 1/||q|| there (docs/method.md, section
+#: 4), and eq. 3 sets U = 0 at the exact centre anyway.
 CENTRE_CUTOFF = 1e-2
 
 

@@ -1,4 +1,5 @@
-"""Probabilistic Roadmap (Kavraki et al., 1996) for the ellipse, with A* queries (METHOD.md §7).
+"""Probabilistic Roadmap (Kavraki et al., 1996) for the ellipse, with A* queries (paper §3.3;
+docs/method.md, section 8).
 
 Everything is batched: valid vertices are sampled in vectorised batches, candidate edges come
 from a k-d tree, and the intermediate states of ALL candidate edges go through the validity

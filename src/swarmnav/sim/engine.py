@@ -569,7 +569,8 @@ class Simulator:
             lists = (self._start, self._cell, self._order, nx, ny, size, v.offsets, v.row_end,
                      v.partners)  # fmt: skip
             scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
-                       self._row_gap, self._lst2, self._dpos, self._dvel, self._hit, extra)  # fmt: skip
+                       self._row_gap, self._lst2, self._dpos, self._dvel, self._hit,
+                       extra)  # fmt: skip
             got, status = kernels.run_steps(n - made, robots, lists, scratch, limits, fstate,
                                             istate, groups, goal_terms, observer)  # fmt: skip
             made += got

@@ -21,8 +21,8 @@ from swarmnav.control.robot_kernels import (
     listed_pair_forces_serial,
 )
 from swarmnav.geometry.cells import CHUNK
-from swarmnav.sim.observers import COMPLETE, observe_step
 from swarmnav.sim.observers import AMBIGUOUS as _UNDECIDED
+from swarmnav.sim.observers import COMPLETE, observe_step
 from swarmnav.sim.physics import resolve_listed
 
 
