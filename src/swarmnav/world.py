@@ -124,8 +124,8 @@ class World:
         self.scenario = scenario
         self.controller = Controller.from_scenario(scenario)
         hook = self._obstacle_term() if self.obstacles is not None else None
-        state, self.robots_outside = initial_state(scenario)
         if robots is None:
+            state, self.robots_outside = initial_state(scenario)
             self.engine: Simulator | ControlLoop = make_engine(
                 state, self.controller, scenario.simulation, robot_hook=hook
             )
@@ -140,7 +140,8 @@ class World:
         self.series: dict[str, list[float]] = {k: [] for k in SERIES}
         # What is measured after every step.
         self._group = self.engine.state.group.copy()  # fixed for the whole run (eq. 1)
-        self._robot_goals = goal_regions(scenario)[self._group]
+        goals = goal_regions(scenario)
+        self._robot_goals = goals[self._group]
         self.completion_step: int | None = None
         g = self.controller.n_groups
         self._group_done = np.full(g, -1, dtype=np.int64)  # -1: not yet
@@ -148,7 +149,7 @@ class World:
         c = scenario.completion
         kind = GOAL_REGION if c.kind == "goal_region" else SETTLED
         #: observe_step's arguments: what is measured after a step, kept in place.
-        self._observer = (goal_regions(scenario), float(c.congestion_speed),
+        self._observer = (goals, float(c.congestion_speed),
                           np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
                           float(c.speed), float(c.cohesion))  # fmt: skip
         self.obstacle_contacts = 0
@@ -259,11 +260,11 @@ class World:
         """This step's observations by ``observe_step``, on the fused engine's own arrays."""
         eng = self.engine
         eng.sync()  # the obstacles' contact pass may have moved robots through eng.state
-        c = eng._cur
+        pos, vel, grp, _ = eng.slots()
         goals, slow, missing, done, congestion, kind, speed, cohesion = self._observer
         step = eng.step_count
         found = observe_step(
-            c.pos, c.vel, c.grp, goals, slow, missing, done, step, congestion,
+            pos, vel, grp, goals, slow, missing, done, step, congestion,
             self.completion_step is None, kind, speed, cohesion, self.controller.arrived,
             self.controller.params,
         )  # fmt: skip
@@ -312,17 +313,17 @@ class World:
     def _sample_compiled(self) -> None:
         """The series' sample of this step from the fused engine's own arrays (compiled)."""
         eng = self.engine
-        c = eng._cur
-        n = len(c.pos)
+        pos, vel, grp, ids = eng.slots()
+        n = len(pos)
         if not n:
             self._sample(1.0, 1.0, 0.0, 1.0, 0.0)
             return
         speed = np.empty(n)
         goals, slow = self._observer[0], self._observer[1]
-        inside, at_goal, congested = series_counts(c.pos, c.vel, c.grp, c.ids, goals, slow,
+        inside, at_goal, congested = series_counts(pos, vel, grp, ids, goals, slow,
                                                    self.controller.params, speed)  # fmt: skip
         if n < NEAREST_BRUTE_FORCE:
-            near = nearest_in_own_group(c.pos, c.grp) / n if n > 1 else 1.0
+            near = nearest_in_own_group(pos, grp) / n if n > 1 else 1.0
         else:
             near = coherence(eng.state.positions, self._group)
         self._sample(inside / n, near, float(speed.mean()), at_goal / n, congested / n)

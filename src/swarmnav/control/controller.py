@@ -137,8 +137,10 @@ class Controller:
         #: ``delta`` of each other, and the smallest gap between robots of different groups.
         self.last_min_pair_distance = math.inf
         self.last_min_intergroup_gap = math.inf
-        self._table = group_table(self.params, self.k1, self.k2, self.gamma, self.delta,
-                                  self.k_rep)  # fmt: skip
+        #: The ``(G, 13)`` table of the ellipses and eq. 4's gains the compiled kernels read
+        #: (``robot_kernels.group_table``); an engine refreshes its ellipse columns each step.
+        self.table = group_table(self.params, self.k1, self.k2, self.gamma, self.delta,
+                                 self.k_rep)  # fmt: skip
         self._dev = np.zeros((len(g), 2))
         self._no_hook = np.zeros((len(g), 2))
         self._no_k3 = np.zeros(len(g))  # stands for k3 when the term is off (one compiled form)
@@ -174,12 +176,6 @@ class Controller:
         if not np.all(np.isfinite(k3)):
             raise ValueError("congestion_gain must be finite")
         self._k3 = np.ascontiguousarray(np.broadcast_to(k3, self.n_groups))
-
-    def table(self) -> FloatArray:
-        """The ``(G, 13)`` table of the groups' current ellipses and eq. 4's gains that the
-        compiled kernels read (``control.robot_kernels.group_table``)."""
-        return group_table(np.ascontiguousarray(self.params, dtype=float), self.k1, self.k2,
-                           self.gamma, self.delta, self.k_rep, out=self._table)  # fmt: skip
 
     def current_targets(self) -> FloatArray:
         """Each group's current waypoint, ``(G, 5)``."""
@@ -253,9 +249,10 @@ class Controller:
         if self.engine == "reference":
             self._advance_numpy(dt)
         else:
-            self.advance_compiled(dt, self._hook_forces())
+            self.advance_compiled(dt, self.hook_forces())
 
-    def _hook_forces(self) -> FloatArray | None:
+    def hook_forces(self) -> FloatArray | None:
+        """``group_hook``'s forces now, ``(G, 2)`` (None without a hook)."""
         if self.group_hook is None:
             return None
         return np.ascontiguousarray(
@@ -281,15 +278,15 @@ class Controller:
         params = np.ascontiguousarray(self.params, dtype=float)
         rates = np.ascontiguousarray(self.rates, dtype=float)
         p_out, r_out = np.empty_like(params), np.empty_like(rates)
-        k3 = self._no_k3 if self._k3 is None else self._k3
-        if not advance_groups(*self.group_arrays(params, rates, hook, k3), dt, p_out, r_out):
+        if not advance_groups(*self.group_arrays(params, rates, hook), dt, p_out, r_out):
             raise ValueError("ellipse parameters must be finite with positive semi-axes")
         self.params, self.rates = p_out, r_out
 
     def group_arrays(
-        self, params: FloatArray, rates: FloatArray, hook: FloatArray | None, k3: FloatArray
+        self, params: FloatArray, rates: FloatArray, hook: FloatArray | None
     ) -> tuple[Any, ...]:
         """The arguments of ``advance_groups`` before ``dt``, in its order."""
+        k3 = self._no_k3 if self._k3 is None else self._k3
         return (
             params, rates, self.waypoints, self.n_waypoints, self.waypoint_index,
             self.hold_left, self.hold, self.arrived, self._no_hook if hook is None else hook,

@@ -15,6 +15,8 @@ _EXPORTS = {
     "OccupancyGrid": "maps",
     "PolygonMap": "maps",
     "load_occupancy_grid": "maps",
+    "Planner": "planner",
+    "make_planner": "planner",
     "PlanningProblem": "problem",
     "PlanResult": "problem",
     "PlanningSetup": "problems",

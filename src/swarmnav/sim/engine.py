@@ -236,6 +236,13 @@ class Simulator:
         """Whether the kernels run on threads now."""
         return self._k is _PARALLEL
 
+    def slots(self) -> tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]]:
+        """The engine's own robot arrays, in its (cell) order: ``(positions, velocities,
+        group, ids)``, robot ``ids[k]`` at slot ``k``. For compiled observers: read, do not
+        write (and ``sync`` first if ``state`` was written to)."""
+        c = self._cur
+        return c.pos, c.vel, c.grp, c.ids
+
     def sync(self) -> None:
         """Take back what was written into ``state``'s robot arrays since the last step (as the
         next step would), so that the engine's own arrays are current."""
@@ -399,7 +406,7 @@ class Simulator:
         out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes
-            for a in (ctl.waypoints, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl._table)
+            for a in (ctl.waypoints, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl.table)
         )
         total = int(sum(out.values()))
         out["total"] = total
@@ -423,7 +430,7 @@ class Simulator:
         self._step_robots()
         t0 = time.perf_counter()
         ctl = self.controller
-        ctl.advance_compiled(self.dt, ctl._hook_forces())
+        ctl.advance_compiled(self.dt, ctl.hook_forces())
         self.step_count += 1
         self._lap("groups", t0)
         if chooser is not None:
@@ -452,7 +459,7 @@ class Simulator:
         self._take_back()
         extra, has_extra = self._robot_extra()
         ellipse_columns(np.ascontiguousarray(self.controller.params, dtype=float),
-                        self.controller._table)  # fmt: skip
+                        self.controller.table)  # fmt: skip
         t0 = self._lap("hook", t0)
         if not self._list_valid or self._far > 0.5 * self._skin:
             # A pair now within delta was within delta + skin at the rebuild while no robot
@@ -461,7 +468,7 @@ class Simulator:
         t0 = self._lap("rebuild", t0)
         c = self._cur
         k = self._k
-        table = self.controller._table
+        table = self.controller.table
         _, _, size, nx, ny = self._grid
         start = self._start[: nx * ny + 1]
         row_gap = self._row_gap[:ny]
@@ -547,8 +554,7 @@ class Simulator:
         ctl = self.controller
         params = np.array(ctl.params, dtype=float)
         rates = np.array(ctl.rates, dtype=float)
-        k3 = ctl._no_k3 if ctl.congestion_gain is None else ctl.congestion_gain
-        groups = (ctl._table, *ctl.group_arrays(params, rates, None, k3), np.empty_like(params),
+        groups = (ctl.table, *ctl.group_arrays(params, rates, None), np.empty_like(params),
                   np.empty_like(rates))  # fmt: skip
         if ctl.goal_seeking and self._extra_goal.shape != (self._n, 2):
             self._extra_goal = np.zeros((self._n, 2))
