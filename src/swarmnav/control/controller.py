@@ -175,7 +175,9 @@ class Controller:
             raise ValueError(f"congestion_gain: expected one k3 per group ({self.n_groups})")
         if not np.all(np.isfinite(k3)):
             raise ValueError("congestion_gain must be finite")
-        self._k3 = np.ascontiguousarray(np.broadcast_to(k3, self.n_groups))
+        # A writable copy: the kernels then see one array type whatever was given (each
+        # type is a compilation of its own, and numba's cache is shared between processes).
+        self._k3 = np.array(np.broadcast_to(k3, self.n_groups), dtype=np.float64)
 
     def current_targets(self) -> FloatArray:
         """Each group's current waypoint, ``(G, 5)``."""
@@ -255,9 +257,7 @@ class Controller:
         """``group_hook``'s forces now, ``(G, 2)`` (None without a hook)."""
         if self.group_hook is None:
             return None
-        return np.ascontiguousarray(
-            np.broadcast_to(self.group_hook(self), (self.n_groups, 2)), dtype=float
-        )
+        return np.array(np.broadcast_to(self.group_hook(self), (self.n_groups, 2)), dtype=float)
 
     def _advance_numpy(self, dt: float) -> None:
         a = self.group_accel()

@@ -228,7 +228,7 @@ def overlapping_circle_pairs(centres, radius):  # pragma: no cover - compiled
         ymin = min(ymin, centres[i, 1])
         ymax = max(ymax, centres[i, 1])
     cutoff = max(2.0 * radius.max() * (1.0 + 1e-9), 1e-300)
-    nx, ny, x0, y0, size = grid_for(xmin, ymin, xmax, ymax, g, cutoff, 4)
+    nx, ny, x0, y0, size = grid_for(xmin, ymin, xmax, ymax, g, cutoff, np.int64(4))
     inv = 1.0 / size
     cell = np.empty(g, dtype=np.int64)
     for i in range(g):

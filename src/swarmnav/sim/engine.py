@@ -563,7 +563,8 @@ class Simulator:
         c = self._cur
         robots = c.pos, c.vel, c.grp, c.rad, c.ids
         limits = (self.dt, self.max_speed, self.max_accel, self._r_max, self._cut2,
-                  0.5 * self._skin, self.contact_sweeps, int(stride), bool(stop))  # fmt: skip
+                  0.5 * self._skin, self.contact_sweeps, int(stride), bool(stop), CHUNK, True,
+                  False)  # fmt: skip
         done = -1 if completion_step is None else int(completion_step)
         made, status = 0, kernels.RAN
         while made < n:

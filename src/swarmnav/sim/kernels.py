@@ -147,15 +147,18 @@ def run_steps(
     * ``INVALID``: an ellipse is no longer valid (nothing of that step's groups was kept).
 
     ``robots``: the engine's robot arrays; ``lists``: the grid and the Verlet list;
-    ``scratch``: the engine's scratch; ``limits``: scalars; ``fstate`` (far, min pair
-    distance, min intergroup gap) and ``istate`` (step, contacts, unresolved overlaps, lists
-    valid, completion step or -1) are read and written; ``groups``: ``advance_groups``'s
-    arguments; ``goal_terms``: the uncoordinated attraction; ``observer``: ``observe_step``'s.
+    ``scratch``: the engine's scratch; ``limits``: scalars (the last three, ``CHUNK``, True and
+    False, come from Python so that the kernels called here are compiled for the argument
+    types their Python callers give, not for literals: one compilation each in the cache);
+    ``fstate`` (far, min pair distance, min intergroup gap) and ``istate`` (step, contacts,
+    unresolved overlaps, lists valid, completion step or -1) are read and written; ``groups``:
+    ``advance_groups``'s arguments; ``goal_terms``: the uncoordinated attraction;
+    ``observer``: ``observe_step``'s.
     """
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
     pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra = scratch
-    dt, max_speed, max_accel, r_max, cut2, half_skin, sweeps, stride, stop = limits
+    dt, max_speed, max_accel, r_max, cut2, half_skin, sweeps, stride, stop, chunk, yes, no = limits
     (
         table,
         params,
@@ -205,7 +208,7 @@ def run_steps(
             )  # fmt: skip
         control_step_serial(
             pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
-            max_accel, r_max, d_bound, pos_built, flag, chunks, CHUNK,
+            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk,
         )  # fmt: skip
         if n:
             min_d, gap, moved, nflag, far = reduce_chunks(chunks, row_gap)
@@ -216,8 +219,8 @@ def run_steps(
             stale = 2.0 * (r_max + far) > size * (1.0 - 1e-9)
             if stale or not flagged or nflag > 0:
                 contacts, left, rebinned = resolve_listed(
-                    pos, vel, rad, ids, order, True, start, cell, nx, ny, size, flag, flagged,
-                    r_max, far, sweeps, cell, lst2, dpos, dvel, hit, False,
+                    pos, vel, rad, ids, order, yes, start, cell, nx, ny, size, flag, flagged,
+                    r_max, far, sweeps, cell, lst2, dpos, dvel, hit, no,
                 )  # fmt: skip
                 istate[1] += contacts
                 istate[2] += left

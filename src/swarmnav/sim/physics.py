@@ -185,7 +185,9 @@ def resolve_listed(
             rebinned = True
             # The list may miss a pair now: bin the current positions afresh.
             b = _box(positions)
-            gnx, gny, gx, gy, gs = grid_for(b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), 4)
+            gnx, gny, gx, gy, gs = grid_for(
+                b[0], b[1], b[2], b[3], n, max(size, 2.0 * r_max), np.int64(4)
+            )  # as Python passes it: one compilation
             while gnx * gny + 1 > start.shape[0]:
                 gs *= 1.5
                 gnx = int((b[2] - gx) / gs) + 1

@@ -72,7 +72,7 @@ class DoubleIntegrator:
         n = len(self._positions)
         v = np.zeros((n, 2)) if velocities is None else velocities
         self._velocities = np.array(v, dtype=np.float64).reshape(n, 2)
-        self._radius = np.ascontiguousarray(np.broadcast_to(radius, n), dtype=np.float64)
+        self._radius = np.array(np.broadcast_to(radius, n), dtype=np.float64)  # writable
         self.max_speed = float(max_speed)
         self.max_accel = float(max_accel)
         self.engine = engine
