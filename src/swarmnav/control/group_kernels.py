@@ -115,7 +115,8 @@ def deviation_forces_into(params, k3, out):  # pragma: no cover - compiled
         radius[i] = max(params[i, 3], params[i, 4])
         out[i, 0] = 0.0
         out[i, 1] = 0.0
-    pairs = overlapping_circle_pairs(params[:, :2], radius)
+    # (A contiguous copy of the centres: the layout the Python callers give, one compilation.)
+    pairs = overlapping_circle_pairs(np.ascontiguousarray(params[:, :2]), radius)
     pts = np.empty((4, 2))
     for r in range(pairs.shape[0]):
         i = pairs[r, 0]
@@ -145,7 +146,7 @@ def deviation_forces(params: FloatArray, k3: ArrayLike) -> FloatArray:
     pair by pair, in the same order (tested).
     """
     params = np.ascontiguousarray(params, dtype=float).reshape(-1, 5)
-    k3 = np.ascontiguousarray(np.broadcast_to(np.asarray(k3, dtype=float), len(params)))
+    k3 = np.array(np.broadcast_to(np.asarray(k3, dtype=float), len(params)))  # writable
     out = np.empty((len(params), 2))
     if not deviation_forces_into(params, k3, out):
         raise ValueError("ellipse parameters must be finite with positive semi-axes")
