@@ -161,3 +161,28 @@ def test_construction_validates_and_round_trips():
     with pytest.raises(AttributeError):
         e.x = 3.0  # immutable
     assert -math.pi / 2 <= e.canonical().theta < math.pi / 2
+
+
+def test_compiled_one_point_forms_equal_the_numpy_functions_bit_for_bit(rng):
+    # The compiled observers and eq. 5's kernels test membership point by point; the NumPy
+    # functions are the definition, and the answers must be the same, not just close.
+    import numba
+
+    from swarmnav.geometry.ellipse_kernels import contains_one, to_local_one
+
+    @numba.njit
+    def both(pts, e):
+        inside = np.empty(len(pts), dtype=np.bool_)
+        local = np.empty_like(pts)
+        for k in range(len(pts)):
+            inside[k] = contains_one(pts[k, 0], pts[k, 1], e)
+            local[k] = to_local_one(pts[k, 0], pts[k, 1], e)
+        return inside, local
+
+    for _ in range(20):
+        e = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-4, 4), *rng.uniform(0.2, 6, 2)])
+        pts = e[:2] + rng.normal(scale=4.0, size=(2000, 2))
+        inside, local = both(pts, e)
+        np.testing.assert_array_equal(inside, geo.contains(pts, *e))
+        np.testing.assert_array_equal(local, geo.to_local(pts, *e[:3]))
+        assert inside.any() and not inside.all()

@@ -16,26 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarmnav.control.group import CENTRE_TOL
 from swarmnav.geometry.cells import overlapping_circle_pairs
+from swarmnav.geometry.ellipse_kernels import contains_one, to_local_one
 from swarmnav.geometry.intersection import ellipse_intersection_into
 
 FloatArray = NDArray[np.float64]
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _local(px, py, e):  # pragma: no cover - compiled
-    # ellipse.to_local for one point, the same arithmetic.
-    dx = px - e[0]
-    dy = py - e[1]
-    c = math.cos(e[2])
-    sn = math.sin(e[2])
-    return c * dx + sn * dy, -sn * dx + c * dy
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _inside(px, py, e):  # pragma: no cover - compiled
-    # ellipse.contains for one point.
-    qx, qy = _local(px, py, e)
-    return (qx / e[3]) ** 2 + (qy / e[4]) ** 2 < 1.0
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -47,7 +31,7 @@ def _holds(outer, inner):  # pragma: no cover - compiled
     ly = inner[4] * 0.0
     bx = inner[0] + c * lx - sn * ly
     by = inner[1] + sn * lx + c * ly
-    return _inside(bx, by, outer) and _inside(inner[0], inner[1], outer)
+    return contains_one(bx, by, outer) and contains_one(inner[0], inner[1], outer)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -88,7 +72,7 @@ def _directed_deviation(m, n, m_first, px, py):  # pragma: no cover - compiled
             dx = 1.0 if m_first else -1.0
             dy = 0.0
     else:  # |phi(p, m)| (ellipse.phi), p is not m's centre here
-        qx, qy = _local(px, py, m)
+        qx, qy = to_local_one(px, py, m)
         rho = math.hypot(qx, qy)
         depth = abs(rho - m[3] * m[4] * rho / math.hypot(qx * m[4], qy * m[3]))
     norm = math.hypot(dx, dy)

@@ -21,6 +21,7 @@ from swarmnav._jit import parallel_kernel, serial_kernel
 from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
 from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF
+from swarmnav.geometry.ellipse_kernels import contains_one
 
 FloatArray = NDArray[np.float64]
 
@@ -538,13 +539,7 @@ def goal_seeking_into(pos, grp, ids, goals, gain, out):  # pragma: no cover - co
     order (plus 0.0, as the sum of the terms starts from 0 there)."""
     for k in range(pos.shape[0]):
         g = grp[k]
-        dx = pos[k, 0] - goals[g, 0]
-        dy = pos[k, 1] - goals[g, 1]
-        c = math.cos(goals[g, 2])
-        sn = math.sin(goals[g, 2])
-        lx = c * dx + sn * dy
-        ly = -sn * dx + c * dy
-        inside = (lx / goals[g, 3]) ** 2 + (ly / goals[g, 4]) ** 2 < 1.0
+        inside = contains_one(pos[k, 0], pos[k, 1], goals[g])
         tx = goals[g, 0] - pos[k, 0]
         ty = goals[g, 1] - pos[k, 1]
         dist = math.hypot(tx, ty)

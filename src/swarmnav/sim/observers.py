@@ -22,24 +22,14 @@ import math
 import numba
 import numpy as np
 
+from swarmnav.geometry.ellipse_kernels import contains_one
+
 #: Completion kinds, as the compiled observer takes them.
 GOAL_REGION, SETTLED = 0, 1
 #: What ``observe_step`` found: not complete, complete, or too close to tell in slot order.
 NOT_COMPLETE, COMPLETE, AMBIGUOUS = 0, 1, 2
 #: A mean speed within this relative distance of the threshold is decided by the caller.
 SPEED_MARGIN = 1e-9
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _inside(px, py, e):  # pragma: no cover - compiled
-    # geometry.ellipse.contains for one point and one ellipse row, the same arithmetic.
-    dx = px - e[0]
-    dy = py - e[1]
-    c = math.cos(e[2])
-    sn = math.sin(e[2])
-    lx = c * dx + sn * dy
-    ly = -sn * dx + c * dy
-    return (lx / e[3]) ** 2 + (ly / e[4]) ** 2 < 1.0
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -63,7 +53,7 @@ def observe_step(
     total_speed = 0.0
     for k in range(n):
         q = grp[k]
-        at_goal = _inside(pos[k, 0], pos[k, 1], goals[q])
+        at_goal = contains_one(pos[k, 0], pos[k, 1], goals[q])
         v = math.hypot(vel[k, 0], vel[k, 1])
         total_speed += v
         if not at_goal:
@@ -89,7 +79,7 @@ def observe_step(
         return NOT_COMPLETE
     inside = 0
     for k in range(n):
-        inside += _inside(pos[k, 0], pos[k, 1], params[grp[k]])
+        inside += contains_one(pos[k, 0], pos[k, 1], params[grp[k]])
     share = inside / n if n else 1.0
     return COMPLETE if share >= cohesion else NOT_COMPLETE
 
@@ -106,8 +96,8 @@ def series_counts(pos, vel, grp, ids, goals, slow, params, speed):  # pragma: no
         q = grp[k]
         v = math.hypot(vel[k, 0], vel[k, 1])
         speed[ids[k]] = v
-        inside += _inside(pos[k, 0], pos[k, 1], params[q])
-        there = _inside(pos[k, 0], pos[k, 1], goals[q])
+        inside += contains_one(pos[k, 0], pos[k, 1], params[q])
+        there = contains_one(pos[k, 0], pos[k, 1], goals[q])
         at_goal += there
         congested += (v < slow) and not there
     return inside, at_goal, congested
