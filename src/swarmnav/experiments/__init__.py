@@ -1,1 +1,1 @@
-"""Scenarios, runs and their results: the layer on top of sim, control and geometry."""
+"""Runs on top of the world: results, sweeps and their store, the report, benchmarks."""
