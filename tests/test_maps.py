@@ -159,7 +159,10 @@ def test_missing_yaml_and_bad_yaml(tmp_path: Path):
     assert _error(tmp_path / "absent.yaml").field == "(file)"
     bad = tmp_path / "bad.yaml"
     bad.write_text("image: [unclosed\n  resolution: :\n")
-    assert _error(bad).field == "(file)"
+    err = _error(bad)
+    assert err.field.startswith("line ") and "YAML syntax error" in err.problem
+    bad.write_text("image: a.pgm\nimage: b.pgm\n")
+    assert _error(bad).field == "line 2" and "duplicate key" in _error(bad).problem
     bad.write_text("- just\n- a list\n")
     assert _error(bad).field == "(top level)"
 

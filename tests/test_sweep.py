@@ -271,6 +271,30 @@ def test_kill_and_resume(tiny, pool_db, tmp_path):
     assert r.returncode == 0 and "12 runs, 12 already in" in r.stdout and " 0 run now" in r.stdout
 
 
+def test_workers_do_not_outlive_a_sweep_killed_with_sigkill(tiny, tmp_path):
+    # Only the sweep itself is killed (not its process group): its pool's workers must see
+    # it gone and exit on their own, not finish their run and wait on a pipe for ever.
+    import psutil
+
+    db = tmp_path / "orphans.sqlite"
+    cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        while count_rows(db) < 1 and proc.poll() is None:
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert workers, "the sweep should have worker processes by now"
+    finally:
+        proc.kill()
+        proc.wait(30)
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    for p in alive:
+        p.kill()
+    assert not alive, f"{len(alive)} worker(s) alive 10 s after the sweep was killed"
+    assert len(gone) == len(workers)
+
+
 @pytest.mark.slow
 def test_sweep_from_a_plain_shell_compiles_in_its_workers(tiny, tmp_path):
     # A shell with no NUMBA_NUM_THREADS and a cold numba cache: each worker compiles the

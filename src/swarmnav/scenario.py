@@ -25,6 +25,8 @@ from pydantic import (
     model_validator,
 )
 
+from swarmnav.io import InputError, load_yaml, read_text
+
 #: The bundled scenarios and maps.
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -66,8 +68,16 @@ Config5 = Annotated[
 ]
 
 
+#: A string given as a string (YAML's ``!!binary`` gives bytes, which pydantic would decode).
+Text = Annotated[str, Field(strict=True)]
+
+
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """The base of every part of a scenario: unknown keys are errors, values are immutable,
+    every number is finite (no ``.inf``, no ``.nan``), and a string is a string (not the bytes
+    of ``!!binary``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class World(Strict):
@@ -105,7 +115,7 @@ class Distribution(Strict):
 
 
 class Robots(Strict):
-    count: Annotated[int, Field(ge=1, le=10_000_000)]
+    count: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]  # strict: `true` is no count
     radius: Annotated[float, Field(gt=0)] = 0.2
     distribution: Distribution = Distribution()
 
@@ -140,7 +150,7 @@ class AbstractionGains(Strict):
 
 
 class Group(Strict):
-    name: str
+    name: Text
     robots: Robots
     ellipse: Config5
     target: Config5 | None = None
@@ -193,7 +203,7 @@ class MapSpec(Strict):
     map_server format (a YAML file, relative to the scenario file, or a bundled map's name)."""
 
     obstacles: list[Annotated[list[Point], Field(min_length=3)]] = []
-    grid: str | None = None
+    grid: Text | None = None
 
     @model_validator(mode="after")
     def _one_kind(self) -> MapSpec:
@@ -213,7 +223,7 @@ def check_planner_name(name: str) -> str:
 class Planning(Strict):
     """How groups with ``plan: true`` get their path (paper §3.3)."""
 
-    planner: str = "prm"  # "prm" or "ompl:NAME" (PRM, PRMstar, RRTConnect, RRTstar, BITstar...)
+    planner: Text = "prm"  # "prm" or "ompl:NAME" (PRM, PRMstar, RRTConnect, RRTstar, BITstar...)
     vertices: Annotated[int, Field(ge=10)] = 2000
     k: Annotated[int, Field(ge=1)] = 10
     resolution: Annotated[float, Field(gt=0)] = 0.05
@@ -272,8 +282,8 @@ METHODS: tuple[str, ...] = ("coordinated", "uncoordinated", "abstraction-only")
 
 
 class Scenario(Strict):
-    name: str
-    description: str = ""
+    name: Text
+    description: Text = ""
     world: World = World()
     method: Method = "coordinated"
     map: MapSpec | None = None
@@ -366,6 +376,8 @@ def parse_scenario(data: Any, file: str) -> Scenario:
     except ValidationError as exc:
         err = exc.errors()[0]
         raise ScenarioError(file, field_path(tuple(err["loc"])), problem_text(err)) from None
+    except RecursionError:
+        raise ScenarioError(file, "(root)", "nested too deeply") from None
 
 
 def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
@@ -380,21 +392,13 @@ def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
     if not path.exists():
         known = ", ".join(bundled_names())
         raise ScenarioError(name, "(file)", f"no such file or bundled scenario (bundled: {known})")
-    if path.is_dir():
-        raise ScenarioError(name, "(file)", "is a directory, not a scenario file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(name, "(file)", f"cannot be read: {exc}") from None
-    if not text.strip():
-        raise ScenarioError(name, "(root)", "file is empty")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "(yaml)"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(name, where, f"YAML syntax error: {problem}") from None
+        text = read_text(path)
+        if not text.strip():
+            raise ScenarioError(name, "(root)", "file is empty")
+        data = load_yaml(text)
+    except InputError as exc:
+        raise ScenarioError(name, exc.where, exc.problem) from None
     scenario = parse_scenario(data, name)
     if scenario.map is not None and scenario.map.grid is not None:
         scenario = _resolve_grid(scenario, path, name)
@@ -445,4 +449,8 @@ def resize_scenario(scenario: Scenario, n_robots: int) -> Scenario:
         # The wall of U keeps its thickness relative to the ellipse (see docs/method.md).
         g["gains"]["gamma"] = g["gains"]["gamma"] / (f * f)
     data["name"] = f"{scenario.name}"
-    return Scenario.model_validate(data)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ValueError(f"{field_path(tuple(err['loc']))}: {problem_text(err)}") from None

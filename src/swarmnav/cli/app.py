@@ -7,8 +7,10 @@ value of the wrong type) is given the same way, without typer's usage box.
 
 from __future__ import annotations
 
+import os
 import sys
 from enum import StrEnum
+from pathlib import Path
 from typing import NoReturn
 
 import typer
@@ -51,6 +53,49 @@ def fail(message: str, code: int = 2) -> NoReturn:
     # Plain print, not rich: exactly one line, never wrapped or styled.
     print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
     raise typer.Exit(code)
+
+
+def _writable_place(path: Path, option: str) -> None:
+    # The nearest existing ancestor of ``path`` must be a folder we may write into.
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        fail(f"{option}: {path}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        fail(f"{option}: {path}: cannot write in {probe}")
+
+
+def check_out_dir(name: str | Path, option: str = "--out") -> Path:
+    """``name`` as an output folder, checked before any work: not empty, not a file, and
+    creatable or writable; a problem exits with a one-line error naming ``option``."""
+    if not str(name).strip():
+        fail(f"{option}: give a folder, not an empty name")
+    path = Path(name)
+    if path.exists() and not path.is_dir():
+        fail(f"{option}: {path}: is a file, not a folder")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            fail(f"{option}: {path}: cannot write in this folder")
+        return path
+    _writable_place(path, option)
+    return path
+
+
+def check_out_file(name: str | Path, option: str) -> Path:
+    """``name`` as an output file, checked before any work (not a folder, its folder
+    creatable or writable, the file writable if it exists)."""
+    if not str(name).strip():
+        fail(f"{option}: give a file, not an empty name")
+    path = Path(name)
+    if path.is_dir():
+        fail(f"{option}: {path}: is a folder, not a file")
+    if path.exists() and not os.access(path, os.W_OK):
+        fail(f"{option}: {path}: cannot write this file")
+    _writable_place(path.parent, option)
+    return path
 
 
 def say(text: str) -> None:
@@ -109,6 +154,8 @@ def main() -> None:
         print(f"error: {' '.join(usage_line(exc).split())}", file=sys.stderr)
         sys.exit(2)
     except (typer.Abort, KeyboardInterrupt):
-        print("interrupted", file=sys.stderr)
-        sys.exit(130)
+        code = 130
+    if code == 130:  # typer turns Ctrl-C into exit status 130
+        print("interrupted: nothing half-written is left (results are written once complete; "
+              "a sweep keeps its finished runs and resumes)", file=sys.stderr)  # fmt: skip
     sys.exit(code or 0)

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from swarmnav.cli.app import app, err, fail, say
+from swarmnav.cli.app import app, check_out_dir, err, fail, say
 from swarmnav.scenario import ScenarioError
 
 
 @app.command()
 def paper(
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/paper"),
+    out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results/paper",
     quick: Annotated[bool, typer.Option("--quick", help="A smaller scalability sweep.")] = False,
     workers: Annotated[
         int | None, typer.Option(help="Processes for the sweep (default: cores).", min=1)
@@ -23,6 +22,7 @@ def paper(
     """Run every experiment of the paper; write DIR/report.html (resumable)."""
     from swarmnav.experiments.paper import run_paper
 
+    out = check_out_dir(out_dir)
     with Progress(
         TextColumn("[bold]scalability sweep"), BarColumn(),
         TextColumn("{task.completed}/{task.total} runs"), TimeRemainingColumn(),
@@ -35,7 +35,7 @@ def paper(
 
         try:
             report = run_paper(
-                out_dir,
+                out,
                 quick=quick,
                 workers=workers,
                 log=lambda msg: err.print(msg, markup=False),
@@ -48,7 +48,7 @@ def paper(
 
 @app.command()
 def demo(
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results"),
+    out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results",
 ) -> None:
     """The main job on bundled defaults: ``swarmnav paper --quick``."""
     paper(out_dir, quick=True, workers=None)

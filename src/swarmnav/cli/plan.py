@@ -9,7 +9,7 @@ import numpy as np
 import typer
 import yaml
 
-from swarmnav.cli.app import app, fail
+from swarmnav.cli.app import app, check_out_dir, check_out_file, fail
 from swarmnav.scenario import ScenarioError, check_planner_name, load_scenario
 
 
@@ -51,7 +51,7 @@ def plan(
     scenario_or_map: Annotated[
         str, typer.Argument(help="A scenario with a map, a ROS map YAML file, or a bundled name.")
     ],
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/plan"),
+    out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results/plan",
     start: Annotated[str | None, typer.Option(help="x,y,theta,s,t")] = None,
     goal: Annotated[str | None, typer.Option(help="x,y,theta,s,t")] = None,
     min_area: Annotated[float | None, typer.Option(help="Smallest ellipse area allowed.")] = None,
@@ -75,6 +75,11 @@ def plan(
     from swarmnav.planning.validity import make_checker
     from swarmnav.viz.plan_plot import plot_plan
 
+    out = check_out_dir(out_dir)
+    if roadmap is not None and not roadmap.exists():
+        check_out_file(roadmap, "--roadmap")
+    if margin is not None and not margin >= 0:
+        fail(f"--margin: must be >= 0, got {margin}")
     s_cfg, g_cfg = _config(start, "--start"), _config(goal, "--goal")
     bounds = None
     if shape_bounds is not None:
@@ -155,12 +160,12 @@ def plan(
             rm.save(roadmap)
     from swarmnav.io import atomic_write_json
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     data = result.to_json_dict()
     data.update(start=s_cfg, goal=g_cfg, min_area=space_min_area, shape_bounds=[lo, hi],
                 margin=use_margin, seed=seed)  # fmt: skip
-    atomic_write_json(out_dir / "path.json", data)
-    plot_plan(world, rm, result, out_dir / "plan.png")
+    atomic_write_json(out / "path.json", data)
+    plot_plan(world, rm, result, out / "plan.png")
     state = f"found, length {result.length:.2f}" if result.found else "not found"
     print(f"path {state} in {result.planning_time_s:.3f} s with {result.roadmap_vertices} "
-          f"vertices; results in {out_dir}/")  # fmt: skip
+          f"vertices; results in {out}/")  # fmt: skip

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from swarmnav.cli.app import Method, app, fail, say, step_progress
+from swarmnav.cli.app import Method, app, check_out_dir, fail, say, step_progress
 from swarmnav.scenario import ScenarioError, bundled_names, bundled_path, load_scenario
 
 
@@ -43,7 +42,7 @@ def summary_line(m: dict) -> str:
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("results/run"),
+    out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results/run",
     seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.", min=0)] = None,
     steps: Annotated[int | None, typer.Option(help="Override the maximum steps.", min=1)] = None,
     no_render: Annotated[bool, typer.Option("--no-render", help="Skip the GIF.")] = False,
@@ -52,18 +51,17 @@ def run(
     """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures."""
     from swarmnav.experiments.runner import write_results
 
+    out = check_out_dir(out_dir)
     result = run_result(scenario, seed, steps, None if method is None else method.value)
-    write_results(result, out_dir, render=not no_render)
+    write_results(result, out, render=not no_render)
     say(summary_line(result.metrics))
-    say(f"results in {out_dir}/")
+    say(f"results in {out}/")
 
 
 @app.command()
 def compare(
     scenario: Annotated[str, typer.Argument(help="A scenario file, or a bundled name.")],
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path(
-        "results/compare"
-    ),
+    out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results/compare",
     methods: Annotated[str, typer.Option(help="Comma-separated methods.")] = (
         "uncoordinated,coordinated"
     ),
@@ -75,6 +73,7 @@ def compare(
     from swarmnav.experiments.runner import write_results
     from swarmnav.viz.figures import save_comparison, save_series_comparison
 
+    out = check_out_dir(out_dir)
     names = [m.strip() for m in methods.split(",") if m.strip()]
     if not names:
         fail("--methods: give at least one method")
@@ -85,11 +84,11 @@ def compare(
     results = {}
     for m in names:
         results[m] = run_result(scenario, seed, steps, m)
-        write_results(results[m], out_dir / m, render=False)
+        write_results(results[m], out / m, render=False)
         say(summary_line(results[m].metrics))
-    save_comparison(results, out_dir / "snapshots_side_by_side.png")
-    save_series_comparison(results, out_dir / "speed_cohesion.png")
-    say(f"results in {out_dir}/ (snapshots_side_by_side.png, speed_cohesion.png)")
+    save_comparison(results, out / "snapshots_side_by_side.png")
+    save_series_comparison(results, out / "speed_cohesion.png")
+    say(f"results in {out}/ (snapshots_side_by_side.png, speed_cohesion.png)")
 
 
 @app.command()

@@ -7,8 +7,8 @@ are stored); an interrupted one with 130. Running the same ``sweep`` command aga
 
 from __future__ import annotations
 
+import re
 import sqlite3
-import sys
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -16,7 +16,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from swarmnav.cli.app import app, fail, say
+from swarmnav.cli.app import app, check_out_file, fail, say
 from swarmnav.cli.app import err as _err
 from swarmnav.cli.app import out as _out
 from swarmnav.scenario import ScenarioError, load_scenario
@@ -53,11 +53,13 @@ def _fit_line(fit: dict[str, float] | None) -> str:
     )
 
 
-def _open_store(db: Path) -> Any:
-    from swarmnav.experiments.store import ResultStore
+def _open_store(db: Path, read_only: bool = False) -> Any:
+    from swarmnav.experiments.store import NotAStore, ResultStore
 
     try:
-        return ResultStore(db)
+        return ResultStore(db, read_only=read_only)
+    except NotAStore as exc:
+        fail(f"{db}: (database): {exc}")
     except (sqlite3.Error, OSError) as exc:
         fail(f"{db}: (database): cannot open: {exc}")
 
@@ -116,6 +118,10 @@ def sweep(
         fail(f"--dask-local: {dask_local}: must be >= 1")
     if scheduler is not None and dask_local is not None:
         fail("--scheduler: --dask-local: give one of them, not both")
+    if scheduler is not None and not re.fullmatch(
+        r"(tcp|tls|ws|wss|ucx)://[^\s/:]+:\d+", scheduler
+    ):
+        fail(f"--scheduler: expected tcp://HOST:PORT, got {scheduler!r}")
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     try:
         scen = scen.with_overrides(max_steps=steps)
@@ -157,9 +163,7 @@ def sweep(
     except SweepError as exc:
         fail(f"sweep: {exc}", code=1)
     except KeyboardInterrupt:
-        print("interrupted; the finished runs are stored: run the same command to resume",
-              file=sys.stderr)  # fmt: skip
-        raise typer.Exit(130) from None
+        raise typer.Exit(130) from None  # the one-line message is the CLI's
     except (OSError, TimeoutError, RuntimeError) as exc:
         if scheduler is None and dask_local is None:
             raise
@@ -192,7 +196,10 @@ def plot_sweep_cmd(
 
     if not db.is_file():
         fail(f"{db}: (file): no such result store")
-    with _open_store(db) as store:
+    check_out_file(out, "--out")
+    if csv is not None:
+        check_out_file(csv, "--csv")
+    with _open_store(db, read_only=True) as store:
         sweeps = store.hashes()
         if not sweeps:
             fail(f"{db}: runs: the store holds no runs")

@@ -17,18 +17,31 @@ from swarmnav.world import RunResult, run_scenario
 __all__ = ["RunResult", "run_scenario", "write_results"]
 
 
+#: Every file of a run's result set, ``metrics.json`` last.
+RESULT_FILES = ("trajectory.npz", "scenario.yaml", "snapshots.png", "animation.gif",
+                "metrics.json")  # fmt: skip
+
+
 def write_results(result: RunResult, out: Path, render: bool = True) -> list[Path]:
-    """Write a run's files into ``out``; returns the paths written."""
+    """Write a run's files into ``out``; returns the paths written.
+
+    Each file is written atomically, and ``metrics.json`` last, after the previous one is
+    removed: a folder with a ``metrics.json`` holds one run's complete set. A file of the set
+    that this run does not write (``animation.gif`` without ``render``) is removed, so no file
+    of an earlier run stays beside the new ones.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    written = [out / "metrics.json", out / "trajectory.npz", out / "scenario.yaml"]
-    atomic_write_json(written[0], result.metrics)
+    (out / "metrics.json").unlink(missing_ok=True)
+    if not render:
+        (out / "animation.gif").unlink(missing_ok=True)
+    from swarmnav.viz.figures import save_animation, save_snapshots
+
     rec = dict(result.recording)
     for k, v in result.series.items():
         rec[f"series_{k}"] = np.asarray(v)
-    atomic_save(written[1], lambda p: np.savez_compressed(p, **rec))
-    atomic_write_text(written[2], result.scenario.to_yaml())
-    from swarmnav.viz.figures import save_animation, save_snapshots
-
+    written = [out / "trajectory.npz", out / "scenario.yaml"]
+    atomic_save(written[0], lambda p: np.savez_compressed(p, **rec))
+    atomic_write_text(written[1], result.scenario.to_yaml())
     title = result.scenario.name
     obs = result.obstacles
     written.append(
@@ -38,4 +51,5 @@ def write_results(result: RunResult, out: Path, render: bool = True) -> list[Pat
         written.append(
             save_animation(result.recording, result.scenario, out / "animation.gif", obstacles=obs)
         )
-    return written
+    atomic_write_json(out / "metrics.json", result.metrics)
+    return [out / "metrics.json", *written]

@@ -84,27 +84,70 @@ def _retry_locked(
         wait = min(2 * wait, 0.2)
 
 
+#: Marks an SQLite file as a swarmnav result store (``PRAGMA application_id``: "SWNV").
+APPLICATION_ID = 0x53574E56
+
+
+class NotAStore(ValueError):
+    """An SQLite file (or other file) that is not a swarmnav result store: never written to."""
+
+
 class ResultStore:
     """Runs of sweeps in an SQLite file, one row per ``(scenario_hash, robots, seed, method)``.
 
     WAL mode lets readers read while a writer writes; the busy timeout makes concurrent writers
     (several sweeps on one file) wait for each other instead of failing. Every write is one
-    short ``BEGIN IMMEDIATE`` transaction.
+    short ``BEGIN IMMEDIATE`` transaction. A new store is marked with ``APPLICATION_ID``; a
+    file that holds anything else (another program's tables, a ``runs`` table of other
+    columns) raises ``NotAStore`` before anything is written. ``read_only`` opens an existing
+    store for reading alone (and never creates one).
     """
 
-    def __init__(self, path: str | Path, timeout_s: float = 60.0) -> None:
+    def __init__(self, path: str | Path, timeout_s: float = 60.0, read_only: bool = False) -> None:
         self.path = Path(path)
+        if read_only:
+            self.conn = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=timeout_s,
+                                        isolation_level=None)  # fmt: skip
+            self._check_ours(required=True)
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # isolation_level=None: no implicit transactions; we open them explicitly.
         self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
         self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+        try:
+            self._check_ours(required=False)
+        except BaseException:
+            self.conn.close()
+            raise
         # Switching a new file to WAL needs an exclusive lock, and SQLite may answer "locked"
         # at once, without its busy handler, while another writer opens the same file: retry.
         _retry_locked(lambda: self.conn.execute("PRAGMA journal_mode = WAL"), timeout_s)
         _retry_locked(self._create_schema, timeout_s)
 
+    def _check_ours(self, required: bool) -> None:
+        """``NotAStore`` unless the file is empty (and not ``required``) or a store of ours."""
+        try:
+            app = int(self.conn.execute("PRAGMA application_id").fetchone()[0])
+            tables = {r[0] for r in self.conn.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}  # fmt: skip
+            cols = [r[1] for r in self.conn.execute("PRAGMA table_info(runs)")]
+        except sqlite3.DatabaseError as exc:
+            raise NotAStore(f"not an SQLite database ({exc})") from None
+        if not tables and app == 0 and not required:
+            return  # a new file: ours from now on
+        expected = [*RUN_COLUMNS, "metrics", "created_at"]
+        if (
+            app not in (0, APPLICATION_ID)
+            or tables - {"runs", "scenarios"}
+            or ("runs" in tables and cols != expected)
+        ):
+            raise NotAStore("not a swarmnav result store (it holds other tables)")
+        if required and "runs" not in tables:
+            raise NotAStore("not a swarmnav result store (no runs table)")
+
     def _create_schema(self) -> None:
         with self.transaction():
+            self.conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             for stmt in _SCHEMA.split(";"):
                 if stmt.strip():
                     self.conn.execute(stmt)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -162,13 +163,48 @@ def plan_sweep(
     return tasks
 
 
-def _init_worker() -> None:
-    # The parent handles Ctrl-C and stops the workers itself.
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` still exists (on this machine)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+_watching: set[int] = set()
+
+
+def watch_parent(pid: int, every_s: float = 0.5) -> None:
+    """Exit this process (at once, status 1) once process ``pid`` is gone: a sweep's worker
+    must not outlive the sweep, whatever killed it (SIGKILL included). A daemon thread checks
+    every ``every_s`` seconds; started once per process and pid."""
+    if pid in _watching:
+        return
+    _watching.add(pid)
+
+    def watch() -> None:
+        while True:
+            time.sleep(every_s)
+            if not _alive(pid):
+                os._exit(1)
+
+    threading.Thread(target=watch, name=f"swarmnav-watch-{pid}", daemon=True).start()
+
+
+def _init_worker(parent: int) -> None:
+    # The parent handles Ctrl-C and stops the workers itself; if it dies, so do they.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch_parent(parent)
 
 
-def run_task(scenario: dict[str, Any]) -> dict[str, Any]:
-    """Worker side: run one resolved scenario and return its metrics (JSON-able)."""
+def run_task(scenario: dict[str, Any], parent: int | None = None) -> dict[str, Any]:
+    """Worker side: run one resolved scenario and return its metrics (JSON-able). With
+    ``parent`` (the sweep's pid, on this machine), the worker exits once the sweep is gone."""
+    if parent is not None:
+        watch_parent(parent)
     import numba
 
     # One numba thread per run, so N workers use N cores rather than N x cores. Set at run
@@ -186,7 +222,10 @@ def _iter_processes(
 ) -> Iterator[tuple[SweepTask, dict[str, Any] | None, str | None]]:
     # spawn: fresh interpreters, safe with numba's (and BLAS') threads in the parent.
     ex = ProcessPoolExecutor(
-        max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(os.getpid(),),
     )
     try:
         pending = {ex.submit(run_task, t.scenario): t for t in tasks}
@@ -231,7 +270,9 @@ def _iter_dask(
         futures = {}
         for t in tasks:
             key = f"swarmnav-run-{t.robots}-{t.seed}-{t.method}-{uuid.uuid4().hex[:8]}"
-            futures[client.submit(run_task, t.scenario, key=key, pure=False)] = t
+            # A local cluster's workers watch this process; a remote cluster's are its own.
+            parent = os.getpid() if cluster is not None else None
+            futures[client.submit(run_task, t.scenario, parent, key=key, pure=False)] = t
         for fut in as_completed(futures):
             task = futures[fut]
             if fut.status == "error":

@@ -17,12 +17,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image, UnidentifiedImageError
 from shapely.geometry import Polygon, box
 from shapely.validation import explain_validity
 
+from swarmnav.io import InputError, load_yaml, read_text
+
+#: The largest map image read, in pixels (a 7000 x 7000 grid; held as float64 while read).
+MAX_MAP_PIXELS = 50_000_000
 #: Folder of the maps shipped with the package.
 BUNDLED_MAPS_DIR = Path(__file__).resolve().parents[1] / "data" / "maps"
 
@@ -196,6 +199,10 @@ def _read_gray(file: Path, image_path: Path) -> NDArray[np.float64]:
         raise MapError(file, "image", f"image file not found: {image_path}")
     try:
         with Image.open(image_path) as img:
+            w, h = img.size  # from the header: nothing decoded yet
+            if w * h > MAX_MAP_PIXELS:
+                raise MapError(file, "image", f"{image_path.name} is {w} x {h} pixels, more "
+                               f"than the {MAX_MAP_PIXELS} allowed")  # fmt: skip
             img.load()
             mode = img.mode
             if mode in ("I", "I;16", "I;16B", "I;16L", "F"):
@@ -207,7 +214,8 @@ def _read_gray(file: Path, image_path: Path) -> NDArray[np.float64]:
             return rgb.mean(axis=2)
     except MapError:
         raise
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, ValueError,
+            SyntaxError) as exc:  # fmt: skip
         raise MapError(file, "image", f"cannot read image {image_path.name}: {exc}") from None
 
 
@@ -215,15 +223,9 @@ def load_occupancy_grid(path: str | Path) -> OccupancyGrid:
     """Load a ROS map_server YAML map into an ``OccupancyGrid`` (unknown counts as occupied)."""
     file = Path(path)
     try:
-        text = file.read_text()
-    except FileNotFoundError:
-        raise MapError(file, "(file)", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(file, "(file)", f"cannot read: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise MapError(file, "(file)", f"invalid YAML: {exc}") from None
+        data = load_yaml(read_text(file))
+    except InputError as exc:
+        raise MapError(file, exc.where, exc.problem) from None
     if not isinstance(data, Mapping):
         raise MapError(file, "(top level)", "expected a mapping of map_server keys")
     for key in _REQUIRED:
