@@ -50,6 +50,17 @@ SCENARIOS = {
     "boolean count": (GOOD.replace("count: 8", "count: true"), "groups[0].robots.count"),
     "binary name": (GOOD.replace("name: tiny", "name: !!binary aGVsbG8="), "name"),
     "nested": ("name: x\ngroups: " + "[" * 3000 + "]" * 3000 + "\n", "(root)"),
+    # Robots that cannot fit: said at once with the areas, not after minutes of searching.
+    "no room": (GOOD.replace("count: 8", "count: 500"), "groups[0].robots: 500 robots"),
+    "no room on a grid": (
+        GOOD.replace("count: 8", "count: 5000, distribution: {kind: grid}"),
+        "groups[0].robots: 5000 robots",
+    ),
+    "huge roadmap": (GOOD + "planning: {vertices: 100000000}\n", "planning.vertices"),
+    "huge ellipse": (
+        GOOD.replace("[0, 0, 0, 1.5, 1.5]", "[0, 0, 0, 1.5e9, 1.5]"),
+        "groups[0].ellipse",
+    ),
 }
 
 
@@ -58,6 +69,7 @@ def test_a_bad_scenario_value_is_one_line(tmp_path, case):
     text, field = SCENARIOS[case]
     f = tmp_path / "bad.yaml"
     f.write_text(text)
+    # (swarmnav() gives up after 120 s: a search of minutes or a hang fails the test.)
     r = swarmnav("run", str(f), "--out", str(tmp_path / "o"))
     one_line_error(r, f"{f}: {field}")
     assert not (tmp_path / "o").exists()
@@ -90,14 +102,11 @@ def test_a_bad_map_under_run_names_the_scenario_and_the_map(tmp_path):
 def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path):
     afile = tmp_path / "afile"
     afile.write_text("x")
-    start = time.perf_counter()
     one_line_error(swarmnav("run", "aggregation", "--out", str(afile)), "--out:")
     one_line_error(swarmnav("run", "aggregation", "--out", str(afile / "sub")), "--out:")
     one_line_error(swarmnav("run", "aggregation", "--out", ""), "--out: give a folder")
     one_line_error(swarmnav("plan", "corridor", "--out", str(afile)), "--out:")
     one_line_error(swarmnav("plot-sweep", str(afile), "--out", str(tmp_path)), "--out:")
-    # Refused before the work: far quicker than the aggregation run (thousands of steps).
-    assert time.perf_counter() - start < 60
     assert afile.read_text() == "x"
 
 

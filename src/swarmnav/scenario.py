@@ -52,9 +52,17 @@ def _config_from_mapping(v: Any) -> Any:
     return v
 
 
+#: The largest roadmap a scenario or ``swarmnav plan`` may ask for.
+MAX_VERTICES = 1_000_000
+#: The largest coordinate and semi-axis, in metres: beyond, a world is not a robot's.
+MAX_EXTENT = 1e6
+
+
 def _check_config(v: list[float]) -> list[float]:
     if not all(math.isfinite(x) for x in v):
         raise ValueError("all five parameters must be finite")
+    if max(abs(v[0]), abs(v[1]), v[3], v[4]) > MAX_EXTENT:
+        raise ValueError(f"coordinates and semi-axes must be at most {MAX_EXTENT:g} m")
     if v[3] <= 0 or v[4] <= 0:
         raise ValueError(f"semi-axes s and t must be > 0, got s={v[3]}, t={v[4]}")
     return v
@@ -224,10 +232,11 @@ class Planning(Strict):
     """How groups with ``plan: true`` get their path (paper §3.3)."""
 
     planner: Text = "prm"  # "prm" or "ompl:NAME" (PRM, PRMstar, RRTConnect, RRTstar, BITstar...)
-    vertices: Annotated[int, Field(ge=10)] = 2000
-    k: Annotated[int, Field(ge=1)] = 10
-    resolution: Annotated[float, Field(gt=0)] = 0.05
-    time_limit: Annotated[float, Field(gt=0)] = 10.0  # OMPL planners
+    # Upper and lower bounds keep a roadmap's memory and time bounded (about 1 kB a vertex).
+    vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES)] = 2000
+    k: Annotated[int, Field(ge=1, le=100)] = 10
+    resolution: Annotated[float, Field(ge=1e-3)] = 0.05
+    time_limit: Annotated[float, Field(gt=0, le=86400)] = 10.0  # OMPL planners
     packing_density: Annotated[float, Field(gt=0, le=0.9)] = 0.35  # min area = footprint / it
     min_area: Annotated[float, Field(ge=0)] | None = None  # default: from the footprint
     shape_bounds: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] | None = None

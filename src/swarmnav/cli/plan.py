@@ -10,7 +10,13 @@ import typer
 import yaml
 
 from swarmnav.cli.app import app, check_out_dir, check_out_file, fail
-from swarmnav.scenario import ScenarioError, check_planner_name, load_scenario
+from swarmnav.scenario import (
+    MAX_EXTENT,
+    MAX_VERTICES,
+    ScenarioError,
+    check_planner_name,
+    load_scenario,
+)
 
 
 def _config(text: str | None, option: str) -> list[float] | None:
@@ -24,6 +30,8 @@ def _config(text: str | None, option: str) -> list[float] | None:
         fail(f"{option}: expected five finite numbers x,y,theta,s,t, got {text!r}")
     if values[3] <= 0 or values[4] <= 0:
         fail(f"{option}: semi-axes s and t must be > 0, got {text!r}")
+    if max(abs(values[0]), abs(values[1]), values[3], values[4]) > MAX_EXTENT:
+        fail(f"{option}: coordinates and semi-axes must be at most {MAX_EXTENT:g} m, got {text!r}")
     return values
 
 
@@ -57,7 +65,9 @@ def plan(
     min_area: Annotated[float | None, typer.Option(help="Smallest ellipse area allowed.")] = None,
     shape_bounds: Annotated[str | None, typer.Option(help="MIN,MAX for both semi-axes.")] = None,
     planner: Annotated[str | None, typer.Option(help="prm or ompl:NAME.")] = None,
-    vertices: Annotated[int | None, typer.Option(help="PRM roadmap vertices.", min=10)] = None,
+    vertices: Annotated[
+        int | None, typer.Option(help="PRM roadmap vertices.", min=10, max=MAX_VERTICES)
+    ] = None,
     seed: Annotated[int, typer.Option(help="Random seed.", min=0)] = 0,
     margin: Annotated[float | None, typer.Option(help="Clearance from obstacles.")] = None,
     roadmap: Annotated[

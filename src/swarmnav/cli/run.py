@@ -25,7 +25,7 @@ def run_result(spec: str, seed: int | None, steps: int | None, method: str | Non
     except ScenarioError as exc:
         fail(str(exc))
     except PlacementError as exc:
-        fail(f"{spec}: groups.robots.distribution: {exc}")
+        fail(f"{spec}: {exc}")
 
 
 def summary_line(m: dict) -> str:

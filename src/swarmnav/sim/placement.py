@@ -56,6 +56,48 @@ def _accept_non_overlapping(
     return np.asarray(pts[n0:], dtype=float).reshape(-1, 2)
 
 
+#: The densest share of the plane that a random placement (each disc kept if it overlaps no
+#: disc kept before) reaches: random sequential adsorption jams near 0.547; a margin below it.
+RANDOM_COVERAGE = 0.5
+#: A hexagonal lattice covers pi / (2 sqrt 3) ~ 0.907 of the plane.
+LATTICE_COVERAGE = math.pi / (2.0 * math.sqrt(3.0))
+
+
+def _check_room(
+    count: int,
+    radius: float,
+    spacing: float,
+    kind: str,
+    region: tuple[float, float, float, float] | None,
+    inside: FloatArray | None,
+) -> None:
+    """``PlacementError`` at once, with the areas, if ``count`` discs of diameter ``spacing``
+    cannot fit where they must go (instead of searching for minutes, or growing a lattice
+    without end)."""
+    # Discs of diameter `spacing` whose centres lie in a shape cover at most the shape grown by
+    # half a spacing: that is the room they share.
+    h = spacing / 2.0
+    areas = []
+    if inside is not None:
+        a, b = max(inside[3] - radius, 0.0), max(inside[4] - radius, 0.0)
+        areas.append(math.pi * (a + h) * (b + h))
+    if region is not None:
+        areas.append((max(region[2] - region[0], 0.0) + spacing)
+                     * (max(region[3] - region[1], 0.0) + spacing))  # fmt: skip
+    if not areas:
+        return  # a normal spread without an ellipse is unbounded
+    room = min(areas)
+    coverage = LATTICE_COVERAGE if kind == "grid" else RANDOM_COVERAGE
+    need = count * math.pi * (spacing / 2.0) ** 2 / coverage
+    if need > room:
+        where = "the ellipse" if room == areas[0] and inside is not None else "the region"
+        raise PlacementError(
+            f"{count} robots of radius {radius} at {spacing:.3g} m apart need about "
+            f"{need:.3g} m^2 ({kind} placement), {where} holds {room:.3g} m^2: fewer robots, "
+            "a larger ellipse or less clearance"
+        )
+
+
 def place_robots(
     rng: np.random.Generator,
     count: int,
@@ -83,6 +125,7 @@ def place_robots(
     spacing = 2.0 * radius + clearance
     if count == 0:
         return np.zeros((0, 2))
+    _check_room(count, radius, spacing, kind, region, inside)
 
     def keep(p: FloatArray) -> FloatArray:
         if inside is None:
@@ -171,26 +214,30 @@ def assign_groups(positions: FloatArray, ellipses: FloatArray) -> tuple[NDArray[
 def initial_state(scenario: Scenario) -> tuple[SwarmState, int]:
     """Place every group's robots (seeded), then assign groups by containment (eq. 1).
 
-    Returns the state and the number of robots that started inside no ellipse.
+    Returns the state and the number of robots that started inside no ellipse. A group whose
+    robots cannot be placed raises ``PlacementError`` naming it (``groups[K].robots: ...``).
     """
     rng = np.random.default_rng(scenario.simulation.seed)
     placed: list[np.ndarray] = []
     radii: list[np.ndarray] = []
-    for g in scenario.groups:
+    for k, g in enumerate(scenario.groups):
         d = g.robots.distribution
         e = np.asarray(g.ellipse, dtype=float)
-        pts = place_robots(
-            rng,
-            g.robots.count,
-            g.robots.radius,
-            d.kind,
-            centre=d.centre if d.centre is not None else (e[0], e[1]),
-            std=d.std,
-            region=d.region,
-            inside=e if d.inside_ellipse else None,
-            clearance=d.clearance,
-            existing=np.vstack(placed) if placed else None,
-        )
+        try:
+            pts = place_robots(
+                rng,
+                g.robots.count,
+                g.robots.radius,
+                d.kind,
+                centre=d.centre if d.centre is not None else (e[0], e[1]),
+                std=d.std,
+                region=d.region,
+                inside=e if d.inside_ellipse else None,
+                clearance=d.clearance,
+                existing=np.vstack(placed) if placed else None,
+            )
+        except PlacementError as exc:
+            raise PlacementError(f"groups[{k}].robots: {exc}") from None
         placed.append(pts)
         radii.append(np.full(len(pts), g.robots.radius))
     positions = np.vstack(placed)
