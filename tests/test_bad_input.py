@@ -57,6 +57,11 @@ SCENARIOS = {
         "groups[0].robots: 5000 robots",
     ),
     "huge roadmap": (GOOD + "planning: {vertices: 100000000}\n", "planning.vertices"),
+    "tiny resolution": (GOOD + "planning: {resolution: 1.0e-9}\n", "planning.resolution"),
+    "huge gain": (
+        GOOD.replace("1.2]", "1.2]\n    gains: {k_rep: 1.0e+308}"),
+        "groups[0].gains.k_rep",
+    ),
     "huge ellipse": (
         GOOD.replace("[0, 0, 0, 1.5, 1.5]", "[0, 0, 0, 1.5e9, 1.5]"),
         "groups[0].ellipse",
@@ -114,6 +119,8 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path):
     ("args", "starts"),
     [
         (["plan", "corridor", "--margin", "-5"], "--margin"),
+        (["plan", "corridor", "--vertices", "100000000"], "--vertices"),
+        (["plan", "rooms", "--start", "3,3,0,1e9,1", "--goal", "16,9,0,1,1"], "--start"),
         (["sweep", "deviation-2groups", "--scheduler", "notaurl"], "--scheduler"),
         (["sweep", "deviation-2groups", "--robots", "100000000"], "--robots: 100000000"),
         (["run", "aggregation", "--steps", "many"], "--steps"),

@@ -12,6 +12,7 @@ import math
 import multiprocessing as mp
 import os
 import random
+import re
 import signal
 import sqlite3
 import subprocess
@@ -424,3 +425,20 @@ def test_a_locked_file_is_retried_and_other_errors_are_not():
     with pytest.raises(sqlite3.OperationalError, match="locked"):
         # no time to wait: the first refusal is final
         _retry_locked(always_locked, 0.0, clock=lambda: 0.0, sleep=waits.append)
+
+
+def test_two_identical_sweeps_on_one_store_share_the_work(tiny, pool_db, tmp_path):
+    # Both start at once; each claims runs before computing them, so every run is computed
+    # once, by one of the two, and both end with the whole sweep (the same rows as alone).
+    db = tmp_path / "shared.sqlite"
+    cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "1"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]  # fmt: skip
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (_, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err
+    ran = [int(re.search(r"(\d+) run now", out).group(1)) for out, _ in outs]
+    assert sum(ran) == len(EXPECTED_KEYS), outs
+    assert keyed(db) == keyed(pool_db)
+    with sqlite3.connect(db) as c:
+        assert c.execute("SELECT COUNT(*) FROM claims").fetchone()[0] == 0  # all released

@@ -52,6 +52,9 @@ def _config_from_mapping(v: Any) -> Any:
     return v
 
 
+#: The largest gain, speed, acceleration, time or tolerance a scenario may give: far beyond any
+#: robot's, and small enough that no force or step overflows (finite inputs stay finite).
+LARGE = 1e9
 #: The largest roadmap a scenario or ``swarmnav plan`` may ask for.
 MAX_VERTICES = 1_000_000
 #: The largest coordinate and semi-axis, in metres: beyond, a world is not a robot's.
@@ -67,6 +70,11 @@ def _check_config(v: list[float]) -> list[float]:
         raise ValueError(f"semi-axes s and t must be > 0, got s={v[3]}, t={v[4]}")
     return v
 
+
+#: A positive number at most ``LARGE``.
+Positive = Annotated[float, Field(gt=0, le=LARGE)]
+#: A coordinate, in metres, within ``MAX_EXTENT`` of the origin.
+Coord = Annotated[float, Field(ge=-MAX_EXTENT, le=MAX_EXTENT)]
 
 #: An ellipse configuration ``[x, y, theta, s, t]`` (or a mapping with those keys).
 Config5 = Annotated[
@@ -89,10 +97,10 @@ class Strict(BaseModel):
 
 
 class World(Strict):
-    xmin: float = -10.0
-    xmax: float = 10.0
-    ymin: float = -10.0
-    ymax: float = 10.0
+    xmin: Coord = -10.0
+    xmax: Coord = 10.0
+    ymin: Coord = -10.0
+    ymax: Coord = 10.0
 
     @model_validator(mode="after")
     def _ordered(self) -> World:
@@ -105,11 +113,11 @@ class Distribution(Strict):
     """Where a group's robots start."""
 
     kind: Literal["normal", "uniform", "grid"] = "normal"
-    centre: tuple[float, float] | None = None  # default: the group's initial ellipse centre
-    std: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] = (1.0, 1.0)
-    region: tuple[float, float, float, float] | None = None  # xmin, ymin, xmax, ymax
+    centre: tuple[Coord, Coord] | None = None  # default: the group's initial ellipse centre
+    std: tuple[Positive, Positive] = (1.0, 1.0)
+    region: tuple[Coord, Coord, Coord, Coord] | None = None  # xmin, ymin, xmax, ymax
     inside_ellipse: bool = True  # reject positions outside the group's initial ellipse
-    clearance: Annotated[float, Field(ge=0)] = 0.1  # extra gap between robots at the start
+    clearance: Annotated[float, Field(ge=0, le=LARGE)] = 0.1  # extra gap between robots
 
     @model_validator(mode="after")
     def _region(self) -> Distribution:
@@ -124,37 +132,37 @@ class Distribution(Strict):
 
 class Robots(Strict):
     count: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]  # strict: `true` is no count
-    radius: Annotated[float, Field(gt=0)] = 0.2
+    radius: Annotated[float, Field(ge=1e-4, le=1e3)] = 0.2  # 0.1 mm to 1 km
     distribution: Distribution = Distribution()
 
 
 class RobotGains(Strict):
     """Eq. 4's gains for the group's robots (the ``gains`` of a group in a scenario file)."""
 
-    k1: Annotated[float, Field(ge=0)] = 3.0  # aggregation (height of the wall of U)
-    k2: Annotated[float, Field(ge=0)] = 1.0  # damping
-    gamma: Annotated[float, Field(gt=0)] = 4.0  # 1 / (wall thickness)^2
-    delta: Annotated[float, Field(gt=0)] = 0.6  # repulsion range (centre to centre)
-    k_rep: Annotated[float, Field(ge=0)] = 0.01  # repulsion gain
+    k1: Annotated[float, Field(ge=0, le=LARGE)] = 3.0  # aggregation (height of the wall of U)
+    k2: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # damping
+    gamma: Annotated[float, Field(gt=0, le=LARGE)] = 4.0  # 1 / (wall thickness)^2
+    delta: Annotated[float, Field(gt=0, le=1e4)] = 0.6  # repulsion range (centre to centre)
+    k_rep: Annotated[float, Field(ge=0, le=LARGE)] = 0.01  # repulsion gain
 
 
 class AbstractionGains(Strict):
     """The abstraction's controller (the ``controller`` of a group in a scenario file): its PD
     gains and limits, eq. 7's ``k3``, and how waypoints are passed (tolerances, ``hold``)."""
 
-    kp: Annotated[float, Field(gt=0)] = 1.0
-    kd: Annotated[float, Field(ge=0)] = 2.0
-    max_speed: Annotated[float, Field(gt=0)] = 0.3
-    max_accel: Annotated[float, Field(gt=0)] = 0.5
-    max_angular_speed: Annotated[float, Field(gt=0)] = 0.3
-    max_shape_rate: Annotated[float, Field(gt=0)] = 0.3
-    position_tol: Annotated[float, Field(gt=0)] = 0.1
-    angle_tol: Annotated[float, Field(gt=0)] = 0.05
-    shape_tol: Annotated[float, Field(gt=0)] = 0.05
-    pass_factor: Annotated[float, Field(ge=1)] = 5.0
-    hold: Annotated[float, Field(ge=0)] = 0.0  # seconds at each waypoint
-    k3: Annotated[float, Field(ge=0)] = 1.0  # eq. 7: gain of the congestion forces D
-    max_group_accel: Annotated[float, Field(gt=0)] = 1.0  # limit of k3 * sum D
+    kp: Annotated[float, Field(gt=0, le=LARGE)] = 1.0
+    kd: Annotated[float, Field(ge=0, le=LARGE)] = 2.0
+    max_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    max_accel: Annotated[float, Field(gt=0, le=LARGE)] = 0.5
+    max_angular_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    max_shape_rate: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    position_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.1
+    angle_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    shape_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    pass_factor: Annotated[float, Field(ge=1, le=LARGE)] = 5.0
+    hold: Annotated[float, Field(ge=0, le=LARGE)] = 0.0  # seconds at each waypoint
+    k3: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # eq. 7: gain of the congestion forces D
+    max_group_accel: Annotated[float, Field(gt=0, le=LARGE)] = 1.0  # limit of k3 * sum D
 
 
 class Group(Strict):
@@ -203,7 +211,7 @@ class Group(Strict):
         return [self.ellipse]
 
 
-Point = tuple[float, float]
+Point = tuple[Coord, Coord]
 
 
 class MapSpec(Strict):
@@ -238,12 +246,12 @@ class Planning(Strict):
     resolution: Annotated[float, Field(ge=1e-3)] = 0.05
     time_limit: Annotated[float, Field(gt=0, le=86400)] = 10.0  # OMPL planners
     packing_density: Annotated[float, Field(gt=0, le=0.9)] = 0.35  # min area = footprint / it
-    min_area: Annotated[float, Field(ge=0)] | None = None  # default: from the footprint
-    shape_bounds: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] | None = None
-    margin: Annotated[float, Field(ge=0)] | None = None  # default: robot radius + 0.2 m
-    waypoint_spacing: Annotated[float, Field(gt=0)] = 0.25  # path densified for the controller
-    obstacle_delta: Annotated[float, Field(gt=0)] = 0.5  # robots' repulsion range from walls
-    obstacle_k_rep: Annotated[float, Field(ge=0)] = 0.01
+    min_area: Annotated[float, Field(ge=0, le=LARGE)] | None = None  # default: from the footprint
+    shape_bounds: tuple[Positive, Positive] | None = None
+    margin: Annotated[float, Field(ge=0, le=LARGE)] | None = None  # default: robot radius + 0.2 m
+    waypoint_spacing: Annotated[float, Field(gt=0, le=LARGE)] = 0.25  # densified path's step
+    obstacle_delta: Annotated[float, Field(gt=0, le=LARGE)] = 0.5  # repulsion range from walls
+    obstacle_k_rep: Annotated[float, Field(ge=0, le=LARGE)] = 0.01
 
     @field_validator("planner")
     @classmethod
@@ -259,11 +267,13 @@ class Planning(Strict):
 
 class Simulation(Strict):
     dt: Annotated[float, Field(gt=0, le=1)] = 0.02
-    max_steps: Annotated[int, Field(ge=1)] = 15000
-    record_stride: Annotated[int, Field(ge=1)] = 25
-    seed: Annotated[int, Field(ge=0)] = 0
-    max_speed: Annotated[float, Field(ge=0)] = 1.0  # robots' speed limit (0: none)
-    max_accel: Annotated[float, Field(ge=0)] = 10.0  # robots' acceleration limit (0: none)
+    max_steps: Annotated[int, Field(ge=1, le=10**9)] = 15000
+    record_stride: Annotated[int, Field(ge=1, le=10**9)] = 25
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    max_speed: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # robots' speed limit (0: none)
+    max_accel: Annotated[float, Field(ge=0, le=LARGE)] = (
+        10.0  # robots' acceleration limit (0: none)
+    )
     engine: Literal["numba", "reference"] = "numba"
     stop_on_completion: bool = True
 
@@ -280,9 +290,9 @@ class Completion(Strict):
 
     kind: Literal["settled", "goal_region"] = "settled"
     cohesion: Annotated[float, Field(ge=0, le=1)] = 0.95
-    speed: Annotated[float, Field(gt=0)] = 0.05
-    goal_scale: Annotated[float, Field(gt=0)] = 1.0
-    congestion_speed: Annotated[float, Field(gt=0)] = 0.03
+    speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    goal_scale: Annotated[float, Field(gt=0, le=LARGE)] = 1.0
+    congestion_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.03
 
 
 #: How groups are steered (see README, "Methods").

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from enum import StrEnum
 from pathlib import Path
 from typing import NoReturn
@@ -144,17 +145,26 @@ def usage_line(exc: Exception) -> str:
     return exc.format_message() if hasattr(exc, "format_message") else str(exc)
 
 
-def main() -> None:
-    """The console entry point: runs the app, turns usage errors into one line, exit 2."""
-    if len(sys.argv) == 1:
-        sys.argv.append("--help")
-    try:
-        code = app(standalone_mode=False)
-    except click_errors.UsageError as exc:
-        print(f"error: {' '.join(usage_line(exc).split())}", file=sys.stderr)
-        sys.exit(2)
-    except (typer.Abort, KeyboardInterrupt):
-        code = 130
+def main(argv: list[str] | None = None) -> None:
+    """The console entry point: runs the app on ``argv`` (default: the command line), turns
+    usage errors into one line with exit status 2, and always ends in ``SystemExit``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args:
+        args = ["--help"]
+    # Warnings (NumPy's, a library's) are held back: an error is one line and nothing else;
+    # after a success they follow, one line each.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = app(args=args, prog_name="swarmnav", standalone_mode=False)
+        except click_errors.UsageError as exc:
+            print(f"error: {' '.join(usage_line(exc).split())}", file=sys.stderr)
+            sys.exit(2)
+        except (typer.Abort, KeyboardInterrupt):
+            code = 130
+    if not code:
+        for w in caught:
+            print(f"warning: {' '.join(str(w.message).split())}", file=sys.stderr)
     if code == 130:  # typer turns Ctrl-C into exit status 130
         print("interrupted: nothing half-written is left (results are written once complete; "
               "a sweep keeps its finished runs and resumes)", file=sys.stderr)  # fmt: skip

@@ -174,6 +174,7 @@ def sweep(
     say(
         f"{scen.name} (scenario hash {key}): {outcome.total} runs, {outcome.skipped} already in "
         f"{db}, {outcome.ran} run now"
+        + (f", {outcome.shared} by another sweep meanwhile" if outcome.shared else "")
     )
     _out.print(_summary_table(summary))
     say(_fit_line(linear_fit(summary)))

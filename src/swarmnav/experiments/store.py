@@ -8,9 +8,11 @@ SQLite in WAL mode needs a local file system (not NFS): put the database on a lo
 from __future__ import annotations
 
 import json
+import os
+import socket
 import sqlite3
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
@@ -57,9 +59,32 @@ CREATE TABLE IF NOT EXISTS scenarios (
     name TEXT NOT NULL,
     yaml TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS claims (
+    scenario_hash TEXT NOT NULL,
+    robots INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    method TEXT NOT NULL,
+    host TEXT NOT NULL,
+    pid INTEGER NOT NULL,
+    claimed_at REAL NOT NULL,
+    PRIMARY KEY (scenario_hash, robots, seed, method)
+);
 """
 
+#: A claim older than this is taken over even if its owner looks alive (another machine).
+CLAIM_LEASE_S = 6 * 3600.0
+
 Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _retry_locked(
@@ -138,7 +163,7 @@ class ResultStore:
         expected = [*RUN_COLUMNS, "metrics", "created_at"]
         if (
             app not in (0, APPLICATION_ID)
-            or tables - {"runs", "scenarios"}
+            or tables - {"runs", "scenarios", "claims"}
             or ("runs" in tables and cols != expected)
         ):
             raise NotAStore("not a swarmnav result store (it holds other tables)")
@@ -204,7 +229,45 @@ class ResultStore:
         )
         with self.transaction() as c:
             cur = c.execute(f"INSERT OR IGNORE INTO runs VALUES ({', '.join('?' * 14)})", row)
+            c.execute(
+                "DELETE FROM claims WHERE scenario_hash = ? AND robots = ? AND seed = ? "
+                "AND method = ?", (scenario_hash, int(robots), int(seed), str(method)),
+            )  # fmt: skip
             return cur.rowcount == 1
+
+    def claim(self, scenario_hash: str, keys: Iterable[Key]) -> list[Key]:
+        """Claim the runs ``keys`` for this process, in one transaction; returns those it got:
+        not stored yet, and not claimed by another live sweep. A claim whose owner is gone
+        (its process is not alive on this host, or the lease ran out) is taken over."""
+        me_host, me_pid, now = socket.gethostname(), os.getpid(), time.time()
+        got: list[Key] = []
+        with self.transaction() as c:
+            done = self.done_keys(scenario_hash)
+            held = {
+                (int(r), int(s), str(m)): (h, int(p), float(t))
+                for r, s, m, h, p, t in c.execute(
+                    "SELECT robots, seed, method, host, pid, claimed_at FROM claims "
+                    "WHERE scenario_hash = ?", (scenario_hash,))
+            }  # fmt: skip
+            for key in keys:
+                if key in done:
+                    continue
+                owner = held.get(key)
+                if owner is not None and (owner[0], owner[1]) != (me_host, me_pid):
+                    host, pid, at = owner
+                    fresh = now - at < CLAIM_LEASE_S
+                    if fresh and (host != me_host or _pid_alive(pid)):
+                        continue  # another sweep is on it
+                c.execute("INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?, ?, ?, ?)",
+                          (scenario_hash, *key, me_host, me_pid, now))  # fmt: skip
+                got.append(key)
+        return got
+
+    def release(self, scenario_hash: str) -> None:
+        """Drop this process's claims on ``scenario_hash`` (done, failed or interrupted)."""
+        with self.transaction() as c:
+            c.execute("DELETE FROM claims WHERE scenario_hash = ? AND host = ? AND pid = ?",
+                      (scenario_hash, socket.gethostname(), os.getpid()))  # fmt: skip
 
     def done_keys(self, scenario_hash: str) -> set[Key]:
         """The ``(robots, seed, method)`` already stored for a scenario hash."""

@@ -102,6 +102,7 @@ class SweepOutcome:
     total: int
     skipped: int  # already in the store
     ran: int  # computed and stored now
+    shared: int = 0  # computed by another sweep on the same store meanwhile
     failures: list[tuple[Key, str]] = field(default_factory=list)
 
 
@@ -287,6 +288,37 @@ def _iter_dask(
             cluster.close()
 
 
+#: How often a sweep looks whether the runs another sweep claimed are stored.
+CLAIM_POLL_S = 0.5
+
+
+def _run_batch(
+    store: ResultStore,
+    key_hash: str,
+    batch: list[SweepTask],
+    backend: str,
+    workers: int | None,
+    scheduler: str | None,
+    dask_local: int | None,
+    outcome: SweepOutcome,
+    advanced: Callable[[int], None],
+) -> None:
+    """Compute the claimed runs ``batch`` on the backend, storing each as it arrives."""
+    if backend == "processes":
+        results = _iter_processes(batch, min(workers or os.cpu_count() or 1, len(batch)))
+    else:
+        results = _iter_dask(batch, scheduler, dask_local)
+    # closing(): if storing fails or is interrupted, the pool stops at once.
+    with closing(results):
+        for task, metrics, error in results:
+            if metrics is not None:
+                store.insert(key_hash, task.robots, task.seed, task.method, metrics)
+                outcome.ran += 1
+            else:
+                outcome.failures.append((task.key, error or "unknown error"))
+            advanced(1)
+
+
 def run_sweep(
     scenario: Scenario,
     robots: Sequence[int],
@@ -332,25 +364,37 @@ def run_sweep(
             progress(done, outcome.total, None if todo else 0.0)
         if not todo:
             return outcome
-        if backend == "processes":
-            n = min(workers or os.cpu_count() or 1, len(todo))
-            results = _iter_processes(todo, n)
-        else:
-            results = _iter_dask(todo, scheduler, dask_local)
         t0 = time.monotonic()
-        # closing(): if storing fails or is interrupted, the pool stops at once.
-        with closing(results):
-            for task, metrics, error in results:
-                if metrics is not None:
-                    store.insert(key_hash, task.robots, task.seed, task.method, metrics)
-                    outcome.ran += 1
-                else:
-                    outcome.failures.append((task.key, error or "unknown error"))
-                done += 1
-                if progress is not None:
-                    finished = outcome.ran + len(outcome.failures)
-                    rate = finished / max(time.monotonic() - t0, 1e-9)
-                    progress(done, outcome.total, (outcome.total - done) / rate)
+
+        def advanced(n: int) -> None:
+            nonlocal done
+            done += n
+            if progress is not None:
+                finished = done - outcome.skipped
+                rate = finished / max(time.monotonic() - t0, 1e-9)
+                progress(done, outcome.total, (outcome.total - done) / max(rate, 1e-9))
+
+        pending = todo
+        try:
+            while pending:
+                # Claim what no live sweep is on (one transaction), compute it, and wait for
+                # the rest: runs of the same sweep started twice are computed once.
+                mine = set(store.claim(key_hash, [t.key for t in pending]))
+                batch = [t for t in pending if t.key in mine]
+                pending = [t for t in pending if t.key not in mine]
+                if batch:
+                    _run_batch(store, key_hash, batch, backend, workers, scheduler, dask_local,
+                               outcome, advanced)  # fmt: skip
+                    continue
+                time.sleep(CLAIM_POLL_S)
+                stored = store.done_keys(key_hash)
+                theirs = [t for t in pending if t.key in stored]
+                if theirs:
+                    outcome.shared += len(theirs)
+                    advanced(len(theirs))
+                pending = [t for t in pending if t.key not in stored]
+        finally:
+            store.release(key_hash)
     if outcome.failures:
         raise SweepError(outcome)
     return outcome

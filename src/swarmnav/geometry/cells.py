@@ -76,7 +76,12 @@ def _bounds(positions, chunk):  # pragma: no cover - compiled
 def grid_for(xmin, ymin, xmax, ymax, n, cutoff, max_cells_per_robot):  # pragma: no cover
     """``(nx, ny, xmin, ymin, size)``: cells of side >= ``cutoff`` over the box, at most
     ``max_cells_per_robot * n + 16`` of them."""
-    if n == 0 or not (xmin <= xmax and ymin <= ymax):
+    if (
+        n == 0
+        or not (xmin <= xmax and ymin <= ymax)
+        or not (math.isfinite(xmax - xmin) and math.isfinite(ymax - ymin))
+    ):
+        # No robot, or a box that is not one (NaN or infinite positions): one cell.
         xmin = ymin = 0.0
         xmax = ymax = 0.0
     size = cutoff
@@ -97,8 +102,12 @@ def cell_index(x, y, xmin, ymin, inv_size, nx, ny):  # pragma: no cover - compil
     """The (clamped) cell of point ``(x, y)`` on a grid of ``nx`` x ``ny`` cells of side
     ``1 / inv_size`` (a multiplication, not a division: only which cell a point within an ulp
     of a cell edge falls in can change, and either is correct)."""
-    cx = int(min(max((x - xmin) * inv_size, 0.0), nx - 1.0))
-    cy = int(min(max((y - ymin) * inv_size, 0.0), ny - 1.0))
+    # Written so that a NaN lands in cell 0 (max and min would pass it on to int(), whose
+    # result is then undefined: an index out of the grid). Finite points: the same cell.
+    fx = (x - xmin) * inv_size
+    fy = (y - ymin) * inv_size
+    cx = int(min(fx, nx - 1.0)) if fx > 0.0 else 0
+    cy = int(min(fy, ny - 1.0)) if fy > 0.0 else 0
     return cy * nx + cx
 
 

@@ -11,6 +11,7 @@ here stores row 0 at the BOTTOM, so cell ``(i, j)`` covers
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,7 +199,11 @@ def _read_gray(file: Path, image_path: Path) -> NDArray[np.float64]:
     if not image_path.is_file():
         raise MapError(file, "image", f"image file not found: {image_path}")
     try:
-        with Image.open(image_path) as img:
+        with warnings.catch_warnings():
+            # Pillow warns of large images; the cap below says it in one clear error instead.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(image_path)
+        with img:
             w, h = img.size  # from the header: nothing decoded yet
             if w * h > MAX_MAP_PIXELS:
                 raise MapError(file, "image", f"{image_path.name} is {w} x {h} pixels, more "
