@@ -54,6 +54,10 @@ def _is_ros_map(spec: str) -> Path | None:
     return path if isinstance(data, dict) and "image" in data else None
 
 
+#: The largest saved roadmap read back (a million vertices with their edges is about 400 MB).
+MAX_ROADMAP_BYTES = 2**30
+
+
 @app.command()
 def plan(
     scenario_or_map: Annotated[
@@ -158,6 +162,8 @@ def plan(
         fail(f"--planner: {exc}")
     rm = None
     if isinstance(chosen, PRMPlanner) and roadmap is not None and roadmap.exists():
+        if not roadmap.is_file() or roadmap.stat().st_size > MAX_ROADMAP_BYTES:
+            fail(f"{roadmap}: roadmap: not a file of at most {MAX_ROADMAP_BYTES} bytes")
         try:
             chosen.roadmap = Roadmap.load(roadmap)
         except Exception as exc:
