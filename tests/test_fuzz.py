@@ -268,7 +268,7 @@ def bad_flags(draw):
     return args
 
 
-@settings(max_examples=150, deadline=None, derandomize=True,
+@settings(max_examples=300, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
 @given(args=bad_flags())
 def test_bad_flags_keep_the_contract(tmp_path_factory, args, monkeypatch):

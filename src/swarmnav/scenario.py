@@ -31,6 +31,15 @@ from swarmnav.io import InputError, load_yaml, read_text
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
 
+class OverrideError(ValueError):
+    """An override of a scenario's field that is not valid: ``field`` (``simulation.seed``) and
+    ``problem``."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field, self.problem = field, problem
+        super().__init__(f"{field}: {problem}")
+
+
 class ScenarioError(Exception):
     """A scenario that cannot be used. ``str()`` is ``FILE: FIELD: PROBLEM`` on one line."""
 
@@ -321,12 +330,17 @@ class Scenario(Strict):
         return self
 
     def with_overrides(self, method: str | None = None, **simulation: Any) -> Scenario:
-        """A copy with the method and some ``simulation`` fields replaced (validated again)."""
+        """A copy with the method and some ``simulation`` fields replaced (validated again;
+        a bad value raises ``OverrideError`` naming the field)."""
         data = self.model_dump(mode="json")
         data["simulation"].update({k: v for k, v in simulation.items() if v is not None})
         if method is not None:
             data["method"] = method
-        return Scenario.model_validate(data)
+        try:
+            return Scenario.model_validate(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise OverrideError(field_path(tuple(err["loc"])), problem_text(err)) from None
 
     def to_yaml(self) -> str:
         """The fully resolved scenario: every default written out."""

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
 from scipy.spatial import cKDTree
 
 from swarmnav.control.controller import Controller
@@ -36,12 +35,11 @@ from swarmnav.control.obstacles import ObstacleField, obstacle_repulsion, resolv
 from swarmnav.geometry.ellipse import contains
 from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
 from swarmnav.scenario import (
+    OverrideError,
     Scenario,
     ScenarioError,
-    field_path,
     goal_regions,
     load_scenario,
-    problem_text,
 )
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import AMBIGUOUS
@@ -438,9 +436,8 @@ def make(
     method = overrides.pop("method", None)
     try:
         sc = sc.with_overrides(method=method, **overrides)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise ScenarioError(source, field_path(tuple(err["loc"])), problem_text(err)) from None
+    except OverrideError as exc:
+        raise ScenarioError(source, exc.field, exc.problem) from None
     return World(sc, source, robots)
 
 

@@ -118,6 +118,17 @@ def step_progress() -> Progress:
     )
 
 
+#: The command-line option of each scenario field the commands override.
+OVERRIDE_OPTIONS = {"simulation.seed": "--seed", "simulation.max_steps": "--steps",
+                    "method": "--method"}  # fmt: skip
+
+
+def override_failure(exc: Exception) -> NoReturn:
+    """A bad override (``scenario.OverrideError``) as a one-line error naming the option."""
+    field = getattr(exc, "field", "")
+    fail(f"{OVERRIDE_OPTIONS.get(field, field)}: {getattr(exc, 'problem', exc)}")
+
+
 def int_list(values: list[str], option: str, minimum: int) -> list[int]:
     """Integers given as ``1000,10000`` (or several such words) for ``option``, each at least
     ``minimum``; a bad one exits with a one-line error naming the option."""

@@ -6,8 +6,22 @@ from typing import Annotated
 
 import typer
 
-from swarmnav.cli.app import Method, app, check_out_dir, fail, say, step_progress
-from swarmnav.scenario import ScenarioError, bundled_names, bundled_path, load_scenario
+from swarmnav.cli.app import (
+    Method,
+    app,
+    check_out_dir,
+    fail,
+    override_failure,
+    say,
+    step_progress,
+)
+from swarmnav.scenario import (
+    OverrideError,
+    ScenarioError,
+    bundled_names,
+    bundled_path,
+    load_scenario,
+)
 
 
 def run_result(spec: str, seed: int | None, steps: int | None, method: str | None = None):
@@ -17,7 +31,10 @@ def run_result(spec: str, seed: int | None, steps: int | None, method: str | Non
 
     try:
         scenario, _ = load_scenario(spec)
-        scenario = scenario.with_overrides(method=method, seed=seed, max_steps=steps)
+        try:
+            scenario = scenario.with_overrides(method=method, seed=seed, max_steps=steps)
+        except OverrideError as exc:
+            override_failure(exc)
         with step_progress() as bar:
             task = bar.add_task(scenario.name, total=scenario.simulation.max_steps)
             world = World(scenario, spec)

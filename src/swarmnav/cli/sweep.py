@@ -16,10 +16,10 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from swarmnav.cli.app import app, check_out_file, fail, say
+from swarmnav.cli.app import app, check_out_file, fail, override_failure, say
 from swarmnav.cli.app import err as _err
 from swarmnav.cli.app import out as _out
-from swarmnav.scenario import ScenarioError, load_scenario
+from swarmnav.scenario import OverrideError, ScenarioError, load_scenario
 
 
 def _fmt(v: float | None, spec: str = ".1f") -> str:
@@ -125,6 +125,9 @@ def sweep(
     method_list = [m.strip() for m in methods.split(",") if m.strip()]
     try:
         scen = scen.with_overrides(max_steps=steps)
+    except OverrideError as exc:
+        override_failure(exc)
+    try:
         plan_sweep(scen, counts, seeds, method_list)  # validates everything before a run
     except ValueError as exc:
         fail(str(exc))
