@@ -166,11 +166,14 @@ def test_no_render_into_an_old_folder_leaves_no_file_of_the_old_run(tmp_path):
 
 def test_ctrl_c_during_a_run_says_so_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
+    # Without the hierarchy's forces the groups never arrive: 10^8 steps, far longer than the
+    # wait below, whatever the machine.
     proc = subprocess.Popen(
-        [sys.executable, "-m", "swarmnav.cli", "run", "circle-6groups", "--out", str(out)],
+        [sys.executable, "-m", "swarmnav.cli", "run", "deviation-2groups", "--method",
+         "abstraction-only", "--steps", "100000000", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    time.sleep(4)  # loading, then stepping: the run takes far longer than this
+    time.sleep(4)  # loading, then stepping
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
