@@ -172,6 +172,9 @@ def test_ctrl_c_during_a_run_says_so_and_writes_nothing(tmp_path):
         [sys.executable, "-m", "swarmnav.cli", "run", "deviation-2groups", "--method",
          "abstraction-only", "--steps", "100000000", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # A shell without job control starts background jobs with SIGINT ignored, and a child
+        # inherits that (Python then never turns it into KeyboardInterrupt): restore it.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     time.sleep(4)  # loading, then stepping
     proc.send_signal(signal.SIGINT)
