@@ -6,22 +6,12 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import textwrap
 import time
 
 import pytest
 
-GOOD = textwrap.dedent(
-    """\
-    name: tiny
-    groups:
-      - name: a
-        robots: {count: 8, radius: 0.2}
-        ellipse: [0, 0, 0, 1.5, 1.5]
-        target: [1, 0, 0, 1.5, 1.2]
-    simulation: {max_steps: 60, record_stride: 5}
-    """
-)
+from _util import GOOD
+
 GRID = "image: {image}\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\n" \
        "free_thresh: 0.2\n"  # fmt: skip
 

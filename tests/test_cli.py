@@ -3,23 +3,12 @@
 import json
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
 import yaml
 
-GOOD = textwrap.dedent(
-    """\
-    name: tiny
-    groups:
-      - name: a
-        robots: {count: 8, radius: 0.2}
-        ellipse: [0, 0, 0, 1.5, 1.5]
-        target: [1, 0, 0, 1.5, 1.2]
-    simulation: {max_steps: 60, record_stride: 5}
-    """
-)
+from _util import GOOD
 
 
 def swarmnav(*args: str, cwd=None) -> subprocess.CompletedProcess:
