@@ -38,7 +38,6 @@ from swarmnav.scenario import (
     OverrideError,
     Scenario,
     ScenarioError,
-    goal_regions,
     load_scenario,
 )
 from swarmnav.sim.engine import Simulator
@@ -138,7 +137,7 @@ class World:
         self.series: dict[str, list[float]] = {k: [] for k in SERIES}
         # What is measured after every step.
         self._group = self.engine.state.group.copy()  # fixed for the whole run (eq. 1)
-        goals = goal_regions(scenario)
+        goals = self.controller.goals  # the goal regions (goal_regions(scenario))
         self._robot_goals = goals[self._group]
         self.completion_step: int | None = None
         g = self.controller.n_groups

@@ -77,7 +77,8 @@ CLAIM_LEASE_S = 6 * 3600.0
 Key = tuple[int, int, str]  # (robots, seed, method) within one scenario hash
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still exists on this machine."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -256,7 +257,7 @@ class ResultStore:
                 if owner is not None and (owner[0], owner[1]) != (me_host, me_pid):
                     host, pid, at = owner
                     fresh = now - at < CLAIM_LEASE_S
-                    if fresh and (host != me_host or _pid_alive(pid)):
+                    if fresh and (host != me_host or pid_alive(pid)):
                         continue  # another sweep is on it
                 c.execute("INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?, ?, ?, ?)",
                           (scenario_hash, *key, me_host, me_pid, now))  # fmt: skip

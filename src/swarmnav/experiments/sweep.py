@@ -35,7 +35,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from swarmnav.experiments.store import Key, ResultStore
+from swarmnav.experiments.store import Key, ResultStore, pid_alive
 from swarmnav.scenario import METHODS, Scenario, resize_scenario
 
 ProgressCallback = Callable[[int, int, float | None], None]
@@ -164,17 +164,6 @@ def plan_sweep(
     return tasks
 
 
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` still exists (on this machine)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, owned by someone else
-        return True
-    return True
-
-
 _watching: set[int] = set()
 
 
@@ -189,7 +178,7 @@ def watch_parent(pid: int, every_s: float = 0.5) -> None:
     def watch() -> None:
         while True:
             time.sleep(every_s)
-            if not _alive(pid):
+            if not pid_alive(pid):
                 os._exit(1)
 
     threading.Thread(target=watch, name=f"swarmnav-watch-{pid}", daemon=True).start()
