@@ -23,7 +23,7 @@ from swarmnav.planning.group_paths import (
     plan_margin,
     scenario_map,
 )
-from swarmnav.planning.prm import path_is_valid
+from swarmnav.planning.motion import path_is_valid
 from swarmnav.planning.validity import make_checker
 from swarmnav.scenario import load_scenario
 

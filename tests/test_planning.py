@@ -18,13 +18,8 @@ from swarmnav.geometry.obstacles import (
 )
 from swarmnav.planning.graph import astar, csr_from_edges
 from swarmnav.planning.maps import PolygonMap, bundled_map_path, load_occupancy_grid
-from swarmnav.planning.prm import (
-    PRMPlanner,
-    Roadmap,
-    check_motions,
-    motion_states,
-    path_is_valid,
-)
+from swarmnav.planning.motion import check_motions, motion_states, path_is_valid
+from swarmnav.planning.prm import PRMPlanner, Roadmap
 from swarmnav.planning.problem import PlanningProblem
 from swarmnav.planning.problems import corridor_problem
 from swarmnav.planning.sampling import PassageSampler

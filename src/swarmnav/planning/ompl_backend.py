@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmnav.planning.prm import path_is_valid
+from swarmnav.planning.motion import path_is_valid
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace, unwrap_thetas
 from swarmnav.planning.validity import ValidityChecker
