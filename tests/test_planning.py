@@ -263,7 +263,12 @@ def test_plan_result_shape_and_json(corridor):
     assert corridor.space.distance(c[-1], corridor.problem.goal) == pytest.approx(0, abs=1e-12)
     assert res.length == pytest.approx(corridor.space.distance(c[:-1], c[1:]).sum())
     d = json.loads(json.dumps(res.to_json_dict()))
-    assert d["found"] and d["roadmap_vertices"] == 1500 and len(d["configurations"]) == len(c)
+    # The roadmap grew in batches (2 + 500 + ...) only until start and goal connected.
+    assert d["found"] and 2 < d["roadmap_vertices"] <= 1502
+    assert d["roadmap_vertices"] == planner.roadmap.n_vertices
+    assert len(d["configurations"]) == len(c)
+    assert 0 < d["first_solution_s"] <= d["planning_time_s"]
+    assert d["centre_length_after"] <= d["centre_length_before"]
 
 
 def test_no_path_and_invalid_queries_do_not_hang():
@@ -279,7 +284,14 @@ def test_no_path_and_invalid_queries_do_not_hang():
     planner = PRMPlanner(space, ck, n_vertices=600, k=8, seed=0)
     res = planner.plan(PlanningProblem([5, 8, 0, 1, 1], [26, 8, 0, 1, 1]))
     assert not res.found and res.configurations.shape == (0, 5)
-    assert math.isinf(res.length) and res.message
+    assert math.isinf(res.length) and res.first_solution_s is None
+    # The roadmap grew to its bound; the message says so and where the goal stands.
+    assert res.roadmap_vertices == 602 and "largest roadmap allowed (600" in res.message
+    assert "different components" in res.message
+    # With a time limit instead, the reason is the time.
+    timed = PRMPlanner(space, ck, n_vertices=10**6, k=8, seed=0, time_limit=0.3)
+    out = timed.plan(PlanningProblem([5, 8, 0, 1, 1], [26, 8, 0, 1, 1]))
+    assert not out.found and "time limit of 0.3 s" in out.message
     bad = planner.query(PlanningProblem([20.5, 8, 0, 1, 1], [26, 8, 0, 1, 1]))
     assert not bad.found and "start" in bad.message
     # A world with no free configuration at all: bounded sampling, empty roadmap.
@@ -287,8 +299,15 @@ def test_no_path_and_invalid_queries_do_not_hang():
     sp2 = EllipseStateSpace(full.bounds, (0.5, 1), (0.5, 1))
     p = PRMPlanner(sp2, make_checker(sp2, full), n_vertices=100, seed=0, max_samples=20_000)
     rm = p.build()
-    assert rm.n_vertices == 0 and rm.samples_drawn == 20_000
+    # The free-space sampler knows that no centre can be valid: nothing is even drawn.
+    assert rm.n_vertices == 0 and rm.samples_drawn == 0
     assert not p.query(PlanningProblem([5, 5, 0, 1, 1], [6, 6, 0, 1, 1])).found
+    # Only the world's edge is free: uniform draws, bounded by max_samples.
+    sp3 = EllipseStateSpace((0, 0, 10, 10), (0.5, 1), (0.5, 1))
+    p = PRMPlanner(sp3, make_checker(sp3, full), n_vertices=100, seed=0, max_samples=20_000)
+    p.world = None
+    rm = p.build()
+    assert rm.n_vertices == 0 and rm.samples_drawn == 20_000
 
 
 def test_passage_sampler_finds_the_gap(corridor):

@@ -249,11 +249,15 @@ class Planning(Strict):
     """How groups with ``plan: true`` get their path (paper §3.3)."""
 
     planner: Text = "prm"  # "prm" or "ompl:NAME" (PRM, PRMstar, RRTConnect, RRTstar, BITstar...)
-    # Upper and lower bounds keep a roadmap's memory and time bounded (about 1 kB a vertex).
-    vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES)] = 2000
+    # The PRM grows its roadmap until start and goal connect; ``vertices`` only bounds its size
+    # (and so its memory: about 1 kB a vertex).
+    vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES)] = 100_000
     k: Annotated[int, Field(ge=1, le=100)] = 10
     resolution: Annotated[float, Field(ge=1e-3)] = 0.05
-    time_limit: Annotated[float, Field(gt=0, le=86400)] = 10.0  # OMPL planners
+    time_limit: Annotated[float, Field(gt=0, le=86400)] = 10.0  # seconds, every planner
+    simplify: bool = True  # shortcut and smooth the path found
+    # Extra clearance the simplified path keeps where space allows (default: the margin again).
+    prefer_clearance: Annotated[float, Field(ge=0, le=LARGE)] | None = None
     packing_density: Annotated[float, Field(gt=0, le=0.9)] = 0.35  # min area = footprint / it
     min_area: Annotated[float, Field(ge=0, le=LARGE)] | None = None  # default: from the footprint
     shape_bounds: tuple[Positive, Positive] | None = None

@@ -70,14 +70,66 @@ def bench(
 
 @app.command("bench-plan")
 def bench_plan(
+    map_spec: Annotated[
+        str | None,
+        typer.Option(
+            "--map",
+            help="Plan start/goal pairs on a map: office, warehouse, pillars (generated) or a "
+            "ROS map YAML file. Without it: roadmap build speed on the corridor problem.",
+        ),
+    ] = None,
+    pairs: Annotated[int, typer.Option(help="With --map: start/goal pairs.", min=1)] = 20,
+    robots: Annotated[int, typer.Option(help="With --map: robots in the group.", min=1)] = 12,
+    radius: Annotated[float, typer.Option(help="With --map: robots' radius (m).")] = 0.037,
+    planners: Annotated[
+        str,
+        typer.Option(
+            help="With --map: comma-separated; prm or ompl:NAME, optionally +ompl-simplifier "
+            "or +none."
+        ),
+    ] = "prm,ompl:RRTConnect+ompl-simplifier",
+    time_limit: Annotated[float, typer.Option(help="With --map: seconds per plan.")] = 10.0,
+    map_seed: Annotated[int, typer.Option(help="With --map: a generated map's seed.", min=0)] = 0,
+    busy: Annotated[
+        bool, typer.Option("--busy", help="With --map: plan beside a CPU-bound process.")
+    ] = False,
     vertices: Annotated[str, typer.Option(help="Roadmap sizes, comma-separated.")] = "1000,5000",
     k: Annotated[int, typer.Option(help="Neighbours per vertex.", min=1)] = 10,
     seed: Annotated[int, typer.Option(min=0)] = 0,
     ompl_seconds: Annotated[float, typer.Option(help="OMPL PRM growing time.")] = 2.0,
 ) -> None:
-    """Roadmap build and query times against OMPL's PRM, one JSON object per line."""
-    from swarmnav.planning.bench import bench_plan as run
+    """Planning figures, one JSON object per line: on a map (--map), or roadmap build speed."""
+    if map_spec is None:
+        from swarmnav.planning.bench import bench_plan as run
 
-    sizes = int_list([vertices], "--vertices", 10)
-    for row in run(sizes, k=k, seed=seed, ompl_seconds=ompl_seconds):
-        print(json.dumps(row), flush=True)
+        sizes = int_list([vertices], "--vertices", 10)
+        for row in run(sizes, k=k, seed=seed, ompl_seconds=ompl_seconds):
+            print(json.dumps(row), flush=True)
+        return
+    from swarmnav.planning.map_bench import bench_map, busy_cpu, load_bench_map
+    from swarmnav.planning.maps import MapError
+    from swarmnav.scenario import check_planner_name
+
+    if not 1e-4 <= radius <= 1e3:
+        fail(f"--radius: must be in [0.0001, 1000] m, got {radius}")
+    if not 0 < time_limit <= 86400:
+        fail(f"--time-limit: must be in (0, 86400] seconds, got {time_limit}")
+    names = [n.strip() for n in planners.split(",") if n.strip()]
+    for name in names or [""]:
+        base, _, simplifier = name.partition("+")
+        try:
+            check_planner_name(base)
+        except ValueError as exc:
+            fail(f"--planners: {exc}")
+        if simplifier not in ("", "ompl-simplifier", "none"):
+            fail(f"--planners: {name!r}: after + expected ompl-simplifier or none")
+        if simplifier == "ompl-simplifier" and base == "prm":
+            fail(f"--planners: {name!r}: OMPL's simplifier needs an ompl: planner")
+    try:
+        load_bench_map(map_spec, map_seed)
+    except MapError as exc:
+        fail(str(exc))
+    with busy_cpu(busy):
+        for row in bench_map(map_spec, robots, radius, pairs, names, time_limit, seed, map_seed):
+            row["busy"] = busy
+            print(json.dumps(row), flush=True)

@@ -20,17 +20,18 @@ from swarmnav.scenario import (
 
 
 def _config(text: str | None, option: str) -> list[float] | None:
+    """``x,y`` (the shape comes from the group) or ``x,y,theta,s,t``."""
     if text is None:
         return None
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        fail(f"{option}: expected five numbers x,y,theta,s,t, got {text!r}")
-    if len(values) != 5 or not np.all(np.isfinite(values)):
-        fail(f"{option}: expected five finite numbers x,y,theta,s,t, got {text!r}")
-    if values[3] <= 0 or values[4] <= 0:
+        fail(f"{option}: expected x,y or x,y,theta,s,t, got {text!r}")
+    if len(values) not in (2, 5) or not np.all(np.isfinite(values)):
+        fail(f"{option}: expected two (x,y) or five (x,y,theta,s,t) finite numbers, got {text!r}")
+    if len(values) == 5 and (values[3] <= 0 or values[4] <= 0):
         fail(f"{option}: semi-axes s and t must be > 0, got {text!r}")
-    if max(abs(values[0]), abs(values[1]), values[3], values[4]) > MAX_EXTENT:
+    if max(abs(v) for v in values[:2] + values[3:]) > MAX_EXTENT:
         fail(f"{option}: coordinates and semi-axes must be at most {MAX_EXTENT:g} m, got {text!r}")
     return values
 
@@ -64,13 +65,28 @@ def plan(
         str, typer.Argument(help="A scenario with a map, a ROS map YAML file, or a bundled name.")
     ],
     out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results/plan",
-    start: Annotated[str | None, typer.Option(help="x,y,theta,s,t")] = None,
-    goal: Annotated[str | None, typer.Option(help="x,y,theta,s,t")] = None,
+    start: Annotated[str | None, typer.Option(help="x,y or x,y,theta,s,t")] = None,
+    goal: Annotated[str | None, typer.Option(help="x,y or x,y,theta,s,t")] = None,
+    robots: Annotated[
+        int | None,
+        typer.Option(
+            help="Robots in the group (default: the scenario's, or 1).", min=1, max=10_000_000
+        ),
+    ] = None,
+    radius: Annotated[
+        float | None, typer.Option(help="Robots' radius in m (default: the scenario's, or 0.2).")
+    ] = None,
     min_area: Annotated[float | None, typer.Option(help="Smallest ellipse area allowed.")] = None,
     shape_bounds: Annotated[str | None, typer.Option(help="MIN,MAX for both semi-axes.")] = None,
     planner: Annotated[str | None, typer.Option(help="prm or ompl:NAME.")] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Seconds the planner may take (default 10).")
+    ] = None,
     vertices: Annotated[
-        int | None, typer.Option(help="PRM roadmap vertices.", min=10, max=MAX_VERTICES)
+        int | None, typer.Option(help="Largest PRM roadmap.", min=10, max=MAX_VERTICES)
+    ] = None,
+    simplify: Annotated[
+        bool | None, typer.Option("--simplify/--no-simplify", help="Shortcut and smooth the path.")
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed.", min=0)] = 0,
     margin: Annotated[float | None, typer.Option(help="Clearance from obstacles.")] = None,
@@ -80,20 +96,30 @@ def plan(
     ] = None,
 ) -> None:
     """Plan a group's path among obstacles; write path.json and plan.png."""
-    from swarmnav.planning.group_paths import group_space, plan_margin, scenario_map
+    from swarmnav.planning.group_paths import (
+        least_circle,
+        margin_for,
+        scenario_map,
+        shape_limits,
+    )
     from swarmnav.planning.maps import MapError, load_occupancy_grid
     from swarmnav.planning.planner import make_planner
     from swarmnav.planning.prm import PRMPlanner, Roadmap
     from swarmnav.planning.problem import PlanningProblem
     from swarmnav.planning.space import EllipseStateSpace
     from swarmnav.planning.validity import make_checker
+    from swarmnav.scenario import Planning, Robots
     from swarmnav.viz.plan_plot import plot_plan
 
     out = check_out_dir(out_dir)
     if roadmap is not None and not roadmap.exists():
         check_out_file(roadmap, "--roadmap")
-    if margin is not None and not margin >= 0:
-        fail(f"--margin: must be >= 0, got {margin}")
+    if margin is not None and not 0 <= margin <= MAX_EXTENT:
+        fail(f"--margin: must be in [0, {MAX_EXTENT:g}], got {margin}")
+    if radius is not None and not 1e-4 <= radius <= 1e3:
+        fail(f"--radius: must be in [0.0001, 1000] m, got {radius}")
+    if time_limit is not None and not 0 < time_limit <= 86400:
+        fail(f"--time-limit: must be in (0, 86400] seconds, got {time_limit}")
     s_cfg, g_cfg = _config(start, "--start"), _config(goal, "--goal")
     bounds = None
     if shape_bounds is not None:
@@ -101,20 +127,18 @@ def plan(
             lo, hi = (float(v) for v in shape_bounds.split(","))
         except ValueError:
             fail(f"--shape-bounds: expected MIN,MAX, got {shape_bounds!r}")
-        if not 0 < lo <= hi:
-            fail(f"--shape-bounds: need 0 < MIN <= MAX, got {shape_bounds!r}")
+        if not 0 < lo <= hi <= MAX_EXTENT:
+            fail(f"--shape-bounds: need 0 < MIN <= MAX <= {MAX_EXTENT:g}, got {shape_bounds!r}")
         bounds = (lo, hi)
     if planner is not None:
         try:
             check_planner_name(planner)
         except ValueError as exc:
             fail(f"--planner: {exc}")
-    if min_area is not None and min_area < 0:
-        fail("--min-area: must be >= 0")
+    if min_area is not None and not 0 <= min_area <= MAX_EXTENT**2:
+        fail(f"--min-area: must be in [0, {MAX_EXTENT**2:g}], got {min_area}")
 
     ros = _is_ros_map(scenario_or_map)
-    settings: dict[str, Any] = {"planner": "prm", "vertices": 2000, "k": 10, "resolution": 0.05,
-                                "time_limit": 10.0}  # fmt: skip
     if ros is not None:
         try:
             world = load_occupancy_grid(ros)
@@ -122,9 +146,9 @@ def plan(
             fail(str(exc))
         if s_cfg is None or g_cfg is None:
             fail(f"{scenario_or_map}: --start, --goal: a map needs both")
-        lo, hi = bounds or (0.1, max(s_cfg[3], s_cfg[4], g_cfg[3], g_cfg[4]) * 2)
-        space_min_area = 0.0 if min_area is None else min_area
-        use_margin = 0.0 if margin is None else margin
+        settings = Planning()
+        count = robots or 1
+        r = Robots.model_fields["radius"].default if radius is None else radius
     else:
         try:
             scenario, _ = load_scenario(scenario_or_map)
@@ -136,27 +160,32 @@ def plan(
         group = next((g for g in scenario.groups if g.plan), scenario.groups[0])
         s_cfg = s_cfg or list(group.ellipse)
         g_cfg = g_cfg or list(group.target or group.path()[-1])
-        settings.update(scenario.planning.model_dump())
-        group = group.model_copy(update={"ellipse": s_cfg, "target": g_cfg})
-        default_space = group_space(scenario, group, world)
-        lo, hi = bounds or default_space.s_bounds
-        space_min_area = default_space.min_area if min_area is None else min_area
-        use_margin = plan_margin(scenario, group) if margin is None else margin
+        settings = scenario.planning
+        count = robots or group.robots.count
+        r = group.robots.radius if radius is None else radius
+    updates: dict[str, Any] = {"min_area": min_area, "shape_bounds": bounds, "margin": margin}
+    settings = settings.model_copy(update={k: v for k, v in updates.items() if v is not None})
     if planner is not None:
-        settings["planner"] = planner
-    if vertices is not None:
-        settings["vertices"] = vertices
+        settings = settings.model_copy(update={"planner": planner})
+    circle = least_circle(settings, count, r)
+    s_cfg = s_cfg if len(s_cfg) == 5 else [*s_cfg, 0.0, circle, circle]
+    g_cfg = g_cfg if len(g_cfg) == 5 else [*g_cfg, 0.0, circle, circle]
+    lo, hi, space_min_area = shape_limits(settings, count, r, (*s_cfg[3:], *g_cfg[3:]))
+    use_margin = margin_for(settings, r)
     try:
         space = EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=space_min_area)
         problem = PlanningProblem(s_cfg, g_cfg)
     except ValueError as exc:
         fail(f"{scenario_or_map}: planning: {exc}")
     checker = make_checker(space, world, use_margin)
+    limit = settings.time_limit if time_limit is None else time_limit
     try:
         chosen = make_planner(
-            settings["planner"], space, checker, vertices=settings["vertices"], k=settings["k"],
-            resolution=settings["resolution"], time_limit=settings["time_limit"], seed=seed,
-            world=world,
+            settings.planner, space, checker,
+            vertices=settings.vertices if vertices is None else vertices, k=settings.k,
+            resolution=settings.resolution, time_limit=limit, seed=seed, world=world,
+            simplify=settings.simplify if simplify is None else simplify,
+            prefer_clearance=settings.prefer_clearance,
         )  # fmt: skip
     except (ValueError, ImportError) as exc:
         fail(f"--planner: {exc}")
@@ -171,17 +200,26 @@ def plan(
     result = chosen.plan(problem)
     if isinstance(chosen, PRMPlanner):
         rm = chosen.roadmap
-        if roadmap is not None and not roadmap.exists():
+        if roadmap is not None and not roadmap.exists() and rm is not None:
             roadmap.parent.mkdir(parents=True, exist_ok=True)
             rm.save(roadmap)
     from swarmnav.io import atomic_write_json
 
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_json_dict()
-    data.update(start=s_cfg, goal=g_cfg, min_area=space_min_area, shape_bounds=[lo, hi],
-                margin=use_margin, seed=seed)  # fmt: skip
+    data.update(start=s_cfg, goal=g_cfg, robots=count, radius=r, min_area=space_min_area,
+                shape_bounds=[lo, hi], margin=use_margin, time_limit=limit, seed=seed)  # fmt: skip
     atomic_write_json(out / "path.json", data)
     plot_plan(world, rm, result, out / "plan.png")
-    state = f"found, length {result.length:.2f}" if result.found else "not found"
-    print(f"path {state} in {result.planning_time_s:.3f} s with {result.roadmap_vertices} "
-          f"vertices; results in {out}/")  # fmt: skip
+    echo = (
+        f"margin {use_margin:g} m, min area {space_min_area:.3g} m^2, semi-axes {lo:.3g}-{hi:.3g} m"
+    )
+    if result.found:
+        before = result.extra.get("centre_length_before")
+        after = result.extra.get("centre_length_after")
+        lengths = f"centre length {before:.2f} -> {after:.2f} m" if before and after else ""
+        print(f"path found in {result.planning_time_s:.3f} s (first solution "
+              f"{result.first_solution_s:.3f} s), {lengths}, {result.roadmap_vertices} vertices; "
+              f"{echo}; results in {out}/")  # fmt: skip
+    else:
+        print(f"path not found: {result.message}; {echo}; results in {out}/")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from swarmnav.planning.planner import make_planner
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import make_checker
-from swarmnav.scenario import Group, Scenario, ScenarioError
+from swarmnav.scenario import Group, Planning, Scenario, ScenarioError
 
 #: Tracking allowance added to the robots' radius in the default planning margin.
 TRACKING_ALLOWANCE = 0.2
@@ -52,23 +53,51 @@ def obstacle_polygons(world: Map | None) -> list:
     return world.cell_boxes()
 
 
-def group_space(scenario: Scenario, group: Group, world: Map) -> EllipseStateSpace:
-    """The 5-D space for ``group``: world bounds, shape bounds and the minimum area."""
-    p = scenario.planning
-    r = group.robots.radius
-    footprint = group.robots.count * math.pi * r * r
+def shape_limits(
+    planning: Planning, count: int, radius: float, semi_axes: Sequence[float]
+) -> tuple[float, float, float]:
+    """``(lo, hi, min_area)`` of the ellipse of a group of ``count`` robots of ``radius``.
+
+    The area holds the robots' footprint at ``planning.packing_density`` (unless
+    ``planning.min_area`` is set); the semi-axes run from one robot diameter to twice the
+    largest of ``semi_axes`` (the group's start and goal ones), unless ``shape_bounds`` is set.
+    """
+    footprint = count * math.pi * radius * radius
+    p = planning
     min_area = p.min_area if p.min_area is not None else footprint / p.packing_density
     if p.shape_bounds is not None:
         lo, hi = p.shape_bounds
     else:
-        lo = 2.0 * r
-        hi = 2.0 * max(group.ellipse[3], group.ellipse[4], group.target[3], group.target[4])
+        lo = 2.0 * radius
+        hi = 2.0 * max(semi_axes)
+    return float(lo), float(hi), float(min_area)
+
+
+def least_circle(planning: Planning, count: int, radius: float) -> float:
+    """The radius of the smallest circle of area at least the group's bound (``shape_limits``),
+    and at least the smallest semi-axis: the start and goal shape when only centres are given."""
+    lo, _, min_area = shape_limits(planning, count, radius, (radius,))
+    return max(lo, math.sqrt(min_area / math.pi))
+
+
+def group_space(scenario: Scenario, group: Group, world: Map) -> EllipseStateSpace:
+    """The 5-D space for ``group``: world bounds, shape bounds and the minimum area."""
+    semi = (group.ellipse[3], group.ellipse[4], group.target[3], group.target[4])
+    lo, hi, min_area = shape_limits(scenario.planning, group.robots.count, group.robots.radius,
+                                    semi)  # fmt: skip
     return EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=min_area)
 
 
+def margin_for(planning: Planning, radius: float) -> float:
+    """The planning margin: ``planning.margin``, or the robots' radius plus the tracking
+    allowance (robots' centres are inside the ellipse but their bodies are not)."""
+    m = planning.margin
+    return radius + TRACKING_ALLOWANCE if m is None else float(m)
+
+
 def plan_margin(scenario: Scenario, group: Group) -> float:
-    m = scenario.planning.margin
-    return group.robots.radius + TRACKING_ALLOWANCE if m is None else m
+    """``margin_for`` the group's robots."""
+    return margin_for(scenario.planning, group.robots.radius)
 
 
 def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanResult:
@@ -80,7 +109,8 @@ def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanR
     t0 = time.perf_counter()
     planner = make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
                            resolution=p.resolution, time_limit=p.time_limit, seed=seed,
-                           world=world)  # fmt: skip
+                           world=world, simplify=p.simplify,
+                           prefer_clearance=p.prefer_clearance)  # fmt: skip
     result = planner.plan(problem)
     result.extra.setdefault("wall_time_s", time.perf_counter() - t0)
     return result

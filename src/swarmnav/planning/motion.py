@@ -6,6 +6,8 @@ through the batched validity checker in a few big calls.
 
 from __future__ import annotations
 
+import time
+
 import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,6 +16,11 @@ from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import ValidityChecker
 
 FloatArray = NDArray[np.float64]
+
+
+class OutOfTime(Exception):
+    """A deadline passed in the middle of a batched check (planning gives up in time)."""
+
 
 #: States per validity call when checking edges: bounds the temporary memory (~40 MB).
 CHUNK_STATES = 1 << 20
@@ -62,11 +69,13 @@ def check_motions(
     b: ArrayLike,
     resolution: float,
     chunk_states: int = CHUNK_STATES,
+    deadline: float | None = None,
 ) -> NDArray[np.bool_]:
     """Which straight motions ``a[e] -> b[e]`` have every interior state valid at ``resolution``.
 
     Endpoints are assumed valid. Motions are processed in groups of about ``chunk_states``
-    interior states, each group in one validity call.
+    interior states, each group in one validity call. With a ``deadline`` (a
+    ``time.perf_counter()`` value), ``OutOfTime`` is raised between groups once it has passed.
     """
     a = np.ascontiguousarray(a, dtype=float).reshape(-1, 5)
     b = np.asarray(b, dtype=float).reshape(-1, 5)
@@ -81,6 +90,8 @@ def check_motions(
     buf = np.empty((max(1, min(int(cum[-1]), chunk_states + int(per.max()))), 5))
     lo = 0
     while lo < m:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise OutOfTime
         base = cum[lo - 1] if lo else 0
         hi = max(int(np.searchsorted(cum, base + chunk_states, side="right")), lo + 1)
         count = int(cum[hi - 1] - base)

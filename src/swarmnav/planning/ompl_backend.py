@@ -24,8 +24,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmnav.planning.maps import Map
 from swarmnav.planning.motion import path_is_valid
+from swarmnav.planning.prm import preferred_checker
 from swarmnav.planning.problem import PlanningProblem, PlanResult
+from swarmnav.planning.simplify import simplify_path
 from swarmnav.planning.space import EllipseStateSpace, unwrap_thetas
 from swarmnav.planning.validity import ValidityChecker
 
@@ -185,15 +188,21 @@ def plan_with_ompl(
     time_limit: float = 5.0,
     seed: int | None = 0,
     resolution: float = 0.05,
-    simplify: bool = False,
+    simplify: str | None = None,
+    world: Map | None = None,
+    prefer_clearance: float | None = None,
 ) -> PlanResult:
     """Solve ``problem`` with an OMPL planner (one of ``PLANNERS``) within ``time_limit`` s.
 
     Only an exact solution counts as found, and only if the path also passes the project's own
     check at ``resolution`` (``extra["ompl_exact"]`` tells the two apart). ``seed`` seeds OMPL's
     RNG before the planner is made; PRM/PRMstar are not repeatable even so (a second thread
-    checks for solutions), nor is any planner that runs to its time limit.
+    checks for solutions), nor is any planner that runs to its time limit. ``simplify``:
+    ``"swarmnav"`` shortcuts and smooths the path with ``simplify.simplify_path`` (as the PRM's),
+    ``"ompl"`` with OMPL's own ``PathSimplifier.simplify`` in the time left, None not at all.
     """
+    if simplify not in (None, "swarmnav", "ompl"):
+        raise ValueError(f"simplify must be None, 'swarmnav' or 'ompl', got {simplify!r}")
     ob, og, ou = import_ompl()
     names = {n.lower(): n for n in PLANNERS}
     if planner_name.lower() not in names:
@@ -219,21 +228,35 @@ def plan_with_ompl(
     planner.setProblemDefinition(pdef)
     planner.setup()
     status = planner.solve(ob.timedPlannerTerminationCondition(float(time_limit)))
+    first = time.perf_counter() - t0
     exact = bool(pdef.hasExactSolution())
     configs = np.zeros((0, 5))
     length = math.inf
-    message = "" if exact else f"no exact solution ({status.asString()})"
+    message = "" if exact else f"no path within the time limit of {time_limit:g} s ({status})"
     verified = False
+    extra: dict[str, Any] = {}
     if exact:
         path = pdef.getSolutionPath()
-        if simplify:
-            og.PathSimplifier(si).simplifyMax(path)
+        if simplify == "ompl":
+            rows = [OmplSpace.config(s) for s in path.getStates()]
+            extra.update(_lengths(space, unwrap_thetas(_densify_yaw(rows)), "before"))
+            left = max(float(time_limit) - (time.perf_counter() - t0), 0.0)
+            og.PathSimplifier(si).simplify(path, left)
         rows = [OmplSpace.config(s) for s in path.getStates()]
         rows[0] = [float(v) for v in problem.start]  # the same state; OMPL wrapped its yaw
         configs = unwrap_thetas(_densify_yaw(rows))
         verified = path_is_valid(space, checker, configs, resolution)
         if verified:
+            if simplify == "swarmnav":
+                extra.update(_lengths(space, configs, "before"))
+                left = max(float(time_limit) - (time.perf_counter() - t0), 0.5)
+                prefer = preferred_checker(space, checker, world, prefer_clearance)
+                out = simplify_path(space, checker, configs, resolution, seed=seed or 0,
+                                    time_limit=left, prefer=prefer)  # fmt: skip
+                configs = out.configurations
+                extra["simplify_time_s"] = out.time_s
             length = float(space.distance(configs[:-1], configs[1:]).sum())
+            extra.update(_lengths(space, configs, "after"))
         else:
             message = "OMPL's path fails the project's validity check at the resolution"
     elapsed = time.perf_counter() - t0
@@ -252,13 +275,23 @@ def plan_with_ompl(
         roadmap_edges=int(n_edges),
         planner=f"ompl-{name}",
         message=message,
+        first_solution_s=first if exact and verified else None,
         extra={
+            **extra,
             "ompl_exact": exact,
             "validity_calls": osp.calls,
             "seed": seed,
             "status": status.asString(),
         },
     )
+
+
+def _lengths(space: EllipseStateSpace, configs: NDArray[np.float64], when: str) -> dict:
+    """A path's length in the space's metric and its centre's length, keyed by ``when``."""
+    return {
+        f"length_{when}": float(space.distance(configs[:-1], configs[1:]).sum()),
+        f"centre_length_{when}": float(np.hypot(*np.diff(configs[:, :2], axis=0).T).sum()),
+    }
 
 
 class OmplPlanner:
@@ -275,7 +308,9 @@ class OmplPlanner:
         time_limit: float = 10.0,
         seed: int | None = 0,
         resolution: float = 0.05,
-        simplify: bool = False,
+        simplify: str | None = "swarmnav",
+        world: Map | None = None,
+        prefer_clearance: float | None = None,
     ) -> None:
         import_ompl()
         names = {n.lower(): n for n in PLANNERS}
@@ -290,10 +325,13 @@ class OmplPlanner:
         self.seed = seed
         self.resolution = float(resolution)
         self.simplify = simplify
+        self.world = world if world is not None else getattr(checker, "map", None)
+        self.prefer_clearance = prefer_clearance
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         """Solve ``problem`` (see ``plan_with_ompl``)."""
         return plan_with_ompl(
             self.space, self.checker, problem, self.planner, self.time_limit, self.seed,
-            resolution=self.resolution, simplify=self.simplify,
+            resolution=self.resolution, simplify=self.simplify, world=self.world,
+            prefer_clearance=self.prefer_clearance,
         )  # fmt: skip

@@ -33,18 +33,22 @@ def make_planner(
     space: EllipseStateSpace,
     checker: ValidityChecker,
     *,
-    vertices: int = 2000,
+    vertices: int = 100_000,
     k: int = 10,
     resolution: float = 0.05,
     time_limit: float = 10.0,
     seed: int | None = 0,
     world: Map | None = None,
+    simplify: bool = True,
+    prefer_clearance: float | None = None,
 ) -> Planner:
-    """The planner ``name`` for ``space`` and ``checker``.
+    """The planner ``name`` for ``space`` and ``checker``, given ``time_limit`` seconds.
 
-    ``prm``: ``PRMPlanner`` with ``vertices`` vertices joined to their ``k`` nearest
-    neighbours, motions checked every ``resolution``, passages sampled on ``world``.
-    ``ompl:NAME``: ``OmplPlanner`` (``ompl_backend.PLANNERS``), given ``time_limit`` seconds.
+    ``prm``: ``PRMPlanner`` growing a roadmap of at most ``vertices`` vertices, each joined to
+    its ``k`` nearest neighbours, motions checked every ``resolution``, passages sampled on
+    ``world``. ``ompl:NAME``: ``OmplPlanner`` (``ompl_backend.PLANNERS``). With ``simplify``,
+    either's path is shortcut and smoothed by ``simplify.simplify_path``, keeping
+    ``prefer_clearance`` beyond the checker's margin where space allows (default: the margin).
     Raises ``ValueError`` for an unknown name, ``ImportError`` if OMPL is missing.
     """
     check_planner_name(name)
@@ -52,8 +56,10 @@ def make_planner(
         from swarmnav.planning.prm import PRMPlanner
 
         return PRMPlanner(space, checker, n_vertices=vertices, k=k, resolution=resolution,
-                          seed=seed, world=world)  # fmt: skip
+                          seed=seed, world=world, time_limit=time_limit, simplify=simplify,
+                          prefer_clearance=prefer_clearance)  # fmt: skip
     from swarmnav.planning.ompl_backend import OmplPlanner
 
     return OmplPlanner(name.split(":", 1)[1], space, checker, time_limit=time_limit, seed=seed,
-                       resolution=resolution)  # fmt: skip
+                       resolution=resolution, simplify="swarmnav" if simplify else None,
+                       world=world, prefer_clearance=prefer_clearance)  # fmt: skip

@@ -40,7 +40,8 @@ class PlanResult:
     ``configurations`` is ``(P, 5)``: the first row is the start, the last the goal. Thetas are
     unwrapped along the path (each step turns the shortest way modulo pi), so the last theta may
     differ from the goal's by a multiple of pi: the same ellipse. Empty ``(0, 5)`` when not found.
-    ``length`` is in the state space's metric (``inf`` when not found).
+    ``length`` is in the state space's metric (``inf`` when not found). ``first_solution_s``:
+    time to the first path found, before it was simplified (None when not found).
     """
 
     found: bool
@@ -51,6 +52,7 @@ class PlanResult:
     roadmap_edges: int = 0
     planner: str = "prm"
     message: str = ""
+    first_solution_s: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_json_dict(self) -> dict[str, Any]:
@@ -60,6 +62,7 @@ class PlanResult:
             "found": bool(self.found),
             "length": float(self.length) if math.isfinite(self.length) else None,
             "planning_time_s": float(self.planning_time_s),
+            "first_solution_s": _plain(self.first_solution_s),
             "roadmap_vertices": int(self.roadmap_vertices),
             "roadmap_edges": int(self.roadmap_edges),
             "message": self.message,

@@ -74,6 +74,72 @@ def free_raster(
     return ~occ, (xmin, ymin), cell
 
 
+def smallest_semi_axis(space: EllipseStateSpace) -> float:
+    """The smallest semi-axis any valid ellipse of ``space`` can have.
+
+    ``min(s, t)`` is at least the lower shape bound, and the area bound ``pi s t >= min_area``
+    with the other semi-axis at its upper bound.
+    """
+    lo = min(space.s_bounds[0], space.t_bounds[0])
+    hi = max(space.s_bounds[1], space.t_bounds[1])
+    return max(lo, space.min_area / (math.pi * hi))
+
+
+class FreeSpaceSampler:
+    """Uniform configurations whose centre lies where a valid ellipse's centre can be.
+
+    A valid ellipse's centre is at least ``smallest_semi_axis(space) + margin`` from every
+    obstacle and from the map's edge. Cells of the free raster whose centre is closer than that
+    (less a cell's diagonal, so that no possible centre is excluded) are never sampled: on a
+    map that is mostly unknown or occupied, draws are not wasted there. Within the usable cells
+    the centre is uniform; angle and semi-axes are uniform as in ``EllipseStateSpace.sample``.
+    ``len(sampler)`` is the number of usable cells (0: no valid configuration exists).
+    """
+
+    def __init__(
+        self, space: EllipseStateSpace, world: Map, margin: float = 0.0, cell: float | None = None
+    ) -> None:
+        self.space = space
+        free, (ox, oy), h = free_raster(world, cell)
+        padded = np.pad(free, 1, constant_values=False)  # outside the map is an obstacle
+        dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * h
+        need = smallest_semi_axis(space) + float(margin)
+        # A valid centre p in a cell: the nearest (raster) obstacle cell is at most a cell's
+        # diagonal farther from the cell's centre than from p's true nearest obstacle (coarsened
+        # grids included); rasterised polygons may reach half a cell beyond their cells. An
+        # obstacle cell has distance 0, so it is usable only when the slack covers ``need``.
+        slack = h * math.sqrt(2.0) * (1.0 if isinstance(world, OccupancyGrid) else 1.5)
+        usable = dist >= need - slack
+        ii, jj = np.nonzero(usable)
+        x0 = ox + jj * h
+        y0 = oy + ii * h
+        # Clip the cells to the space's centre bounds.
+        xmin, ymin, xmax, ymax = space.bounds
+        self._lo = np.stack((np.maximum(x0, xmin), np.maximum(y0, ymin)), axis=1)
+        self._hi = np.stack((np.minimum(x0 + h, xmax), np.minimum(y0 + h, ymax)), axis=1)
+        keep = (self._hi > self._lo).all(axis=1)
+        self._lo, self._hi = self._lo[keep], self._hi[keep]
+        area = (self._hi - self._lo).prod(axis=1)
+        self._cum = np.cumsum(area)
+        self.cell = h
+        #: Share of the space's centre box that can hold a valid centre.
+        self.free_fraction = (
+            float(self._cum[-1] / ((xmax - xmin) * (ymax - ymin))) if len(area) else 0.0
+        )
+
+    def __len__(self) -> int:
+        return len(self._cum)
+
+    def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
+        """``n`` candidate configurations ``(n, 5)`` (not checked)."""
+        out = self.space.sample(rng, n)
+        k = np.searchsorted(self._cum, rng.random(n) * self._cum[-1], side="right")
+        k = np.minimum(k, len(self._cum) - 1)
+        lo, hi = self._lo[k], self._hi[k]
+        out[:, :2] = lo + (hi - lo) * rng.random((n, 2))
+        return out
+
+
 class PassageSampler:
     """Proposes ellipse configurations threaded through the workspace's narrow gaps.
 

@@ -9,7 +9,7 @@ map:
   obstacles:
     - [[14.8, 0], [15.2, 0], [15.2, 6.8], [14.8, 6.8]]
     - [[14.8, 9.2], [15.2, 9.2], [15.2, 16], [14.8, 16]]
-planning: {planner: prm, vertices: 3000, k: 10, resolution: 0.05}
+planning: {planner: prm, k: 10, resolution: 0.05}
 groups:
   - name: swarm
     robots:

@@ -10,7 +10,7 @@ map:
     - [[12, 5.5], [14, 5.5], [14, 16], [12, 16]]
     - [[17, 1.5], [20, 2.5], [19.5, 5.5], [16.5, 5]]
     - [[16.5, 10.5], [19.5, 10], [21, 13], [18, 14]]
-planning: {planner: prm, vertices: 3000, k: 10, resolution: 0.05}
+planning: {planner: prm, k: 10, resolution: 0.05}
 groups:
   - name: swarm
     robots:

@@ -4,7 +4,7 @@ description: >
   format, 20 x 12 m at 0.1 m per cell) from one room to another through its doorways.
 world: {xmin: 0, xmax: 20, ymin: 0, ymax: 12}
 map: {grid: rooms}
-planning: {planner: prm, vertices: 3000, k: 10, resolution: 0.05, margin: 0.3}
+planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3}
 groups:
   - name: swarm
     robots:
