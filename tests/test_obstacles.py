@@ -90,7 +90,7 @@ def test_polygon_containment_cases():
     assert not ellipse_polygons_collide([[1.0, 1.0, 0.0, 1.0, 1.0]], []).any()
 
 
-def test_margin_is_conservative_and_not_much_more():
+def test_margin_is_exact_between_inner_and_grown_ellipses():
     rng = np.random.default_rng(2)
     configs = random_configs(rng, 1500, (-1, 11), (-1, 10), smax=1.5)
     m = 0.3
@@ -99,19 +99,22 @@ def test_margin_is_conservative_and_not_much_more():
     rho = inflation_factor(configs[:, 3], configs[:, 4])
     grown = configs.copy()
     grown[:, 3:] += (rho * m)[:, None]
-    assert np.array_equal(with_margin, ellipse_polygons_collide(grown, ps))
+    grown_hit = ellipse_polygons_collide(grown, ps)
+    # The naive (s + m, t + m) ellipse lies inside the offset region, the grown one contains it.
+    naive = configs.copy()
+    naive[:, 3:] += m
+    naive_hit = ellipse_polygons_collide(naive, ps)
+    assert not (with_margin & ~grown_hit).any()
+    assert not (naive_hit & ~with_margin).any()
+    # Both bounds differ from the exact test somewhere (elongated ellipses near tips).
+    assert (grown_hit & ~with_margin).any() and (with_margin & ~naive_hit).any()
     union = shapely.union_all([Polygon(p) for p in POLYS])
     dist = shapely.distance(ellipse_polys(configs), union)
     tol = 1e-5
-    # Conservative: free with a margin => the ellipse keeps at least the margin.
+    # Exact: free iff the ellipse keeps more than the margin (the 2000-gon lies inside the
+    # ellipse by up to 1.5 * (1 - cos(pi / 2000)) < 2e-6).
     assert dist[~with_margin].min() >= m - tol
-    # And it asks for at most rho * m: farther than that is always free.
-    assert not with_margin[dist > rho * m + tol].any()
-    # The naive (s + m, t + m) ellipse is NOT conservative (it misses obstacles near the tips).
-    naive = configs.copy()
-    naive[:, 3:] += m
-    naive_free = ~ellipse_polygons_collide(naive, ps)
-    assert dist[naive_free].min() < m - 0.01
+    assert not with_margin[dist > m + tol].any()
 
 
 def test_inside_bounds_matches_shapely():

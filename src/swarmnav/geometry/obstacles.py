@@ -7,17 +7,37 @@ are all closed sets: touching counts as a collision.
 The kernels are compiled with numba (``cache=True``): the first call in a fresh environment pays
 a few seconds of compilation, later processes load the cache.
 
-Clearance: ``margin = m > 0`` asks for at least ``m`` between the ellipse and every obstacle,
-i.e. the ellipse's offset region (Minkowski sum with a disc of radius m, not an ellipse) must be
-free. Obstacles are tested against the ellipse with semi-axes ``(s + rho m, t + rho m)``,
-``rho = (s + t) / (2 sqrt(s t)) >= 1``, which CONTAINS that offset region, so the test is
-conservative. (The ellipse ``(s + m, t + m)`` would not be: it lies inside the offset region and
-misses obstacles near the tips of an elongated ellipse.) Proof, with support functions
-``h(u) = sqrt(s^2 u1^2 + t^2 u2^2)`` and ``w(u) = s u1^2 + t u2^2``: the grown ellipse has
-``h'^2 = h^2 + 2 d w + d^2`` for growth ``d``, the offset has ``(h + m)^2``, and ``h <= rho w``
-(equality at one direction), so ``d = rho m`` suffices. It over-asks by at most ``(rho - 1) m``
-(rho = 1 for a circle, 1.22 for s/t = 3.7, 1.46 for s/t = 6.4). World bounds use the exact
-offset: the half-extents grow by exactly ``m``.
+Clearance: ``margin = m > 0`` asks for MORE than ``m`` between the ellipse and every obstacle:
+a configuration collides iff the closed, filled ellipse's Euclidean distance to some obstacle is
+``<= m``, i.e. the obstacle meets the ellipse's offset region O (Minkowski sum with a closed disc
+of radius m; not an ellipse). The test is exact, built from two cheap bounds and one exact
+primitive, all in the ellipse's frame:
+
+* outer bound: the ellipse with semi-axes ``grown_axes(s, t, m) = (s + rho m, t + rho m)``,
+  ``rho = (s + t) / (2 sqrt(s t)) >= 1``, CONTAINS O. Proof, with support functions
+  ``h(u) = sqrt(s^2 u1^2 + t^2 u2^2)`` and ``w(u) = s u1^2 + t u2^2``: the grown ellipse has
+  ``h'^2 = h^2 + 2 d w + d^2`` for growth ``d``, the offset has ``(h + m)^2``, and ``h <= rho w``
+  (equality at one direction), so ``d = rho m`` suffices. What it misses is free.
+* inner bound: the ellipse ``(s + m, t + m)`` lies INSIDE O (its support function
+  ``sqrt((s+m)^2 u1^2 + (t+m)^2 u2^2) <= h(u) + m``). What it meets collides.
+* exact: only what lies between the two is measured. A point is within m iff it is inside the
+  ellipse or its distance to the boundary is ``<= m``; with semi-axes ``a = s``, ``b = t`` that
+  distance comes from the root of ``F(u) = (a x / (u + a^2))^2 + (b y / (u + b^2))^2 - 1``
+  (Eberly, "Distance from a Point to an Ellipse"), found by bisection that stops as soon as the
+  bracket decides ``<= m`` (the distance along the normal is increasing in ``u``). A segment
+  that misses the ellipse is within m iff an endpoint is, or the foot of the support point in
+  the direction of the line's normal falls inside the segment and the line's gap ``c - h(n)``
+  is ``<= m`` (the distance along a segment is convex: its minimum is at an endpoint or there).
+
+Polygons: a polygon is within m iff the centre is inside it or one of its edges is within m.
+Grids: in each row the set O intersected with the row's strip is convex, so a cell of the row
+meets O iff its x-range meets that set's x-projection ``[L, R]``. Cells meeting the inner
+ellipse's interval (or, in rows the inner ellipse does not reach, a point of the segment from
+the centre to O's topmost or bottommost point) collide; cells outside the outer ellipse's
+interval are free; of the cells in between only the nearest occupied one on each side needs the
+exact test (its edge facing that part, a segment, against the ellipse), since ``x <= R`` is
+monotone in x. World bounds and the grid's extent use the exact offset: the half-extents grow by
+exactly ``m``. With ``m = 0`` all tests reduce to the exact ellipse tests.
 """
 
 from __future__ import annotations
@@ -84,7 +104,7 @@ def inside_bounds(configs: ArrayLike, bounds: Sequence[float], margin: float = 0
     )
 
 
-# -- polygons ---------------------------------------------------------------------------------
+# -- exact distance primitives (ellipse frame: centre at the origin, axes along x and y) -----
 
 
 @nb.njit(cache=True, inline="always")
@@ -106,6 +126,96 @@ def _segment_hits_unit_disk(ax: float, ay: float, bx: float, by: float) -> bool:
 
 
 @nb.njit(cache=True)
+def point_within(px: float, py: float, a: float, b: float, m: float) -> bool:
+    """Whether the point ``(px, py)`` is within distance ``m >= 0`` of the closed, filled ellipse
+    ``(x / a)^2 + (y / b)^2 <= 1`` (exact to rounding; inside counts as distance 0)."""
+    x = abs(px)
+    y = abs(py)
+    ua = x / a
+    ub = y / b
+    if ua * ua + ub * ub <= 1.0:
+        return True
+    if m <= 0.0:
+        return False
+    ua = x / (a + m)
+    ub = y / (b + m)
+    if ua * ua + ub * ub <= 1.0:  # inside the inner ellipse (a + m, b + m), which is inside O
+        return True
+    d = m * (a + b) / (2.0 * math.sqrt(a * b))
+    ua = x / (a + d)
+    ub = y / (b + d)
+    if ua * ua + ub * ub > 1.0:  # outside the grown ellipse, which contains O
+        return False
+    # The closest boundary point is (a^2 x / (u + a^2), b^2 y / (u + b^2)) for the root u > 0
+    # of the decreasing F; the distance there is u |(x / (u + a^2), y / (u + b^2))|, increasing
+    # in u. F(lo) >= 0 >= F(hi) (bounds with one term dropped, or both denominators shrunk).
+    a2 = a * a
+    b2 = b * b
+    m2 = m * m
+    lo = max(0.0, a * x - a2, b * y - b2)
+    hi = math.sqrt(a2 * x * x + b2 * y * y) - min(a2, b2)
+    for _ in range(1100):
+        u = 0.5 * (lo + hi)
+        if not (lo < u < hi):
+            break
+        ex = x / (u + a2)
+        ey = y / (u + b2)
+        d2 = u * u * (ex * ex + ey * ey)
+        if a2 * ex * ex + b2 * ey * ey > 1.0:  # u below the root: the distance is above d2
+            if d2 > m2:
+                return False
+            lo = u
+        else:  # u at or above the root: the distance is at most d2
+            if d2 <= m2:
+                return True
+            hi = u
+    ex = x / (lo + a2)
+    ey = y / (lo + b2)
+    return lo * lo * (ex * ex + ey * ey) <= m2
+
+
+@nb.njit(cache=True)
+def segment_within(
+    px: float, py: float, qx: float, qy: float, a: float, b: float, m: float
+) -> bool:
+    """Whether the closed segment p-q is within distance ``m >= 0`` of the closed, filled
+    ellipse ``(x / a)^2 + (y / b)^2 <= 1`` (exact to rounding)."""
+    ia = 1.0 / a
+    ib = 1.0 / b
+    if _segment_hits_unit_disk(px * ia, py * ib, qx * ia, qy * ib):
+        return True
+    if m <= 0.0:
+        return False
+    dx = qx - px
+    dy = qy - py
+    den = dx * dx + dy * dy
+    if den > 0.0:
+        inv = 1.0 / math.sqrt(den)
+        n1 = -dy * inv
+        n2 = dx * inv
+        c = n1 * px + n2 * py  # signed distance of the line from the centre
+        if c < 0.0:
+            n1 = -n1
+            n2 = -n2
+            c = -c
+        h = math.sqrt(a * a * n1 * n1 + b * b * n2 * n2)  # support function along n
+        gap = c - h
+        if gap > m:  # the whole line is farther than m
+            return False
+        if gap > 0.0:
+            # The line misses the ellipse; its closest point to it is the foot of the support
+            # point (a^2 n1, b^2 n2) / h, which is nearest within the segment if it lies on it.
+            f = ((a * a * n1 / h - px) * dx + (b * b * n2 / h - py) * dy) / den
+            if 0.0 <= f <= 1.0:
+                return True
+    # Otherwise (convex distance along the segment) the minimum is at an endpoint.
+    return point_within(px, py, a, b, m) or point_within(qx, qy, a, b, m)
+
+
+# -- polygons ---------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True)
 def polygon_collides_one(
     cx: float,
     cy: float,
@@ -115,18 +225,27 @@ def polygon_collides_one(
     verts: np.ndarray,
     starts: np.ndarray,
     boxes: np.ndarray,
+    margin: float = 0.0,
 ) -> bool:
-    """One ellipse (semi-axes ``a``, ``b``, already grown for a margin) against polygons.
+    """One ellipse (semi-axes ``a``, ``b``) against polygons: True iff some polygon is within
+    distance ``margin`` of it (exact; ``margin = 0``: the polygon meets the ellipse).
 
     ``verts``: all polygons' vertices concatenated, polygon p is ``verts[starts[p]:starts[p+1]]``
     (implicitly closed); ``boxes[p]`` its bounding box, used to skip far polygons.
     """
     co = math.cos(th)
     si = math.sin(th)
-    hx = math.sqrt(a * a * co * co + b * b * si * si)
-    hy = math.sqrt(a * a * si * si + b * b * co * co)
-    ia = 1.0 / a
-    ib = 1.0 / b
+    m = max(margin, 0.0)
+    hx = math.sqrt(a * a * co * co + b * b * si * si) + m
+    hy = math.sqrt(a * a * si * si + b * b * co * co) + m
+    # Edges that miss the grown ellipse (which contains the offset region) are free; edges that
+    # meet the inner ellipse (a + m, b + m) (inside the offset region) collide; the rest get
+    # the exact segment test. With m = 0 the three ellipses coincide.
+    ag, bg = grown_axes(a, b, m)
+    iga = 1.0 / ag
+    igb = 1.0 / bg
+    iia = 1.0 / (a + m)
+    iib = 1.0 / (b + m)
     for p in range(starts.shape[0] - 1):
         if (
             cx + hx < boxes[p, 0]
@@ -137,28 +256,32 @@ def polygon_collides_one(
             continue
         k0 = starts[p]
         k1 = starts[p + 1]
-        # (a) an edge meets the ellipse: in the ellipse's unit-disk frame the edge comes within
-        # distance 1 of the origin; this also covers a vertex inside the ellipse. (b) the
-        # centre is inside the polygon (crossing number, on the same pass over the edges).
+        # (a) an edge comes within m of the ellipse (this also covers a vertex inside it);
+        # (b) the centre is inside the polygon (crossing number, on the same pass over edges).
         inside = False
         qx = verts[k1 - 1, 0] - cx
         qy = verts[k1 - 1, 1] - cy
-        ux = (co * qx + si * qy) * ia
-        uy = (-si * qx + co * qy) * ib
+        fx = co * qx + si * qy  # ellipse frame
+        fy = -si * qx + co * qy
         for e in range(k1 - k0):
             rx = verts[k0 + e, 0] - cx
             ry = verts[k0 + e, 1] - cy
-            vx = (co * rx + si * ry) * ia
-            vy = (-si * rx + co * ry) * ib
-            if _segment_hits_unit_disk(ux, uy, vx, vy):
-                return True
+            gx = co * rx + si * ry
+            gy = -si * rx + co * ry
+            if _segment_hits_unit_disk(fx * iga, fy * igb, gx * iga, gy * igb):
+                if m <= 0.0:
+                    return True
+                if _segment_hits_unit_disk(fx * iia, fy * iib, gx * iia, gy * iib):
+                    return True
+                if segment_within(fx, fy, gx, gy, a, b, m):
+                    return True
             if (ry > 0.0) != (qy > 0.0):
                 if qx + (0.0 - qy) * (rx - qx) / (ry - qy) > 0.0:
                     inside = not inside
             qx = rx
             qy = ry
-            ux = vx
-            uy = vy
+            fx = gx
+            fy = gy
         if inside:
             return True
     return False
@@ -174,10 +297,10 @@ def _polygon_kernel(
     out: np.ndarray,
 ) -> None:
     for i in range(configs.shape[0]):
-        a, b = grown_axes(configs[i, 3], configs[i, 4], margin)
         out[i] = polygon_collides_one(
-            configs[i, 0], configs[i, 1], configs[i, 2], a, b, verts, starts, boxes
-        )
+            configs[i, 0], configs[i, 1], configs[i, 2], configs[i, 3], configs[i, 4],
+            verts, starts, boxes, margin,
+        )  # fmt: skip
 
 
 class PolygonSet:
@@ -208,7 +331,7 @@ def ellipse_polygons_collide(
 ) -> BoolArray:
     """True where the closed ellipse meets some closed polygon (exact, no approximation).
 
-    With ``margin > 0``: where the grown ellipse of ``grown_axes`` does (conservative).
+    With ``margin > 0``: where some polygon is within distance ``margin`` of it (exact).
     """
     c = _as_configs(configs)
     ps = polygons if isinstance(polygons, PolygonSet) else PolygonSet(polygons)
@@ -222,7 +345,7 @@ def ellipse_polygons_collide(
 
 
 @nb.njit(cache=True)
-def grid_collides_one(
+def _grid_hits_ellipse(
     cx: float,
     cy: float,
     th: float,
@@ -233,11 +356,7 @@ def grid_collides_one(
     oy: float,
     res: float,
 ) -> bool:
-    """One ellipse (semi-axes ``a``, ``b``, already grown for a margin) against a grid.
-
-    ``prefix[i, j]`` = number of occupied cells among columns < j of row i (row 0 = lowest y);
-    leaving the grid counts as a collision.
-    """
+    """The ellipse itself (no margin) against a grid: see ``grid_collides_one``."""
     # For each grid row the ellipse overlaps, the ellipse's intersection with the row's strip
     # is convex, so an occupied cell of that row meets the ellipse iff the cell's x-range meets
     # the x-projection [lo, hi] of that intersection: exact for closed cells, no per-cell test.
@@ -281,6 +400,140 @@ def grid_collides_one(
     return False
 
 
+@nb.njit(cache=True, inline="always")
+def _strip_interval(
+    yb: float, yt: float, hy: float, ystar: float, qa: float, qb: float, qc: float
+) -> tuple[float, float]:
+    """x-range (relative to the centre) of an ellipse's part at heights ``[yb, yt]`` (relative),
+    for an ellipse ``qa x^2 + qb x y + qc y^2 <= 1`` of vertical half-extent ``hy`` whose
+    rightmost point is at height ``ystar`` (the leftmost at ``-ystar``); empty: ``lo > hi``."""
+    ylo = max(yb, -hy)
+    yhi = min(yt, hy)
+    if ylo > yhi:
+        return 1.0, -1.0
+    yr = min(max(ystar, ylo), yhi)
+    yl = min(max(-ystar, ylo), yhi)
+    disc = qb * qb * yr * yr - 4.0 * qa * (qc * yr * yr - 1.0)
+    hi = (-qb * yr + math.sqrt(max(disc, 0.0))) / (2.0 * qa)
+    disc = qb * qb * yl * yl - 4.0 * qa * (qc * yl * yl - 1.0)
+    lo = (-qb * yl - math.sqrt(max(disc, 0.0))) / (2.0 * qa)
+    return lo, hi
+
+
+@nb.njit(cache=True, inline="always")
+def _ellipse_form(
+    a: float, b: float, co: float, si: float
+) -> tuple[float, float, float, float, float]:
+    """``(qa, qb, qc, hy, ystar)`` of the ellipse ``(a, b)`` rotated by ``(co, si)``."""
+    hx = math.sqrt(a * a * co * co + b * b * si * si)
+    hy = math.sqrt(a * a * si * si + b * b * co * co)
+    ia2 = 1.0 / (a * a)
+    ib2 = 1.0 / (b * b)
+    qa = co * co * ia2 + si * si * ib2
+    qb = 2.0 * co * si * (ia2 - ib2)
+    qc = si * si * ia2 + co * co * ib2
+    return qa, qb, qc, hy, co * si * (a * a - b * b) / hx
+
+
+@nb.njit(cache=True)
+def grid_collides_one(
+    cx: float,
+    cy: float,
+    th: float,
+    a: float,
+    b: float,
+    prefix: np.ndarray,
+    ox: float,
+    oy: float,
+    res: float,
+    margin: float = 0.0,
+) -> bool:
+    """One ellipse (semi-axes ``a``, ``b``) against a grid: True iff an occupied cell is within
+    distance ``margin`` of it (exact; ``margin = 0``: a cell meets the ellipse), or the
+    ellipse's ``margin``-offset region leaves the grid.
+
+    ``prefix[i, j]`` = number of occupied cells among columns < j of row i (row 0 = lowest y).
+    """
+    if margin <= 0.0:
+        return _grid_hits_ellipse(cx, cy, th, a, b, prefix, ox, oy, res)
+    m = margin
+    nrows = prefix.shape[0]
+    ncols = prefix.shape[1] - 1
+    co = math.cos(th)
+    si = math.sin(th)
+    hx0 = math.sqrt(a * a * co * co + b * b * si * si)
+    hy0 = math.sqrt(a * a * si * si + b * b * co * co)
+    ex = hx0 + m  # exact half-extents of the offset region O
+    ey = hy0 + m
+    r0 = math.floor((cy - ey - oy) / res)
+    r1 = math.floor((cy + ey - oy) / res)
+    if r0 < 0 or r1 >= nrows:
+        return True
+    if math.floor((cx - ex - ox) / res) < 0 or math.floor((cx + ex - ox) / res) >= ncols:
+        return True
+    ag, bg = grown_axes(a, b, m)
+    ga, gb, gc, ghy, gys = _ellipse_form(ag, bg, co, si)  # contains O
+    na, nb_, nc, nhy, nys = _ellipse_form(a + m, b + m, co, si)  # inside O
+    # O's topmost point is the ellipse's plus (0, m): relative (xtop, ey); the bottommost is
+    # its mirror. The segment between them through the centre lies in O (convexity).
+    xtop = co * si * (a * a - b * b) / hy0
+    for r in range(r0, r1 + 1):
+        yb = oy + r * res - cy
+        yt = yb + res
+        olo, ohi = _strip_interval(yb, yt, ghy, gys, ga, gb, gc)
+        c0 = max(math.floor((cx + max(olo, -ex) - ox) / res), 0)
+        c1 = min(math.floor((cx + min(ohi, ex) - ox) / res), ncols - 1)
+        if c0 > c1 or prefix[r, c1 + 1] - prefix[r, c0] == 0:
+            continue
+        # A part [ilo, ihi] of the x-projection of O within the strip, never empty: the inner
+        # ellipse's, or where it does not reach, one point of the segment through the centre.
+        ilo, ihi = _strip_interval(yb, yt, nhy, nys, na, nb_, nc)
+        if ilo > ihi:
+            yref = yb if yb > 0.0 else yt
+            ilo = xtop * yref / ey
+            ihi = ilo
+        i0 = max(math.floor((cx + ilo - ox) / res), c0)
+        i1 = min(math.floor((cx + ihi - ox) / res), c1)
+        if i0 <= i1 and prefix[r, i1 + 1] - prefix[r, i0] > 0:
+            return True
+        # Right of it: O's strip part reaches x iff the vertical line x meets it in the strip,
+        # monotone in x, so only the leftmost occupied cell (its left edge) needs the exact test.
+        j0 = max(i1 + 1, c0)
+        if j0 <= c1 and prefix[r, c1 + 1] - prefix[r, j0] > 0:
+            base = prefix[r, j0]
+            lo = j0
+            hi = c1
+            while lo < hi:  # leftmost j in [j0, c1] with an occupied cell among j0..j
+                mid = (lo + hi) // 2
+                if prefix[r, mid + 1] > base:
+                    hi = mid
+                else:
+                    lo = mid + 1
+            x = ox + lo * res - cx
+            if segment_within(
+                co * x + si * yb, -si * x + co * yb, co * x + si * yt, -si * x + co * yt, a, b, m
+            ):
+                return True
+        # Left of it: the rightmost occupied cell (its right edge).
+        j1 = min(i0 - 1, c1)
+        if c0 <= j1 and prefix[r, j1 + 1] - prefix[r, c0] > 0:
+            top = prefix[r, j1 + 1]
+            lo = c0
+            hi = j1
+            while lo < hi:  # rightmost j in [c0, j1] with an occupied cell among j..j1
+                mid = (lo + hi + 1) // 2
+                if top - prefix[r, mid] > 0:
+                    lo = mid
+                else:
+                    hi = mid - 1
+            x = ox + (lo + 1) * res - cx
+            if segment_within(
+                co * x + si * yb, -si * x + co * yb, co * x + si * yt, -si * x + co * yt, a, b, m
+            ):
+                return True
+    return False
+
+
 @nb.njit(cache=True)
 def _grid_kernel(
     configs: np.ndarray,
@@ -292,10 +545,10 @@ def _grid_kernel(
     out: np.ndarray,
 ) -> None:
     for i in range(configs.shape[0]):
-        a, b = grown_axes(configs[i, 3], configs[i, 4], margin)
         out[i] = grid_collides_one(
-            configs[i, 0], configs[i, 1], configs[i, 2], a, b, prefix, ox, oy, res
-        )
+            configs[i, 0], configs[i, 1], configs[i, 2], configs[i, 3], configs[i, 4],
+            prefix, ox, oy, res, margin,
+        )  # fmt: skip
 
 
 def occupancy_prefix(occupied: ArrayLike) -> NDArray[np.int32]:

@@ -1,8 +1,9 @@
 """Validity of ellipse configurations: shape constraints, world bounds and obstacles.
 
 A configuration is valid when its numbers are finite, ``s`` and ``t`` are within the space's
-bounds, ``pi s t >= min_area``, the whole ellipse (grown by ``margin``) lies inside the map's
-world bounds and it meets no obstacle (exact tests of ``swarmnav.geometry.obstacles``).
+bounds, ``pi s t >= min_area``, the whole ellipse's ``margin``-offset region (the points within
+``margin`` of it) lies inside the map's world bounds and no obstacle is within ``margin`` of the
+ellipse (exact tests of ``swarmnav.geometry.obstacles``; ``margin = 0``: no obstacle meets it).
 The batch test runs as one fused numba loop (no temporaries: it checks millions of motion
 states per roadmap); ``is_valid_one`` is the same test for a single state from Python.
 """
@@ -19,7 +20,6 @@ from numpy.typing import ArrayLike, NDArray
 from swarmnav.geometry.obstacles import (
     PolygonSet,
     grid_collides_one,
-    grown_axes,
     occupancy_prefix,
     polygon_collides_one,
 )
@@ -61,8 +61,9 @@ def _valid_polygons(
         if not _cheap_ok(c, i, p):
             out[i] = False
             continue
-        a, b = grown_axes(c[i, 3], c[i, 4], p[9])
-        out[i] = not polygon_collides_one(c[i, 0], c[i, 1], c[i, 2], a, b, verts, starts, boxes)
+        out[i] = not polygon_collides_one(
+            c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], verts, starts, boxes, p[9]
+        )
 
 
 @nb.njit(cache=True)
@@ -74,8 +75,9 @@ def _valid_grid(
         if not _cheap_ok(c, i, p):
             out[i] = False
             continue
-        a, b = grown_axes(c[i, 3], c[i, 4], p[9])
-        out[i] = not grid_collides_one(c[i, 0], c[i, 1], c[i, 2], a, b, prefix, ox, oy, res)
+        out[i] = not grid_collides_one(
+            c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], prefix, ox, oy, res, p[9]
+        )
 
 
 class _BaseChecker:
@@ -132,15 +134,14 @@ class _BaseChecker:
         xmin, ymin, xmax, ymax = self.world_bounds
         if x - hx < xmin or x + hx > xmax or y - hy < ymin or y + hy > ymax:
             return False
-        a, b = grown_axes(s, t, self.margin)
-        return not self._collides_one(x, y, theta, a, b)
+        return not self._collides_one(x, y, theta, s, t)
 
-    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+    def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         raise NotImplementedError
 
 
 class PolygonValidityChecker(_BaseChecker):
-    """Exact test against a ``PolygonMap``; ``margin``: clearance, see geometry.obstacles."""
+    """Exact test against a ``PolygonMap``; ``margin``: exact clearance, see geometry.obstacles."""
 
     def __init__(self, space: EllipseStateSpace, world: PolygonMap, margin: float = 0.0) -> None:
         super().__init__(space, world.bounds, margin)
@@ -151,9 +152,10 @@ class PolygonValidityChecker(_BaseChecker):
         p = self._polys
         _valid_polygons(configs, self._params, p.verts, p.starts, p.boxes, out)
 
-    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+    def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         p = self._polys
-        return bool(polygon_collides_one(x, y, theta, a, b, p.verts, p.starts, p.boxes))
+        m = self.margin
+        return bool(polygon_collides_one(x, y, theta, s, t, p.verts, p.starts, p.boxes, m))
 
 
 class GridValidityChecker(_BaseChecker):
@@ -169,10 +171,11 @@ class GridValidityChecker(_BaseChecker):
         ox, oy = g.origin
         _valid_grid(configs, self._params, self._prefix, ox, oy, g.resolution, out)
 
-    def _collides_one(self, x: float, y: float, theta: float, a: float, b: float) -> bool:
+    def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         g = self.map
         ox, oy = g.origin
-        return bool(grid_collides_one(x, y, theta, a, b, self._prefix, ox, oy, g.resolution))
+        pre, res, m = self._prefix, g.resolution, self.margin
+        return bool(grid_collides_one(x, y, theta, s, t, pre, ox, oy, res, m))
 
 
 def make_checker(
