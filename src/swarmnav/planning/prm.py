@@ -122,7 +122,8 @@ class PRMPlanner:
     ``plan`` is anytime: it grows the roadmap in batches (``first_batch`` vertices, then twice
     as many each time, at most ``max_batch``) until the start and goal are connected, the
     roadmap holds ``n_vertices`` vertices (an upper bound) or ``time_limit`` seconds have
-    passed; then the path is shortcut and smoothed (``simplify``). ``build`` makes a roadmap of
+    passed; after the first connection ``improve_batches`` more batches may give a shorter
+    path; then the shortest is shortcut and smoothed (``simplify``). ``build`` makes a roadmap of
     exactly ``n_vertices`` samples for many later ``query`` calls. Sampling stops after
     ``max_samples`` draws per batch (default ``500`` per vertex asked), so a map with little
     free space gives a smaller roadmap, never a hang.
@@ -147,6 +148,7 @@ class PRMPlanner:
         max_batch: int = 16_000,
         simplify: bool = True,
         prefer_clearance: float | None = None,
+        improve_batches: int = 1,
     ) -> None:
         if n_vertices < 1 or k < 1:
             raise ValueError("n_vertices and k must be positive")
@@ -173,6 +175,7 @@ class PRMPlanner:
         self.max_batch = int(max_batch)
         self.simplify = bool(simplify)
         self.prefer_clearance = prefer_clearance
+        self.improve_batches = int(improve_batches)
         self._passages: PassageSampler | None = None
         self._free: FreeSpaceSampler | None = None
         self.rng = np.random.default_rng(seed)
@@ -202,7 +205,8 @@ class PRMPlanner:
         n_pass = 0
         if self.passage_fraction > 0 and self.world is not None:
             if self._passages is None:
-                self._passages = PassageSampler(self.space, self.world)
+                margin = float(getattr(self.checker, "margin", 0.0))
+                self._passages = PassageSampler(self.space, self.world, margin=margin)
             if len(self._passages):
                 n_pass = round(self.passage_fraction * n)
         parts, drawn = [], 0
@@ -392,8 +396,11 @@ class PRMPlanner:
         start, goal = problem.start, problem.goal
         extra: dict[str, Any] = {}
 
-        def done(found: bool, configs: FloatArray, msg: str = "", n_v=0, n_e=0) -> PlanResult:
-            first = time.perf_counter() - t0 if found else None
+        def done(
+            found: bool, configs: FloatArray, msg: str = "", n_v=0, n_e=0, first=None
+        ) -> PlanResult:
+            if found and first is None:
+                first = time.perf_counter() - t0
             length = math.inf
             if found:
                 configs, length = self._simplified(configs, deadline, extra)
@@ -429,11 +436,13 @@ class PRMPlanner:
         new = np.array([0, 1], dtype=np.int64)
         batch, drawn, checked, batches = self.first_batch, 0, 0, 0
         reason = ""
+        best: FloatArray | None = None
+        best_length, first, improve = math.inf, None, self.improve_batches
         while True:
             try:
                 e, lengths, c = self._connect_new(verts, new, deadline)
             except OutOfTime:
-                reason = "time"
+                reason = "" if best is not None else "time"
                 break
             edge_parts.append(e)
             length_parts.append(lengths)
@@ -442,24 +451,31 @@ class PRMPlanner:
             n = len(verts)
             graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
             _, labels = connected_components(graph, directed=False)
+            room = self.n_vertices - (n - 2)
             if labels[0] == labels[1]:
                 weights = np.concatenate(length_parts)
                 indptr, indices, w = csr_from_edges(n, edges, weights)
-                path_idx, _ = astar(indptr, indices, w, self.space.distance(verts, goal), 0, 1)
-                configs = unwrap_thetas(verts[path_idx])
-                break
-            room = self.n_vertices - (n - 2)
+                path_idx, cost = astar(indptr, indices, w, self.space.distance(verts, goal), 0, 1)
+                if cost < best_length:
+                    best, best_length = unwrap_thetas(verts[path_idx]), cost
+                if first is None:
+                    first = time.perf_counter() - t0
+                # A sparse roadmap's first path may go the long way round (another homotopy
+                # class): a few more batches let a shorter one appear before simplifying.
+                if improve <= 0 or room <= 0:
+                    break
+                improve -= 1
             if room <= 0:
                 reason = "vertices"
                 break
             try:
                 got, d = self.sample_valid(min(batch, room), deadline)
             except OutOfTime:
-                reason = "time"
+                reason = "" if best is not None else "time"
                 break
             drawn += d
             if not len(got):
-                reason = "samples"
+                reason = "" if best is not None else "samples"
                 break
             # The start and goal look for neighbours again among the denser roadmap.
             new = np.concatenate((np.arange(n, n + len(got)), [0, 1]))
@@ -475,8 +491,9 @@ class PRMPlanner:
         )  # fmt: skip
         extra.update(batches=batches, samples_drawn=drawn, motion_states_checked=checked)
         n, n_e = len(verts), len(edges)
+        extra["improve_batches"] = self.improve_batches - improve if best is not None else 0
         if not reason:
-            return done(True, configs, "", n, n_e)
+            return done(True, best, "", n, n_e, first)
         return done(False, empty, self._why(reason, verts, edges, drawn), n, n_e)
 
     def _why(self, reason: str, verts: FloatArray, edges: NDArray[np.int64], drawn: int) -> str:

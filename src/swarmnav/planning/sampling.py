@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from swarmnav.planning.maps import Map, OccupancyGrid, PolygonMap
@@ -110,6 +110,8 @@ class FreeSpaceSampler:
         # obstacle cell has distance 0, so it is usable only when the slack covers ``need``.
         slack = h * math.sqrt(2.0) * (1.0 if isinstance(world, OccupancyGrid) else 1.5)
         usable = dist >= need - slack
+        self.usable = usable
+        self.origin = (ox, oy)
         ii, jj = np.nonzero(usable)
         x0 = ox + jj * h
         y0 = oy + ii * h
@@ -130,6 +132,17 @@ class FreeSpaceSampler:
     def __len__(self) -> int:
         return len(self._cum)
 
+    def can_hold(self, xy: ArrayLike) -> NDArray[np.bool_]:
+        """Whether centres ``(M, 2)`` lie in usable cells (False outside the raster)."""
+        p = np.asarray(xy, dtype=float).reshape(-1, 2)
+        j = np.floor((p[:, 0] - self.origin[0]) / self.cell).astype(np.int64)
+        i = np.floor((p[:, 1] - self.origin[1]) / self.cell).astype(np.int64)
+        rows, cols = self.usable.shape
+        inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+        out = np.zeros(len(p), dtype=bool)
+        out[inside] = self.usable[i[inside], j[inside]]
+        return out
+
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
         """``n`` candidate configurations ``(n, 5)`` (not checked)."""
         out = self.space.sample(rng, n)
@@ -147,8 +160,11 @@ class PassageSampler:
     and ``sample`` must not be called.
     """
 
-    def __init__(self, space: EllipseStateSpace, world: Map, cell: float | None = None) -> None:
+    def __init__(
+        self, space: EllipseStateSpace, world: Map, cell: float | None = None, margin: float = 0.0
+    ) -> None:
         self.space = space
+        self.margin = float(margin)
         free, (ox, oy), h = free_raster(world, cell)
         rows, cols = free.shape
         # Outside the map counts as an obstacle: pad with a ring of occupied cells.
@@ -161,8 +177,9 @@ class PassageSampler:
         s_lo, s_hi = space.s_bounds
         t_lo, t_hi = space.t_bounds
         r_area = math.sqrt(space.min_area / math.pi)
-        c_min = min(s_lo, t_lo)
-        c_max = max(r_area, 0.5 * min(s_hi, t_hi))
+        # Gaps measured from the obstacles: the ellipse itself must keep ``margin`` from them.
+        c_min = min(s_lo, t_lo) + self.margin
+        c_max = max(r_area, 0.5 * min(s_hi, t_hi)) + self.margin
         cand = free & (dist >= c_min) & (dist <= c_max)
         ridge = np.zeros_like(cand)
         for axis in (0, 1):
@@ -207,7 +224,7 @@ class PassageSampler:
         sp = self.space
         k = rng.integers(0, len(self.points), n)
         p = self.points[k] + rng.uniform(-0.5 * self.cell, 0.5 * self.cell, (n, 2))
-        c = self.clearance[k]
+        c = self.clearance[k] - self.margin
         theta = self.axis_angle[k] + rng.normal(0.0, ANGLE_NOISE, n)
         # Half the proposals put s along the passage, half t (their bounds may differ).
         along_t = rng.random(n) < 0.5
