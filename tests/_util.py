@@ -1,5 +1,7 @@
 """Shared helpers of the tests."""
 
+import subprocess
+import sys
 import textwrap
 
 import numpy as np
@@ -29,3 +31,18 @@ def random_ellipses(rng: np.random.Generator, n: int) -> np.ndarray:
             rng.uniform(0.3, 6, n),
         )
     )
+
+
+def swarmnav(*args: str, timeout: float = 120, **kw) -> subprocess.CompletedProcess:
+    """Run the command line in a child process."""
+    return subprocess.run([sys.executable, "-m", "swarmnav.cli", *args], capture_output=True,
+                          text=True, check=False, timeout=timeout, **kw)  # fmt: skip
+
+
+def one_line_error(r: subprocess.CompletedProcess, starts: str) -> None:
+    """A user error: exit status 2 and one line on stderr that starts with ``error: starts``."""
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"error: {starts}"), lines[0]
+    assert "Traceback" not in r.stderr

@@ -10,23 +10,10 @@ import time
 
 import pytest
 
-from _util import GOOD
+from _util import GOOD, one_line_error, swarmnav
 
 GRID = "image: {image}\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\n" \
        "free_thresh: 0.2\n"  # fmt: skip
-
-
-def swarmnav(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "swarmnav.cli", *args], capture_output=True,
-                          text=True, check=False, timeout=120, **kw)  # fmt: skip
-
-
-def one_line_error(r: subprocess.CompletedProcess, starts: str) -> None:
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1, r.stderr
-    assert lines[0].startswith(f"error: {starts}"), lines[0]
-    assert "Traceback" not in r.stderr
 
 
 SCENARIOS = {

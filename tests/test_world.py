@@ -19,7 +19,7 @@ UNTIMED = ("wall_time_s", "robot_steps_per_s")
 def _untimed(metrics: dict) -> dict:
     out = {k: v for k, v in metrics.items() if k not in UNTIMED}
     out["plans"] = {
-        g: {k: v for k, v in p.items() if not k.endswith("time_s")}
+        g: {k: v for k, v in p.items() if not k.endswith("_s")}  # timings: *_s
         for g, p in metrics["plans"].items()
     }
     return json.loads(json.dumps(out))  # as metrics.json has them
