@@ -16,6 +16,7 @@ from typing import Protocol, runtime_checkable
 import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
 
 from swarmnav.geometry.obstacles import (
     PolygonSet,
@@ -68,12 +69,20 @@ def _valid_polygons(
 
 @nb.njit(cache=True)
 def _valid_grid(
-    c: np.ndarray, p: np.ndarray, prefix: np.ndarray, ox: float, oy: float, res: float,
-    out: np.ndarray,
+    c: np.ndarray, p: np.ndarray, prefix: np.ndarray, clear: np.ndarray, ox: float, oy: float,
+    res: float, out: np.ndarray,
 ) -> None:  # fmt: skip
+    rows, cols = clear.shape
     for i in range(c.shape[0]):
         if not _cheap_ok(c, i, p):
             out[i] = False
+            continue
+        # Far from every obstacle: the disc of radius max(s, t) + margin around the centre is
+        # free, so is the ellipse's offset; no need for the exact test.
+        r = math.floor((c[i, 1] - oy) / res)
+        k = math.floor((c[i, 0] - ox) / res)
+        if 0 <= r < rows and 0 <= k < cols and clear[r, k] > max(c[i, 3], c[i, 4]) + p[9]:
+            out[i] = True
             continue
         out[i] = not grid_collides_one(
             c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], prefix, ox, oy, res, p[9]
@@ -165,17 +174,28 @@ class GridValidityChecker(_BaseChecker):
         super().__init__(space, world.bounds, margin)
         self.map = world
         self._prefix = occupancy_prefix(world.occupied)
+        self._clear = clearance_lower_bound(world)
 
     def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
         g = self.map
         ox, oy = g.origin
-        _valid_grid(configs, self._params, self._prefix, ox, oy, g.resolution, out)
+        _valid_grid(configs, self._params, self._prefix, self._clear, ox, oy, g.resolution, out)
 
     def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         g = self.map
         ox, oy = g.origin
         pre, res, m = self._prefix, g.resolution, self.margin
         return bool(grid_collides_one(x, y, theta, s, t, pre, ox, oy, res, m))
+
+
+def clearance_lower_bound(grid: OccupancyGrid) -> NDArray[np.float64]:
+    """Per cell, a lower bound on the distance from ANY point of it to the nearest occupied cell
+    or to the grid's outside: the distance between cell centres (exact Euclidean distance
+    transform) less a cell's diagonal (half of it from the point to its cell's centre, half from
+    the occupied cell's centre to its nearest point)."""
+    free = np.pad(~grid.occupied, 1, constant_values=False)
+    dist = ndimage.distance_transform_edt(free)[1:-1, 1:-1]
+    return np.ascontiguousarray((dist - math.sqrt(2.0)) * grid.resolution, dtype=np.float64)
 
 
 def make_checker(
