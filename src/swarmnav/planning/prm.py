@@ -141,7 +141,7 @@ class PRMPlanner:
         seed: int | None = 0,
         max_samples: int | None = None,
         chunk_states: int = CHUNK_STATES,
-        passage_fraction: float = 0.1,
+        passage_fraction: float = 0.3,
         world: Map | None = None,
         time_limit: float | None = 10.0,
         first_batch: int = 500,

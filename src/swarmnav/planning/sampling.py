@@ -9,12 +9,13 @@ and proposes ellipses threaded through them:
 1. rasterise free space (the grid itself, or the polygons at ``cell``) and take the Euclidean
    distance transform: clearance ``c`` and nearest obstacle point of every free cell;
 2. keep ridge cells (medial axis: a 4-neighbour's nearest obstacle point is more than ``c``
-   away from this cell's) with ``c`` between the smallest semi-axis and about the radius of the
-   smallest allowed circle: gaps the group can pass only by stretching;
+   away from this cell's) with ``c - margin`` between the smallest semi-axis and the largest:
+   gaps the group passes only in some orientations and shapes (a doorway), not in every one;
 3. drop corners: the passage's axis (perpendicular to the direction to the nearest obstacle)
    must be free for ``2 c`` both ways;
-4. propose ellipses with the narrow semi-axis at most ``c``, the long one along the axis, the
-   area just above the minimum, centred anywhere along the axis with the gap point inside.
+4. propose ellipses with the narrow semi-axis at most ``c - margin``, the long one along the
+   axis, the area just above the minimum, centred anywhere along the axis with the gap point
+   inside.
 
 Proposals still go through the exact validity checker; the raster only biases where to look.
 """
@@ -179,7 +180,7 @@ class PassageSampler:
         r_area = math.sqrt(space.min_area / math.pi)
         # Gaps measured from the obstacles: the ellipse itself must keep ``margin`` from them.
         c_min = min(s_lo, t_lo) + self.margin
-        c_max = max(r_area, 0.5 * min(s_hi, t_hi)) + self.margin
+        c_max = max(r_area, max(s_hi, t_hi)) + self.margin
         cand = free & (dist >= c_min) & (dist <= c_max)
         ridge = np.zeros_like(cand)
         for axis in (0, 1):
