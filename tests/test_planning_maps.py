@@ -19,7 +19,7 @@ from shapely.strtree import STRtree
 from _util import one_line_error, swarmnav
 from swarmnav.planning.map_bench import MapBenchSetup, bench_map
 from swarmnav.planning.mapgen import generate_map
-from swarmnav.planning.maps import OccupancyGrid
+from swarmnav.planning.maps import OccupancyGrid, load_occupancy_grid
 from swarmnav.planning.motion import motion_states
 from swarmnav.planning.planner import make_planner
 from swarmnav.planning.sampling import FreeSpaceSampler
@@ -181,9 +181,11 @@ def test_bench_map_rows_and_summary():
 
 
 def test_plan_on_a_map_derives_the_group_defaults(tmp_path: Path):
-    gen = generate_map("pillars", seed=2)
-    yaml_path = gen.write(tmp_path / "arena.yaml")
-    grid = gen.grid()
+    made = swarmnav("make-map", "pillars", "--seed", "2", "--out", "maps/arena.yaml", cwd=tmp_path)
+    assert made.returncode == 0 and "written to maps/arena.yaml" in made.stdout, made.stderr
+    yaml_path = tmp_path / "maps" / "arena.yaml"
+    grid = load_occupancy_grid(yaml_path)
+    assert np.array_equal(grid.occupied, generate_map("pillars", seed=2).grid().occupied)
     setup = MapBenchSetup(grid, 20, RADIUS)
     problem = setup.pairs(1, seed=0)[0]
     start = ",".join(f"{v:.6f}" for v in problem.start[:2])
@@ -215,9 +217,18 @@ def test_plan_on_a_map_derives_the_group_defaults(tmp_path: Path):
         (["--radius", "-1"], "--radius"),
         (["--start", "1,2,3"], "--start"),
         (["--robots", "0"], "--robots"),
+        (["--planner", "nope"], "--planner"),
     ],
 )
 def test_plan_bad_options_one_line(tmp_path: Path, args, needle):
     yaml_path = generate_map("pillars", seed=2).write(tmp_path / "arena.yaml")
     base = ["plan", str(yaml_path), "--start", "2,2", "--goal", "10,10"]
     one_line_error(swarmnav(*base, *args, cwd=tmp_path), needle)
+
+
+def test_make_map_bad_options_one_line(tmp_path: Path):
+    one_line_error(swarmnav("make-map", "kitchen", cwd=tmp_path), "KIND")
+    one_line_error(swarmnav("make-map", "office", "--out", "m.txt", cwd=tmp_path), "--out")
+    one_line_error(swarmnav("make-map", "office", "--resolution", "1", cwd=tmp_path),
+                   "--resolution")  # fmt: skip
+    assert not list(tmp_path.iterdir())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -223,3 +224,34 @@ def plan(
               f"{echo}; results in {out}/")  # fmt: skip
     else:
         print(f"path not found: {result.message}; {echo}; results in {out}/")
+
+
+class MapKind(StrEnum):
+    office = "office"
+    warehouse = "warehouse"
+    pillars = "pillars"
+
+
+@app.command("make-map")
+def make_map(
+    kind: Annotated[MapKind, typer.Argument(help="office, warehouse or pillars.")],
+    out_file: Annotated[
+        str, typer.Option("--out", help="The map's YAML file (its PGM is written beside it).")
+    ] = "maps/map.yaml",
+    seed: Annotated[int, typer.Option(help="Random seed.", min=0)] = 0,
+    resolution: Annotated[float, typer.Option(help="Metres per cell.", min=0.02, max=0.2)] = 0.05,
+) -> None:
+    """Write a generated occupancy map in the ROS map_server format (YAML + PGM)."""
+    from swarmnav.planning.mapgen import FREE, UNKNOWN, generate_map
+
+    path = check_out_file(out_file, "--out")
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        fail(f"--out: {path}: a map's file ends in .yaml or .yml")
+    check_out_file(path.with_suffix(".pgm"), "--out")
+    gen = generate_map(kind.value, seed, resolution)
+    gen.write(path)
+    h, w = gen.cells.shape
+    free = float((gen.cells == FREE).mean())
+    unknown = float((gen.cells == UNKNOWN).mean())
+    print(f"{kind.value} map, seed {seed}: {w} x {h} cells of {resolution:g} m, {free:.0%} free, "
+          f"{unknown:.0%} unknown; written to {path} and {path.with_suffix('.pgm')}")  # fmt: skip

@@ -29,12 +29,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from PIL import Image
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from swarmnav.planning.maps import OccupancyGrid
+from swarmnav.planning.maps import OccupancyGrid, write_map_pair
 
 #: The kinds of map ``generate_map`` makes.
 MAP_KINDS = ("office", "warehouse", "pillars")
@@ -81,20 +80,7 @@ class GeneratedMap:
 
     def write(self, yaml_path: str | Path) -> Path:
         """Write a map_server pair (YAML + PGM named after it, top row first); returns the YAML."""
-        yaml_path = Path(yaml_path)
-        image_name = yaml_path.with_suffix(".pgm").name
-        pixels = np.ascontiguousarray(np.flipud(self.cells), dtype=np.uint8)
-        Image.fromarray(pixels, mode="L").save(yaml_path.parent / image_name)
-        yaml_path.write_text(
-            f"image: {image_name}\n"
-            f"resolution: {self.resolution!r}\n"
-            f"origin: [{self.origin[0]!r}, {self.origin[1]!r}, 0.0]\n"
-            "negate: 0\n"
-            "occupied_thresh: 0.65\n"
-            "free_thresh: 0.196\n"
-            "mode: trinary\n"
-        )
-        return yaml_path
+        return write_map_pair(yaml_path, self.cells, self.resolution, self.origin)
 
 
 # -- map generation ---------------------------------------------------------------------------

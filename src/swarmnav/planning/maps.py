@@ -23,7 +23,7 @@ from PIL import Image, UnidentifiedImageError
 from shapely.geometry import Polygon, box
 from shapely.validation import explain_validity
 
-from swarmnav.io import InputError, load_yaml, read_text
+from swarmnav.io import InputError, atomic_save, atomic_write_text, load_yaml, read_text
 
 #: The largest map image read, in pixels (a 7000 x 7000 grid; held as float64 while read).
 MAX_MAP_PIXELS = 50_000_000
@@ -282,23 +282,39 @@ def load_occupancy_grid(path: str | Path) -> OccupancyGrid:
     )
 
 
-def write_ros_map(path: str | Path, grid: OccupancyGrid, image_name: str | None = None) -> Path:
-    """Write ``grid`` as a ROS map: binary PGM (occupied 0, free 254) and its YAML."""
+def write_map_pair(
+    path: str | Path,
+    pixels_bottom_first: NDArray[np.uint8],
+    resolution: float,
+    origin: tuple[float, float],
+    image_name: str | None = None,
+) -> Path:
+    """Write a ROS map_server pair: the PGM of ``pixels_bottom_first`` (row 0 = lowest y; stored
+    top row first, as map_server reads it) and its YAML (trinary, negate 0), each atomically,
+    the YAML last. Returns the YAML's path."""
     yaml_path = Path(path)
     image_name = image_name or yaml_path.with_suffix(".pgm").name
-    pixels = np.where(np.flipud(grid.occupied), 0, 254).astype(np.uint8)
-    Image.fromarray(pixels).save(yaml_path.parent / image_name)
+    pixels = np.ascontiguousarray(np.flipud(pixels_bottom_first), dtype=np.uint8)
+    atomic_save(yaml_path.parent / image_name,
+                lambda tmp: Image.fromarray(pixels, mode="L").save(tmp, format="PPM"))  # fmt: skip
     # Written by hand rather than yaml.dump so the origin stays on one line, as ROS tools do.
-    yaml_path.write_text(
+    atomic_write_text(
+        yaml_path,
         f"image: {image_name}\n"
-        f"resolution: {grid.resolution!r}\n"
-        f"origin: [{grid.origin[0]!r}, {grid.origin[1]!r}, 0.0]\n"
+        f"resolution: {float(resolution)!r}\n"
+        f"origin: [{float(origin[0])!r}, {float(origin[1])!r}, 0.0]\n"
         "negate: 0\n"
         "occupied_thresh: 0.65\n"
         "free_thresh: 0.196\n"
-        "mode: trinary\n"
+        "mode: trinary\n",
     )
     return yaml_path
+
+
+def write_ros_map(path: str | Path, grid: OccupancyGrid, image_name: str | None = None) -> Path:
+    """Write ``grid`` as a ROS map: binary PGM (occupied 0, free 254) and its YAML."""
+    pixels = np.where(grid.occupied, 0, 254).astype(np.uint8)
+    return write_map_pair(path, pixels, grid.resolution, grid.origin, image_name)
 
 
 # -- the bundled map --------------------------------------------------------------------------
