@@ -17,9 +17,10 @@ def _run(name: str, *args: str) -> str:
     return r.stdout
 
 
-def test_there_are_the_three_examples():
+def test_there_are_the_four_examples():
     assert {p.name for p in EXAMPLES.glob("*.py")} >= {
-        "world_loop.py", "controller_double_integrator.py", "custom_group_hook.py"}  # fmt: skip
+        "world_loop.py", "controller_double_integrator.py", "custom_group_hook.py",
+        "plan_on_a_map.py"}  # fmt: skip
 
 
 def test_world_loop(tmp_path):
@@ -41,3 +42,12 @@ def test_custom_group_hook():
     assert out.count("completed True") == 2 and "contacts 0" in out
     drift = float(re.search(r"up to ([0-9.]+) m", out).group(1))
     assert drift > 0.2
+
+
+def test_plan_on_a_map(tmp_path):
+    out = _run("plan_on_a_map.py", str(tmp_path))
+    m = re.search(r"the centre travels ([0-9.]+) m \(the roadmap's path: ([0-9.]+) m\)", out)
+    assert m and float(m.group(1)) <= float(m.group(2))
+    assert "margin 0.237 m" in out
+    assert (tmp_path / "plan.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "office.yaml").exists() and (tmp_path / "office.pgm").exists()

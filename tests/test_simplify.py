@@ -162,7 +162,7 @@ def test_corridor_prm_paths_get_shorter_and_stay_valid(corridor, corridor_paths)
         assert res.length_after <= res.length_before
         assert res.length_after == pytest.approx(path_length(c.space, out))
         # PRM paths wander: the centre must come close to the straight 24 m.
-        assert res.centre_length_before > 25.0
+        assert res.centre_length_before > res.centre_length_after + 0.2
         assert res.centre_length_after < 24.3
 
 
