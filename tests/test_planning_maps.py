@@ -22,6 +22,7 @@ from swarmnav.planning.mapgen import generate_map
 from swarmnav.planning.maps import OccupancyGrid, load_occupancy_grid
 from swarmnav.planning.motion import motion_states
 from swarmnav.planning.planner import make_planner
+from swarmnav.planning.problem import PlanningProblem
 from swarmnav.planning.sampling import FreeSpaceSampler
 
 TOL = 1e-4
@@ -232,3 +233,23 @@ def test_make_map_bad_options_one_line(tmp_path: Path):
     one_line_error(swarmnav("make-map", "office", "--resolution", "1", cwd=tmp_path),
                    "--resolution")  # fmt: skip
     assert not list(tmp_path.iterdir())
+
+
+def test_an_invalid_start_or_goal_says_why(office):
+    setup = MapBenchSetup(office, 12, RADIUS)
+    good = setup.pairs(1, seed=0)[0]
+    c = setup.circle
+    planner = make_planner("prm", setup.space, setup.checker, world=office)
+    cases = [
+        ([*office.origin, 0.0, c, c], "start", "map's edge"),
+        ([good.start[0], good.start[1], 0.0, 0.01, 0.01], "start", "shape bounds"),
+        ([good.start[0], good.start[1], 0.0, 0.08, 0.08], "start", "area"),
+    ]
+    # A goal in the unknown surround, far enough from the map's edge.
+    xmin, ymin = office.bounds[:2]
+    cases.append(([xmin + 2.0, ymin + 2.0, 0.0, c, c], "goal", "of an obstacle or unknown space"))
+    for config, which, needle in cases:
+        start, goal = (config, good.goal) if which == "start" else (good.start, config)
+        res = planner.plan(PlanningProblem(start, goal))
+        assert not res.found and res.message.startswith(f"{which} configuration is invalid: ")
+        assert needle in res.message, res.message

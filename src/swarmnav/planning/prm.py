@@ -350,10 +350,9 @@ class PRMPlanner:
 
         empty = np.zeros((0, 5))
         valid = self.checker.is_valid(np.stack((start, goal)))
-        if not valid[0]:
-            return done(False, empty, math.inf, "start configuration is invalid")
-        if not valid[1]:
-            return done(False, empty, math.inf, "goal configuration is invalid")
+        for ok, which, config in ((valid[0], "start", start), (valid[1], "goal", goal)):
+            if not ok:
+                return done(False, empty, math.inf, invalid_message(self.checker, which, config))
         # The straight motion is the geodesic of this flat metric: if valid, it is optimal.
         if check_motions(self.space, self.checker, start[None], goal[None], self.resolution)[0]:
             path = unwrap_thetas(np.stack((start, goal)))
@@ -413,10 +412,9 @@ class PRMPlanner:
 
         empty = np.zeros((0, 5))
         valid = self.checker.is_valid(np.stack((start, goal)))
-        if not valid[0]:
-            return done(False, empty, "start configuration is invalid")
-        if not valid[1]:
-            return done(False, empty, "goal configuration is invalid")
+        for ok, which, config in ((valid[0], "start", start), (valid[1], "goal", goal)):
+            if not ok:
+                return done(False, empty, invalid_message(self.checker, which, config))
         # The straight motion is the geodesic of this flat metric: if valid, it is optimal.
         if check_motions(self.space, self.checker, start[None], goal[None], self.resolution)[0]:
             return done(True, unwrap_thetas(np.stack((start, goal))))
@@ -541,6 +539,13 @@ class PRMPlanner:
 
     def _prefer(self) -> ValidityChecker | None:
         return preferred_checker(self.space, self.checker, self.world, self.prefer_clearance)
+
+
+def invalid_message(checker: ValidityChecker, which: str, config: FloatArray) -> str:
+    """``"start configuration is invalid: why"`` (the why when the checker can tell)."""
+    why = getattr(checker, "why_invalid", None)
+    reason = why(*(float(v) for v in config)) if why is not None else ""
+    return f"{which} configuration is invalid" + (f": {reason}" if reason else "")
 
 
 def preferred_checker(

@@ -127,23 +127,27 @@ class _BaseChecker:
 
         For callers that can only test one state at a time, such as OMPL's planners.
         """
+        return not self.why_invalid(x, y, theta, s, t)
+
+    def why_invalid(self, x: float, y: float, theta: float, s: float, t: float) -> str:
+        """Why one configuration is invalid, for a user ("" when it is valid)."""
         sp = self.space
-        if not (
-            sp.s_bounds[0] <= s <= sp.s_bounds[1]
-            and sp.t_bounds[0] <= t <= sp.t_bounds[1]
-            and math.pi * s * t >= sp.min_area
-            and math.isfinite(x)
-            and math.isfinite(y)
-            and math.isfinite(theta)
-        ):
-            return False
+        if not all(math.isfinite(v) for v in (x, y, theta, s, t)):
+            return "its numbers are not all finite"
+        if not (sp.s_bounds[0] <= s <= sp.s_bounds[1] and sp.t_bounds[0] <= t <= sp.t_bounds[1]):
+            return (f"its semi-axes ({s:g}, {t:g}) are outside the shape bounds "
+                    f"[{sp.s_bounds[0]:g}, {sp.s_bounds[1]:g}]")  # fmt: skip
+        if not math.pi * s * t >= sp.min_area:
+            return f"its area {math.pi * s * t:.4g} is below the group's least {sp.min_area:.4g}"
         co, si = math.cos(theta), math.sin(theta)
         hx = math.hypot(s * co, t * si) + self.margin
         hy = math.hypot(s * si, t * co) + self.margin
         xmin, ymin, xmax, ymax = self.world_bounds
         if x - hx < xmin or x + hx > xmax or y - hy < ymin or y + hy > ymax:
-            return False
-        return not self._collides_one(x, y, theta, s, t)
+            return f"it is not {self.margin:g} m inside the map's edge"
+        if self._collides_one(x, y, theta, s, t):
+            return f"it comes within the margin ({self.margin:g} m) of an obstacle or unknown space"
+        return ""
 
     def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         raise NotImplementedError
