@@ -1,10 +1,12 @@
 """Shared helpers of the tests."""
 
+import math
 import subprocess
 import sys
 import textwrap
 
 import numpy as np
+import shapely
 
 #: A small valid scenario file: 8 robots, one group, 60 steps.
 GOOD = textwrap.dedent(
@@ -46,3 +48,17 @@ def one_line_error(r: subprocess.CompletedProcess, starts: str) -> None:
     assert len(lines) == 1, r.stderr
     assert lines[0].startswith(f"error: {starts}"), lines[0]
     assert "Traceback" not in r.stderr
+
+
+def ellipse_polygons(
+    configs: np.ndarray, n: int, grow: float | np.ndarray = 0.0, outer: bool = False
+) -> np.ndarray:
+    """Shapely n-gons of the ellipses ``[x, y, theta, s, t]`` with semi-axes ``s + grow``,
+    ``t + grow``: inscribed (vertices on the boundary), or with ``outer`` circumscribed (the
+    affine image of a polygon around the unit circle, so it contains the ellipse)."""
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    scale = 1.0 / math.cos(math.pi / n) if outer else 1.0
+    x, y, th, s, t = (configs[:, i : i + 1] for i in range(5))
+    lx, ly = (s + grow) * np.cos(a) * scale, (t + grow) * np.sin(a) * scale
+    c, sn = np.cos(th), np.sin(th)
+    return shapely.polygons(np.stack((x + c * lx - sn * ly, y + sn * lx + c * ly), axis=-1))

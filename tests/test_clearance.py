@@ -15,6 +15,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
+from _util import ellipse_polygons
 from swarmnav.geometry.obstacles import (
     PolygonSet,
     ellipse_grid_collide,
@@ -37,11 +38,7 @@ MARGINS = (0.0, 0.01, 0.1, 0.4, 2.5)  # 2.5 m: larger than every ellipse below
 
 def ellipse_polys(configs: np.ndarray) -> np.ndarray:
     """Shapely N_GON-gons inscribed in the ellipses (vertices on the true boundary)."""
-    a = np.linspace(0.0, 2 * math.pi, N_GON, endpoint=False)
-    x, y, th, s, t = (configs[:, i : i + 1] for i in range(5))
-    lx, ly = s * np.cos(a), t * np.sin(a)
-    c, sn = np.cos(th), np.sin(th)
-    return shapely.polygons(np.stack((x + c * lx - sn * ly, y + sn * lx + c * ly), axis=-1))
+    return ellipse_polygons(configs, N_GON)
 
 
 def tolerance(configs: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
+from _util import ellipse_polygons
 from swarmnav.geometry.obstacles import (
     PolygonSet,
     ellipse_grid_collide,
@@ -23,12 +24,7 @@ N_GON = 2000
 
 def ellipse_polys(configs: np.ndarray, grow: float = 0.0) -> np.ndarray:
     """Shapely 2000-gons of the ellipses with semi-axes (s + grow, t + grow)."""
-    a = np.linspace(0.0, 2 * math.pi, N_GON, endpoint=False)
-    x, y, th, s, t = (configs[:, i : i + 1] for i in range(5))
-    lx, ly = (s + grow) * np.cos(a), (t + grow) * np.sin(a)
-    c, sn = np.cos(th), np.sin(th)
-    ring = np.stack((x + c * lx - sn * ly, y + sn * lx + c * ly), axis=-1)
-    return shapely.polygons(ring)
+    return ellipse_polygons(configs, N_GON, grow)
 
 
 def definite_truth(configs: np.ndarray, target, rel: float = 1e-3):

@@ -16,7 +16,7 @@ import pytest
 import shapely
 from shapely.strtree import STRtree
 
-from _util import one_line_error, swarmnav
+from _util import ellipse_polygons, one_line_error, swarmnav
 from swarmnav.planning.map_bench import MapBenchSetup, bench_map
 from swarmnav.planning.mapgen import generate_map
 from swarmnav.planning.maps import OccupancyGrid, load_occupancy_grid
@@ -31,14 +31,8 @@ RESOLUTION = 0.05
 
 
 def outer_ellipses(configs: np.ndarray, n: int = 256) -> np.ndarray:
-    """Polygons that contain the ellipses: the affine image of a polygon around the unit circle
-    (vertices at 1 / cos(pi / n))."""
-    ang = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    ux, uy = np.cos(ang) / math.cos(math.pi / n), np.sin(ang) / math.cos(math.pi / n)
-    x, y, th, s, t = (configs[:, k : k + 1] for k in range(5))
-    px = x + s * ux * np.cos(th) - t * uy * np.sin(th)
-    py = y + s * ux * np.sin(th) + t * uy * np.cos(th)
-    return shapely.polygons(np.stack((px, py), axis=-1))
+    """Polygons that contain the ellipses."""
+    return ellipse_polygons(configs, n, outer=True)
 
 
 class ShapelyGrid:

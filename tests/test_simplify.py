@@ -10,6 +10,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
+from _util import ellipse_polygons
 from swarmnav.planning.maps import PolygonMap
 from swarmnav.planning.motion import path_is_valid
 from swarmnav.planning.prm import PRMPlanner
@@ -37,11 +38,7 @@ def dense_states(space: EllipseStateSpace, path: np.ndarray, resolution: float) 
 
 
 def ellipse_polys(c: np.ndarray) -> np.ndarray:
-    a = np.linspace(0.0, 2 * math.pi, N_GON, endpoint=False)
-    x, y, th, s, t = (c[:, i : i + 1] for i in range(5))
-    lx, ly = s * np.cos(a), t * np.sin(a)
-    co, si = np.cos(th), np.sin(th)
-    return shapely.polygons(np.stack((x + co * lx - si * ly, y + si * lx + co * ly), axis=-1))
+    return ellipse_polygons(c, N_GON)
 
 
 def shapely_clearance(world: PolygonMap, space, path, resolution) -> tuple[float, bool]:
