@@ -1,0 +1,330 @@
+"""``swarmnav ros2``: the controller driving a fleet of real (or simulated) robots over ROS 2.
+
+Every period (``rate`` Hz) the bridge reads each robot's last ``nav_msgs/Odometry`` (from
+``/<robot>/odom``), computes eq. 4's acceleration ``u`` for every robot whose pose is fresh,
+turns it into a velocity command and publishes it as ``geometry_msgs/Twist`` on
+``/<robot>/cmd_vel``; then it advances the groups' ellipses by the period and publishes them
+as a ``visualization_msgs/MarkerArray`` on ``/swarmnav/ellipses``.
+
+Zero-Twist guarantees: a robot whose last pose is older than ``timeout`` seconds (or that has
+not reported yet) is sent a zero Twist every period; on SIGINT or SIGTERM every robot is sent
+a zero Twist before the bridge exits (it waits, up to a second, for the robots to have it).
+
+The pure pieces (the velocity command, the differential-drive mapping, the ellipse outline)
+are functions here, tested without ROS.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmnav.control.controller import Controller
+from swarmnav.scenario import Scenario
+from swarmnav.sim.placement import initial_state
+
+FloatArray = NDArray[np.float64]
+
+#: Topic names: ``pattern.format(robot=name)``.
+ODOM_PATTERN = "/{robot}/odom"
+CMD_PATTERN = "/{robot}/cmd_vel"
+ELLIPSES_TOPIC = "/swarmnav/ellipses"
+
+
+# -- pure pieces --------------------------------------------------------------------------------
+def velocity_command(u: FloatArray, velocity: FloatArray, period: float,
+                     max_speed: float) -> FloatArray:  # fmt: skip
+    """The velocity to command for a period: ``v + u * period`` (eq. 4's acceleration integrated
+    over the period from the measured velocity), each row's norm limited to ``max_speed``
+    (``<= 0``: no limit). ``u``, ``velocity``: ``(N, 2)``."""
+    v = np.asarray(velocity, dtype=float) + np.asarray(u, dtype=float) * float(period)
+    if max_speed > 0:
+        speed = np.linalg.norm(v, axis=-1, keepdims=True)
+        v = v * np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
+    return v
+
+
+def point_ahead(x: float, y: float, yaw: float, lookahead: float) -> tuple[float, float]:
+    """The point ``lookahead`` ahead of a differential-drive robot's axle centre."""
+    return x + lookahead * math.cos(yaw), y + lookahead * math.sin(yaw)
+
+
+def point_ahead_velocity(linear: float, angular: float, yaw: float,
+                         lookahead: float) -> tuple[float, float]:  # fmt: skip
+    """The world-frame velocity of the point ``lookahead`` ahead of the axle, given the robot's
+    forward speed ``linear`` and turn rate ``angular``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return linear * c - lookahead * angular * s, linear * s + lookahead * angular * c
+
+
+def unicycle_command(vx: float, vy: float, yaw: float, lookahead: float) -> tuple[float, float]:
+    """Feedback linearisation of a differential-drive (unicycle) robot about the point
+    ``lookahead > 0`` ahead of its axle: the forward speed and turn rate ``(v, omega)`` that
+    give that point the world-frame velocity ``(vx, vy)``.
+
+    The point ``p = q + l (cos yaw, sin yaw)`` moves at ``dp/dt = R(yaw) [v, l omega]``, and
+    ``R(yaw)`` is a rotation, so ``[v, omega] = [c vx + s vy, (-s vx + c vy) / l]``: the point
+    is a fully actuated (single-integrator) robot, which eq. 4's command then drives.
+    """
+    if lookahead <= 0:
+        raise ValueError("lookahead must be > 0")
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * vx + s * vy, (-s * vx + c * vy) / lookahead
+
+
+def ellipse_outline(params: Sequence[float], n: int = 48) -> FloatArray:
+    """``n + 1`` points of the ellipse ``[x, y, theta, s, t]`` (closed: the last is the first)."""
+    x, y, theta, s, t = (float(v) for v in params)
+    a = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    c, si = math.cos(theta), math.sin(theta)
+    ex, ey = s * np.cos(a), t * np.sin(a)
+    return np.column_stack([x + c * ex - si * ey, y + si * ex + c * ey])
+
+
+def yaw_of(q: Any) -> float:
+    """The yaw of a quaternion message (``x, y, z, w``)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def robot_names(n: int, names: str | None = None, pattern: str = "robot{i}") -> list[str]:
+    """The fleet's names: ``names`` (comma separated, ``n`` of them) or ``pattern`` for
+    ``i = 0 .. n-1``."""
+    if names:
+        out = [x.strip() for x in names.split(",") if x.strip()]
+        if len(out) != n:
+            raise ValueError(f"expected {n} robot names (the scenario's robots), got {len(out)}")
+        return out
+    return [pattern.format(i=i) for i in range(n)]
+
+
+# -- the bridge ---------------------------------------------------------------------------------
+@dataclass
+class BridgeOptions:
+    rate: float = 20.0  # commands per second
+    timeout: float = 0.5  # seconds: a pose older than this stops its robot
+    max_speed: float | None = None  # None: the scenario's simulation.max_speed
+    drive: str = "holonomic"  # or "diff": feedback linearisation about a point ahead
+    lookahead: float = 0.1  # metres, for drive == "diff"
+    frame_id: str = "odom"
+    odom_pattern: str = ODOM_PATTERN
+    cmd_pattern: str = CMD_PATTERN
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Pose:
+    stamp: float = -math.inf  # time.monotonic() of arrival
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    vx: float = 0.0  # world frame
+    vy: float = 0.0
+    angular: float = 0.0
+
+
+class Bridge:
+    """The controller of ``scenario`` driving the robots ``names`` over ROS 2 (``node``)."""
+
+    def __init__(self, rclpy: Any, scenario: Scenario, names: list[str],
+                 options: BridgeOptions) -> None:  # fmt: skip
+        from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Odometry
+        from visualization_msgs.msg import MarkerArray
+
+        if options.rate <= 0 or options.timeout <= 0:
+            raise ValueError("rate and timeout must be > 0")
+        if options.drive not in ("holonomic", "diff"):
+            raise ValueError("drive must be holonomic or diff")
+        self._Twist = Twist
+        self.options = options
+        self.scenario = scenario
+        self.names = names
+        self.controller = Controller.from_scenario(scenario)
+        state, _ = initial_state(scenario)
+        if len(state.group) != len(names):
+            raise ValueError(f"the scenario has {len(state.group)} robots, got {len(names)} names")
+        self.group = state.group.copy()
+        self.radius = np.asarray(state.radius, dtype=float).copy()
+        sim = scenario.simulation
+        self.max_speed = sim.max_speed if options.max_speed is None else options.max_speed
+        self.period = 1.0 / options.rate
+        self.poses = [_Pose() for _ in names]
+        self.started = False  # the controller runs once every robot has reported
+        self.node = rclpy.create_node("swarmnav_bridge")
+        self.cmd = [self.node.create_publisher(Twist, options.cmd_pattern.format(robot=n), 10)
+                    for n in names]  # fmt: skip
+        self.markers = self.node.create_publisher(MarkerArray, ELLIPSES_TOPIC, 1)
+        self._subs = [
+            self.node.create_subscription(
+                Odometry, options.odom_pattern.format(robot=n), self._on_odom(i), 10
+            )
+            for i, n in enumerate(names)
+        ]
+        self.timer = self.node.create_timer(self.period, self.tick)
+
+    def _on_odom(self, i: int) -> Callable[[Any], None]:
+        def receive(msg: Any) -> None:
+            p = self.poses[i]
+            pose, tw = msg.pose.pose, msg.twist.twist
+            p.yaw = yaw_of(pose.orientation)
+            c, s = math.cos(p.yaw), math.sin(p.yaw)
+            p.x, p.y = pose.position.x, pose.position.y
+            # nav_msgs/Odometry's twist is in the child (body) frame.
+            p.vx = c * tw.linear.x - s * tw.linear.y
+            p.vy = s * tw.linear.x + c * tw.linear.y
+            p.angular = tw.angular.z
+            p.stamp = time.monotonic()
+
+        return receive
+
+    def measured(self) -> tuple[FloatArray, FloatArray]:
+        """The controlled points' positions and world-frame velocities, ``(N, 2)`` each (the
+        point ahead of the axle for differential-drive robots)."""
+        o = self.options
+        pos, vel = np.zeros((len(self.names), 2)), np.zeros((len(self.names), 2))
+        for i, p in enumerate(self.poses):
+            if o.drive == "diff":
+                pos[i] = point_ahead(p.x, p.y, p.yaw, o.lookahead)
+                c, s = math.cos(p.yaw), math.sin(p.yaw)
+                forward = c * p.vx + s * p.vy
+                vel[i] = point_ahead_velocity(forward, p.angular, p.yaw, o.lookahead)
+            else:
+                pos[i], vel[i] = (p.x, p.y), (p.vx, p.vy)
+        return pos, vel
+
+    def twist(self, i: int, v: FloatArray) -> Any:
+        """The Twist giving robot ``i`` the world-frame velocity ``v`` (in its body frame)."""
+        msg = self._Twist()
+        yaw = self.poses[i].yaw
+        if self.options.drive == "diff":
+            msg.linear.x, msg.angular.z = unicycle_command(v[0], v[1], yaw, self.options.lookahead)
+        else:
+            c, s = math.cos(yaw), math.sin(yaw)
+            msg.linear.x, msg.linear.y = c * v[0] + s * v[1], -s * v[0] + c * v[1]
+        return msg
+
+    def tick(self) -> None:
+        """One period: commands (zero for the stale), the ellipses advanced and published."""
+        now = time.monotonic()
+        seen = np.array([math.isfinite(p.stamp) for p in self.poses])
+        fresh = np.array([now - p.stamp <= self.options.timeout for p in self.poses])
+        self.started = self.started or bool(seen.all())
+        v = np.zeros((len(self.names), 2))
+        if self.started and fresh.any():
+            pos, vel = self.measured()
+            # Every robot seen is in the field (a stale one as an obstacle where it was last).
+            idx = np.flatnonzero(seen)
+            u = self.controller.commands(pos[idx], vel[idx], self.group[idx], self.radius[idx])
+            v[idx] = velocity_command(u, vel[idx], self.period, self.max_speed)
+        for i, pub in enumerate(self.cmd):
+            pub.publish(self.twist(i, v[i]) if fresh[i] and self.started else self._Twist())
+        if self.started:
+            self.controller.advance(self.period)
+        self.publish_ellipses()
+
+    def publish_ellipses(self) -> None:
+        from geometry_msgs.msg import Point
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        out = MarkerArray()
+        stamp = self.node.get_clock().now().to_msg()
+        for g, params in enumerate(self.controller.params):
+            m = Marker()
+            m.header.frame_id = self.options.frame_id
+            m.header.stamp = stamp
+            m.ns, m.id = "swarmnav_ellipses", g
+            m.type, m.action = Marker.LINE_STRIP, Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.scale.x = 0.03
+            m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.5, 1.0, 1.0
+            m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in ellipse_outline(params)]
+            out.markers.append(m)
+        self.markers.publish(out)
+
+    def stop_all(self, wait: float = 1.0) -> None:
+        """A zero Twist to every robot, then wait (up to ``wait`` s) for it to be received."""
+        for pub in self.cmd:
+            pub.publish(self._Twist())
+        deadline = time.monotonic() + wait
+        for pub in self.cmd:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                from rclpy.duration import Duration
+
+                pub.wait_for_all_acked(Duration(seconds=left))
+            except Exception:  # best effort: the zero was sent
+                pass
+
+
+# -- running ------------------------------------------------------------------------------------
+def die_with_parent() -> None:
+    """Ask the kernel to send this process SIGTERM when its parent exits (Linux), so that it
+    stops its robots and never outlives whoever started it."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+
+def init_ros(rclpy: Any) -> Any:
+    """``rclpy.init`` without its own signal handlers (ours stop the robots first)."""
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    return rclpy
+
+
+def spin_until_signal(rclpy: Any, node: Any, on_stop: Callable[[], None],
+                      duration: float | None = None) -> int:  # fmt: skip
+    """Spin ``node`` until SIGINT or SIGTERM (or ``duration`` seconds), then ``on_stop()``.
+    Returns the signal number, or 0."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    got: list[int] = []
+
+    def handler(signum: int, _frame: Any) -> None:
+        got.append(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    end = math.inf if duration is None else time.monotonic() + duration
+    try:
+        while not got and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        try:
+            on_stop()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            executor.shutdown()
+    return got[0] if got else 0
+
+
+def run_bridge(scenario: Scenario, names: list[str], options: BridgeOptions,
+               duration: float | None = None) -> int:  # fmt: skip
+    """Run the bridge until a signal (or ``duration``); the robots get a zero Twist at the end."""
+    from swarmnav.ros2.env import load_rclpy
+
+    rclpy = init_ros(load_rclpy())
+    try:
+        bridge = Bridge(rclpy, scenario, names, options)
+        try:
+            return spin_until_signal(rclpy, bridge.node, bridge.stop_all, duration)
+        finally:
+            bridge.node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

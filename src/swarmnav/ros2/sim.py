@@ -1,0 +1,169 @@
+"""``swarmnav ros2-sim``: a scenario's fleet simulated behind the bridge's topics.
+
+The simulator subscribes to each robot's ``geometry_msgs/Twist`` on ``/<robot>/cmd_vel``,
+moves the robots with the scenario's robot model (``make_robot_model``, the seam: the
+double integrators ``ControlLoop`` and ``World`` build by default) and publishes each robot's
+``nav_msgs/Odometry`` on ``/<robot>/odom`` at a fixed rate. For double integrators a Twist is a
+velocity command, which ``track_velocity`` follows (an acceleration towards it, within the
+model's limits). A robot whose last command is older than ``cmd_timeout`` is driven to rest,
+as a real robot's watchdog would.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmnav.ros2.bridge import CMD_PATTERN, ODOM_PATTERN, init_ros, spin_until_signal
+from swarmnav.scenario import Scenario
+from swarmnav.sim.placement import initial_state
+from swarmnav.sim.robots import DoubleIntegrator, RobotModel
+from swarmnav.sim.state import SwarmState
+
+FloatArray = np.ndarray
+
+
+def double_integrators(scenario: Scenario, state: SwarmState) -> RobotModel:
+    """The default robot model: the scenario's double integrators, as ``ControlLoop`` builds
+    them (``swarmnav.sim.loop.make_engine``, reference engine)."""
+    sim = scenario.simulation
+    return DoubleIntegrator(state.positions, state.velocities, state.radius, sim.max_speed,
+                            sim.max_accel, engine="reference")  # fmt: skip
+
+
+def track_velocity(model: RobotModel, wanted: FloatArray, dt: float) -> FloatArray:
+    """Commands (accelerations) that bring each robot's velocity to ``wanted`` (``(N, 2)``,
+    world frame) within a step, as far as the model's acceleration limit allows."""
+    return (np.asarray(wanted, dtype=float) - model.velocities) / dt
+
+
+#: The seam: scenario and initial state -> the robot model the simulator moves.
+RobotModelFactory = Callable[[Scenario, SwarmState], RobotModel]
+#: Robot model, the commanded world-frame velocities and dt -> the model's commands.
+TwistTracker = Callable[[RobotModel, FloatArray, float], FloatArray]
+
+
+@dataclass
+class SimOptions:
+    rate: float = 20.0  # odometry messages per second
+    cmd_timeout: float = 0.5  # seconds without a command: the robot is brought to rest
+    frame_id: str = "odom"
+    odom_pattern: str = ODOM_PATTERN
+    cmd_pattern: str = CMD_PATTERN
+    drop_odom: dict[str, float] = field(default_factory=dict)  # robot -> stop after T s
+    out: Path | None = None  # final state as JSON, on exit
+
+
+class FleetSim:
+    """The robots of ``scenario`` (named ``names``) moved by their model under ROS commands."""
+
+    def __init__(self, rclpy: Any, scenario: Scenario, names: list[str], options: SimOptions,
+                 make_robot_model: RobotModelFactory = double_integrators,
+                 tracker: TwistTracker = track_velocity) -> None:  # fmt: skip
+        from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Odometry
+
+        self._Odometry = Odometry
+        state, _ = initial_state(scenario)
+        if len(state.group) != len(names):
+            raise ValueError(f"the scenario has {len(state.group)} robots, got {len(names)} names")
+        unknown = set(options.drop_odom) - set(names)
+        if unknown:
+            raise ValueError(f"--drop-odom: no robot {sorted(unknown)[0]!r}")
+        self.names, self.options = names, options
+        self.model = make_robot_model(scenario, state)
+        self.tracker = tracker
+        self.dt = float(scenario.simulation.dt)
+        n = len(names)
+        self.wanted = np.zeros((n, 2))  # commanded world-frame velocities
+        self.cmd_stamp = np.full(n, -math.inf)
+        self.t0 = time.monotonic()
+        self.sim_time = 0.0
+        self.node = rclpy.create_node("swarmnav_sim")
+        self.odom = [self.node.create_publisher(Odometry, options.odom_pattern.format(robot=r),
+                                                10) for r in names]  # fmt: skip
+        self._subs = [self.node.create_subscription(Twist, options.cmd_pattern.format(robot=r),
+                                                    self._on_cmd(i), 10)
+                      for i, r in enumerate(names)]  # fmt: skip
+        self.step_timer = self.node.create_timer(self.dt, self.step)
+        self.odom_timer = self.node.create_timer(1.0 / options.rate, self.publish_odom)
+
+    def headings(self) -> FloatArray:
+        """Each robot's yaw: the model's ``headings`` if it has them, else 0 (holonomic)."""
+        h = getattr(self.model, "headings", None)
+        return np.zeros(len(self.names)) if h is None else np.asarray(h, dtype=float)
+
+    def _on_cmd(self, i: int) -> Callable[[Any], None]:
+        def receive(msg: Any) -> None:
+            yaw = float(self.headings()[i])
+            c, s = math.cos(yaw), math.sin(yaw)
+            # A Twist is in the robot's body frame.
+            self.wanted[i] = (c * msg.linear.x - s * msg.linear.y,
+                              s * msg.linear.x + c * msg.linear.y)  # fmt: skip
+            self.cmd_stamp[i] = time.monotonic()
+
+        return receive
+
+    def step(self) -> None:
+        now = time.monotonic()
+        wanted = np.where((now - self.cmd_stamp <= self.options.cmd_timeout)[:, None],
+                          self.wanted, 0.0)  # fmt: skip
+        self.model.apply(self.tracker(self.model, wanted, self.dt), self.dt)
+        self.sim_time += self.dt
+
+    def publish_odom(self) -> None:
+        elapsed = time.monotonic() - self.t0
+        stamp = self.node.get_clock().now().to_msg()
+        pos, vel, yaw = self.model.positions, self.model.velocities, self.headings()
+        for i, (name, pub) in enumerate(zip(self.names, self.odom, strict=True)):
+            if elapsed >= self.options.drop_odom.get(name, math.inf):
+                continue
+            m = self._Odometry()
+            m.header.stamp, m.header.frame_id = stamp, self.options.frame_id
+            m.child_frame_id = f"{name}/base_link"
+            m.pose.pose.position.x, m.pose.pose.position.y = float(pos[i, 0]), float(pos[i, 1])
+            m.pose.pose.orientation.z = math.sin(yaw[i] / 2.0)
+            m.pose.pose.orientation.w = math.cos(yaw[i] / 2.0)
+            c, s = math.cos(yaw[i]), math.sin(yaw[i])
+            m.twist.twist.linear.x = float(c * vel[i, 0] + s * vel[i, 1])
+            m.twist.twist.linear.y = float(-s * vel[i, 0] + c * vel[i, 1])
+            pub.publish(m)
+
+    def final_state(self) -> dict[str, Any]:
+        return {
+            "names": self.names,
+            "positions": self.model.positions.tolist(),
+            "velocities": self.model.velocities.tolist(),
+            "headings": self.headings().tolist(),
+            "sim_time": self.sim_time,
+        }
+
+    def write_out(self) -> None:
+        if self.options.out is not None:
+            tmp = self.options.out.with_suffix(self.options.out.suffix + ".part")
+            tmp.write_text(json.dumps(self.final_state(), indent=1))
+            tmp.replace(self.options.out)
+
+
+def run_sim(scenario: Scenario, names: list[str], options: SimOptions,
+            duration: float | None = None,
+            make_robot_model: RobotModelFactory = double_integrators) -> int:  # fmt: skip
+    """Simulate until a signal (or ``duration``); the final state is written on the way out."""
+    from swarmnav.ros2.env import load_rclpy
+
+    rclpy = init_ros(load_rclpy())
+    try:
+        sim = FleetSim(rclpy, scenario, names, options, make_robot_model)
+        try:
+            return spin_until_signal(rclpy, sim.node, sim.write_out, duration)
+        finally:
+            sim.node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
