@@ -1,0 +1,186 @@
+"""The ROS 2 bridge against its simulator, as two processes on loopback (skipped without rclpy).
+
+The fleet gathers into its ellipse; a robot whose odometry stops is sent zero Twists within
+the bridge's timeout; every robot gets a zero Twist when the bridge is stopped with SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmnav.ros2.bridge import (
+    point_ahead_velocity,
+    unicycle_command,
+    velocity_command,
+)
+
+SCENARIO = """\
+name: ros2-tiny
+world: {xmin: -5, xmax: 5, ymin: -5, ymax: 5}
+groups:
+  - name: swarm
+    robots:
+      count: 5
+      radius: 0.2
+      distribution: {kind: normal, std: [1.5, 1.5]}
+    ellipse: [0, 0, 0, 1.4, 1.4]
+simulation: {dt: 0.02, max_steps: 15000, seed: 3, engine: reference}
+"""
+N = 5
+DROPPED, DROP_AFTER = "robot4", 6.0  # the sim stops this robot's odometry after DROP_AFTER s
+RATE, TIMEOUT = 20.0, 0.5
+RUN = 14.0  # seconds of the bridge running before SIGTERM
+
+
+def test_velocity_command_integrates_and_limits() -> None:
+    v = velocity_command(np.array([[1.0, 0.0], [0.0, 50.0]]), np.array([[0.2, 0.0], [0, 0]]),
+                         0.1, 1.0)  # fmt: skip
+    np.testing.assert_allclose(v, [[0.3, 0.0], [0.0, 1.0]])
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5])
+def test_unicycle_command_gives_the_point_ahead_its_velocity(yaw: float) -> None:
+    linear, angular = unicycle_command(0.3, -0.4, yaw, 0.15)
+    np.testing.assert_allclose(point_ahead_velocity(linear, angular, yaw, 0.15), [0.3, -0.4])
+
+
+def _rclpy():
+    from swarmnav.ros2.env import RosUnavailable, load_rclpy
+
+    try:
+        return load_rclpy()
+    except RosUnavailable as exc:
+        pytest.skip(f"rclpy cannot be imported: {exc}")
+
+
+class _Listener:
+    """The test's own node: every robot's cmd_vel (arrival time, zero or not) and the dropped
+    robot's odometry arrival times."""
+
+    def __init__(self, rclpy, domain: int) -> None:
+        from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Odometry
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = rclpy.create_node("swarmnav_test", context=self.ctx)
+        self.cmds: dict[str, list[tuple[float, bool]]] = {f"robot{i}": [] for i in range(N)}
+        self.odom: list[float] = []
+        self.lock = threading.Lock()
+
+        def on_cmd(name):
+            def f(m):
+                zero = not any((m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y,
+                                m.angular.z))  # fmt: skip
+                with self.lock:
+                    self.cmds[name].append((time.monotonic(), zero))
+
+            return f
+
+        def on_odom(_m):
+            with self.lock:
+                self.odom.append(time.monotonic())
+
+        for name in self.cmds:
+            self.node.create_subscription(Twist, f"/{name}/cmd_vel", on_cmd(name), 50)
+        self.node.create_subscription(Odometry, f"/{DROPPED}/odom", on_odom, 50)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+def _stop(p: subprocess.Popen | None) -> None:
+    if p is not None and p.poll() is None:
+        p.kill()
+        p.wait(5)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
+def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
+    rclpy = _rclpy()
+    domain = os.getpid() % 100 + 1
+    # Discovery on this machine only, in a domain of the test's own (the variable of Jazzy
+    # and later; Humble reads ROS_LOCALHOST_ONLY instead).
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text(SCENARIO)
+    final = tmp_path / "final.json"
+    cli = [sys.executable, "-m", "swarmnav.cli"]
+    env = dict(os.environ)
+    sim = bridge = listener = None
+    logs = {k: open(tmp_path / f"{k}.log", "w") for k in ("sim", "bridge")}
+    try:
+        listener = _Listener(rclpy, domain)
+        sim = subprocess.Popen([*cli, "ros2-sim", str(scenario), "--out", str(final),
+                                "--drop-odom", f"{DROPPED}:{DROP_AFTER}"],
+                               env=env, stdout=logs["sim"], stderr=subprocess.STDOUT)  # fmt: skip
+        bridge_args = ["ros2", str(scenario), "--rate", str(RATE), "--timeout", str(TIMEOUT)]
+        bridge = subprocess.Popen([*cli, *bridge_args], env=env, stdout=logs["bridge"],
+                                  stderr=subprocess.STDOUT)  # fmt: skip
+        time.sleep(RUN)
+        assert bridge.poll() is None, (tmp_path / "bridge.log").read_text()
+        assert sim.poll() is None, (tmp_path / "sim.log").read_text()
+        t_term = time.monotonic()
+        bridge.send_signal(signal.SIGTERM)
+        assert bridge.wait(10) == 0, (tmp_path / "bridge.log").read_text()
+        time.sleep(0.5)
+        sim.send_signal(signal.SIGTERM)
+        assert sim.wait(10) == 0, (tmp_path / "sim.log").read_text()
+        with listener.lock:
+            cmds = {k: list(v) for k, v in listener.cmds.items()}
+            odom = list(listener.odom)
+    finally:
+        _stop(bridge)
+        _stop(sim)
+        if listener is not None:
+            listener.close()
+        for f in logs.values():
+            f.close()
+
+    # Every robot was driven, and its last command, sent after SIGTERM, is a zero Twist.
+    for name, got in cmds.items():
+        assert any(not zero for _, zero in got), f"{name} was never driven"
+        assert got[-1][1] and got[-1][0] >= t_term, f"{name}: no zero Twist after SIGTERM"
+    # The robot whose odometry stopped: zero Twists from within the timeout (and a period or
+    # two of slack for the rates) after its last pose, and nothing else after.
+    assert odom, f"no odometry of {DROPPED} seen"
+    last_pose = odom[-1]
+    slack = TIMEOUT + 3.0 / RATE + 0.3
+    after = [(t, zero) for t, zero in cmds[DROPPED] if t > last_pose + slack and t < t_term]
+    assert after and all(zero for _, zero in after), "the stale robot was still driven"
+    first_zero = min(t for t, zero in cmds[DROPPED] if zero and t > last_pose)
+    assert first_zero - last_pose <= slack
+    # The others gathered into their ellipse (radius 1.4 about the origin).
+    state = json.loads(final.read_text())
+    pos = np.array(state["positions"])
+    others = [i for i, n in enumerate(state["names"]) if n != DROPPED]
+    r = np.hypot(pos[others, 0], pos[others, 1])
+    assert np.all(r < 1.4), f"not gathered: distances {np.round(r, 2)}"
+    assert math.isfinite(state["sim_time"])
