@@ -14,7 +14,7 @@ LAYERS = [
     ("swarmnav.sim",),
     ("swarmnav.planning",),
     ("swarmnav.viz",),
-    ("swarmnav.world",),
+    ("swarmnav.world", "swarmnav.ros2"),
     ("swarmnav.experiments",),
     ("swarmnav.cli",),
 ]
