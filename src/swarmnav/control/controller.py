@@ -35,7 +35,7 @@ from swarmnav.control.abstraction import (
 )
 from swarmnav.control.abstraction_kernels import advance_groups
 from swarmnav.control.group_kernels import deviation_forces
-from swarmnav.control.robot import goal_seeking, robot_control_reference
+from swarmnav.control.robot import SensedPairs, goal_seeking, robot_control_reference
 from swarmnav.control.robot_kernels import group_table, robot_control
 from swarmnav.scenario import METHODS, Group
 
@@ -192,6 +192,7 @@ class Controller:
         group: ArrayLike,
         radius: ArrayLike,
         extra: ArrayLike | None = None,
+        sensed: SensedPairs | None = None,
     ) -> FloatArray:
         """Each robot's command ``(N, 2)``: eq. 4's acceleration against its group's current
         ellipse, plus the method's own term (the uncoordinated attraction) and ``extra``.
@@ -199,6 +200,10 @@ class Controller:
         ``positions`` and ``velocities`` are the robots' measured states ``(N, 2)``, ``group``
         their groups ``(N,)``, ``radius`` their radii ``(N,)``. The smallest distances this
         call saw are kept in ``last_min_pair_distance`` and ``last_min_intergroup_gap``.
+
+        ``sensed(i, j, d) -> (P,) bool``: which neighbours within ``delta`` each robot senses
+        (``robot_control_reference``); only those repel it. Given, eq. 4 is computed in the
+        reference form (whatever the engine); None (the default) leaves the call as it was.
         """
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         vel = np.ascontiguousarray(velocities, dtype=np.float64)
@@ -212,7 +217,9 @@ class Controller:
             raise ValueError(f"group must be in 0 .. {self.n_groups - 1}")
         args = (pos, vel, grp, rad, self.params, self.k1, self.k2, self.gamma, self.delta,
                 self.k_rep)  # fmt: skip
-        if self.engine == "reference":
+        if sensed is not None:
+            u, min_d, gap = robot_control_reference(*args, sensed=sensed)
+        elif self.engine == "reference":
             u, min_d, gap = robot_control_reference(*args)
         else:
             u, min_d, gap = robot_control(*args, serial=len(pos) < SERIAL_COMMANDS_BELOW)

@@ -22,14 +22,18 @@ against its own group's ellipse.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from swarmnav.geometry.ellipse import contains, potential_grad
 
 FloatArray = NDArray[np.float64]
+#: ``sensed(i, j, d)``: which directed pairs (robot ``i`` feels robot ``j`` at distance ``d``,
+#: all ``(P,)`` arrays) are sensed; see ``robot_control_reference``.
+SensedPairs = Callable[[NDArray[np.int64], NDArray[np.int64], FloatArray], ArrayLike]
 
 #: The gap used by F_r never goes below this fraction of the robot's radius.
 GAP_FLOOR = 1e-3
@@ -52,6 +56,7 @@ def robot_control_reference(
     gamma: FloatArray,
     delta: FloatArray,
     k_rep: FloatArray,
+    sensed: SensedPairs | None = None,
 ) -> tuple[FloatArray, float, float]:
     """Eq. 4 for every robot, the straightforward way.
 
@@ -60,6 +65,11 @@ def robot_control_reference(
     ``ellipses`` is ``(G, 5)``; ``k1 .. k_rep`` are per group, ``radius`` per robot. A group with
     ``k1 = 0`` contributes no aggregation term. The minimum distance is over pairs closer than
     each robot's ``delta`` (``inf`` if there is none), and so is the gap.
+
+    ``sensed(i, j, d) -> (P,) bool``, if given, says which of the directed pairs within
+    ``delta`` (robot ``i`` would feel robot ``j`` at distance ``d``) robot ``i`` actually
+    senses: the others add no repulsion (limited sensing range, dropped detections). The
+    distances measured are those of every pair within ``delta``, sensed or not.
     """
     e = ellipses[group]
     grad = potential_grad(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma[group])
@@ -81,7 +91,8 @@ def robot_control_reference(
         other = near & (group[i] != group[j])
         min_gap_other = float(gap[other].min()) if other.any() else math.inf
         gap0 = delta[gi] - radius[i] - radius[j]
-        mag = np.where(near, repulsion_magnitude(gap, gap0, k_rep[gi], radius[i]), 0.0)
+        feel = near if sensed is None else near & np.asarray(sensed(i, j, d), dtype=bool)
+        mag = np.where(feel, repulsion_magnitude(gap, gap0, k_rep[gi], radius[i]), 0.0)
         f = diff * (mag / np.where(d > 0, d, 1.0))[:, None]
         u[:, 0] += np.bincount(i, weights=f[:, 0], minlength=n)
         u[:, 1] += np.bincount(i, weights=f[:, 1], minlength=n)
