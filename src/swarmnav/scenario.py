@@ -139,10 +139,34 @@ class Distribution(Strict):
         return self
 
 
+#: The e-puck's (GCtronic e-puck documentation; Mondada et al. 2009): a 70 mm disc, wheels
+#: 53 mm apart, steppers of 1000 steps/s at 0.13 mm a step, so 0.13 m/s at most.
+EPUCK_RADIUS = 0.035
+EPUCK_WHEEL_DISTANCE = 0.053
+EPUCK_MAX_WHEEL_SPEED = 0.13
+
+#: How a group's robots move (see README, "Robot models, noise and sensing").
+RobotKind = Literal["double_integrator", "differential_drive"]
+
+
 class Robots(Strict):
+    """A group's robots: how many, their size, where they start and how they move.
+
+    ``model``: ``double_integrator`` (the paper's, limited by ``simulation.max_speed`` and
+    ``max_accel``) or ``differential_drive`` (a unicycle driven by two wheels ``wheel_distance``
+    apart, each at most ``max_wheel_speed`` and ``max_wheel_accel``, steered by feedback
+    linearisation about the point ``offset`` ahead of the axle); the wheel fields default to
+    the e-puck's and only matter to a differential drive.
+    """
+
     count: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]  # strict: `true` is no count
     radius: Annotated[float, Field(ge=1e-4, le=1e3)] = 0.2  # 0.1 mm to 1 km
     distribution: Distribution = Distribution()
+    model: RobotKind = "double_integrator"
+    wheel_distance: Annotated[float, Field(gt=0, le=1e3)] = EPUCK_WHEEL_DISTANCE  # metres
+    max_wheel_speed: Annotated[float, Field(gt=0, le=LARGE)] = EPUCK_MAX_WHEEL_SPEED  # m/s
+    max_wheel_accel: Annotated[float, Field(gt=0, le=LARGE)] = 1.0  # m/s^2, each wheel
+    offset: Annotated[float, Field(gt=0, le=1e3)] = 0.02  # metres ahead of the axle
 
 
 class RobotGains(Strict):
@@ -291,6 +315,29 @@ class Simulation(Strict):
     stop_on_completion: bool = True
 
 
+class Noise(Strict):
+    """Noise on the robots (all off by default; seeded from ``simulation.seed``).
+
+    ``wheel_speed``: actuation noise, the relative standard deviation of a Gaussian factor on
+    each commanded wheel speed (differential drives). ``position`` (metres) and ``heading``
+    (radians): localisation noise, the standard deviations of Gaussian errors on the poses the
+    robots measure (the controller gets the noisy positions; a differential drive steers by its
+    noisy heading); the true state is what moves."""
+
+    wheel_speed: Annotated[float, Field(ge=0, le=10)] = 0.0
+    position: Annotated[float, Field(ge=0, le=MAX_EXTENT)] = 0.0
+    heading: Annotated[float, Field(ge=0, le=10)] = 0.0
+
+
+class Sensing(Strict):
+    """What a robot senses of its neighbours for eq. 4's repulsion: those within ``range``
+    (metres, measured centre to centre; None: all within ``delta``), each detection dropped
+    with probability ``dropout`` every step (seeded from ``simulation.seed``)."""
+
+    range: Annotated[float, Field(gt=0, le=MAX_EXTENT)] | None = None
+    dropout: Annotated[float, Field(ge=0, le=1)] = 0.0
+
+
 class Completion(Strict):
     """When a run is complete.
 
@@ -323,6 +370,8 @@ class Scenario(Strict):
     groups: Annotated[list[Group], Field(min_length=1)]
     simulation: Simulation = Simulation()
     completion: Completion = Completion()
+    noise: Noise = Noise()
+    sensing: Sensing = Sensing()
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:
@@ -351,9 +400,42 @@ class Scenario(Strict):
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
     def content_hash(self) -> str:
-        """A stable hash of the resolved content (for result stores)."""
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
+        """A stable hash of the resolved content (for result stores). Fields added after the
+        hash was defined count only when they differ from their defaults, so that a scenario
+        that does not use them keeps its hash."""
+        blob = json.dumps(_without_later_defaults(self.model_dump(mode="json")),
+                          sort_keys=True).encode()  # fmt: skip
         return hashlib.sha256(blob).hexdigest()[:16]
+
+
+#: Fields added to the schema later, with their defaults (left out of ``content_hash`` at them).
+_LATER_ROBOT_FIELDS = {k: Robots.model_fields[k].default for k in
+                       ("model", "wheel_distance", "max_wheel_speed", "max_wheel_accel",
+                        "offset")}  # fmt: skip
+_LATER_SECTIONS = {"noise": Noise().model_dump(mode="json"),
+                   "sensing": Sensing().model_dump(mode="json")}  # fmt: skip
+
+
+def _without_later_defaults(data: dict[str, Any]) -> dict[str, Any]:
+    for key, default in _LATER_SECTIONS.items():
+        if data.get(key) == default:
+            data.pop(key)
+    for g in data["groups"]:
+        robots = g["robots"]
+        for key, default in _LATER_ROBOT_FIELDS.items():
+            if robots.get(key) == default:
+                robots.pop(key)
+    return data
+
+
+def uses_robot_models(scenario: Scenario) -> bool:
+    """Whether a scenario needs more than the paper's double integrators: a differential
+    drive, noise, or limited sensing."""
+    return (
+        any(g.robots.model != "double_integrator" for g in scenario.groups)
+        or scenario.noise != Noise()
+        or scenario.sensing != Sensing()
+    )
 
 
 def goal_regions(scenario: Scenario) -> np.ndarray:
