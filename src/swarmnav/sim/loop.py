@@ -15,9 +15,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmnav.control.controller import Controller
-from swarmnav.scenario import Simulation
+from swarmnav.scenario import Scenario, Simulation
+from swarmnav.sim.differential import robots_for_scenario
 from swarmnav.sim.engine import Simulator, cohesion, min_pair_distance
 from swarmnav.sim.robots import DoubleIntegrator, RobotModel
+from swarmnav.sim.sensing import Sensing
 from swarmnav.sim.state import StateView, SwarmState
 
 FloatArray = NDArray[np.float64]
@@ -27,7 +29,9 @@ class ControlLoop:
     """``controller`` driving ``robots`` (a ``RobotModel``) at time step ``dt``.
 
     ``group[i]`` is the group robot ``i`` follows. ``robot_hook(loop) -> (N, 2)`` adds to every
-    robot's command (after the controller's own terms). The interface is the engine's: ``step``,
+    robot's command (after the controller's own terms). ``sensing`` (a
+    ``swarmnav.sim.sensing.Sensing``) adds localisation noise to the positions the controller
+    is fed and limits which neighbours repel each robot. The interface is the engine's: ``step``,
     ``state`` (the robots' arrays and the controller's ellipses), ``step_count``, ``contacts``,
     ``min_pair_distance`` and the rest.
     """
@@ -39,8 +43,10 @@ class ControlLoop:
         group: ArrayLike,
         dt: float,
         robot_hook: Callable[[ControlLoop], FloatArray] | None = None,
+        sensing: Sensing | None = None,
     ) -> None:
         self.controller = controller
+        self.sensing = sensing
         self.robots = robots
         self.group = np.ascontiguousarray(group, dtype=np.int64)
         if self.group.shape != (len(robots.positions),):
@@ -93,7 +99,18 @@ class ControlLoop:
         """Measure, command, apply for ``dt``, advance the controller."""
         r = self.robots
         extra = None if self.robot_hook is None else self.robot_hook(self)
-        u = self.controller.commands(r.positions, r.velocities, self.group, r.radius, extra)
+        # A model may steer other points than its bodies' centres (a differential drive: the
+        # points ahead of its axles, which feedback linearisation makes double integrators).
+        pos = getattr(r, "control_positions", None)
+        pos = r.positions if pos is None else pos
+        vel = getattr(r, "control_velocities", None)
+        vel = r.velocities if vel is None else vel
+        if self.sensing is None:
+            u = self.controller.commands(pos, vel, self.group, r.radius, extra)
+        else:
+            s = self.sensing
+            u = self.controller.commands(s.measure(pos), vel, self.group, r.radius, extra,
+                                         sensed=s.sensed)  # fmt: skip
         self.min_pair_distance = min(self.min_pair_distance,
                                      self.controller.last_min_pair_distance)  # fmt: skip
         self.min_intergroup_gap = min(self.min_intergroup_gap,
@@ -127,3 +144,25 @@ def make_engine(
     robots = DoubleIntegrator(state.positions, state.velocities, state.radius, sim.max_speed,
                               sim.max_accel, engine="reference")  # fmt: skip
     return ControlLoop(controller, robots, state.group, sim.dt, robot_hook=robot_hook)
+
+
+def robot_model_loop(
+    scenario: Scenario,
+    state: SwarmState,
+    controller: Controller,
+    robot_hook: Callable | None = None,
+) -> ControlLoop:
+    """``ControlLoop`` for a scenario with robot models, noise or sensing: its robots as
+    ``swarmnav.sim.differential.DifferentialDrive`` (double-integrator groups mixed in) if a
+    group is a differential drive, else ``DoubleIntegrator``, and its ``Sensing``."""
+    sim = scenario.simulation
+    controller.params = np.array(state.params, dtype=float)
+    controller.rates = np.array(state.rates, dtype=float)
+    robots: RobotModel
+    if any(g.robots.model == "differential_drive" for g in scenario.groups):
+        robots = robots_for_scenario(scenario, state.positions, state.group)
+    else:
+        robots = DoubleIntegrator(state.positions, state.velocities, state.radius,
+                                  sim.max_speed, sim.max_accel, engine=sim.engine)  # fmt: skip
+    return ControlLoop(controller, robots, state.group, sim.dt, robot_hook=robot_hook,
+                       sensing=Sensing.from_scenario(scenario))  # fmt: skip

@@ -3,7 +3,10 @@
 A robot model is anything with the robots' measured ``positions`` and ``velocities``
 (``(N, 2)``, world frame), their ``radius`` ``(N,)``, and ``apply(commands, dt)``, which makes
 the robots follow the commands (``(N, 2)`` accelerations, eq. 4's ``u``) for ``dt`` seconds.
-It may count ``contacts`` (pairs of bodies that touched) and ``unresolved_overlaps``. A
+It may count ``contacts`` (pairs of bodies that touched) and ``unresolved_overlaps``, and give
+``control_positions`` and ``control_velocities`` ``(N, 2)``: the points eq. 4 steers, if not
+the bodies' centres (a differential drive's: the points ahead of its axles,
+``swarmnav.sim.differential``). A
 differential-drive model maps each command to wheel speeds; a fleet of real robots sends them
 and reads the poses back; ``DoubleIntegrator`` is the paper's robots.
 """
