@@ -39,10 +39,11 @@ from swarmnav.scenario import (
     Scenario,
     ScenarioError,
     load_scenario,
+    uses_robot_models,
 )
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import AMBIGUOUS
-from swarmnav.sim.loop import ControlLoop, make_engine
+from swarmnav.sim.loop import ControlLoop, make_engine, robot_model_loop
 from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
 from swarmnav.sim.observers import (
     COMPLETE,
@@ -53,7 +54,7 @@ from swarmnav.sim.observers import (
     series_counts,
 )
 from swarmnav.sim.placement import assign_groups, initial_state
-from swarmnav.sim.recorder import Recorder
+from swarmnav.sim.recorder import Recorder, headings_of
 from swarmnav.sim.robots import RobotModel
 from swarmnav.sim.state import SwarmState
 
@@ -123,9 +124,12 @@ class World:
         hook = self._obstacle_term() if self.obstacles is not None else None
         if robots is None:
             state, self.robots_outside = initial_state(scenario)
-            self.engine: Simulator | ControlLoop = make_engine(
-                state, self.controller, scenario.simulation, robot_hook=hook
-            )
+            self.engine: Simulator | ControlLoop
+            if uses_robot_models(scenario):
+                self.engine = robot_model_loop(scenario, state, self.controller, hook)
+            else:
+                self.engine = make_engine(state, self.controller, scenario.simulation,
+                                          robot_hook=hook)  # fmt: skip
             self._own_robots = True
         else:
             group, self.robots_outside = assign_groups(robots.positions, self.controller.params)
@@ -390,7 +394,8 @@ class World:
 
     def recording(self) -> dict[str, np.ndarray]:
         """Every ``record_stride``-th state and the current one, as arrays (trajectory.npz's
-        ``steps``, ``time``, ``positions``, ``velocities``, ``params``, ``group``, ``radius``)."""
+        ``steps``, ``time``, ``positions``, ``velocities``, ``headings``, ``params``, ``group``,
+        ``radius``)."""
         self.recorder.maybe_record(self.engine, force=True)
         return self.recorder.arrays(self.engine)
 
@@ -411,7 +416,8 @@ class World:
             ax = new_figure((6.0, 6.0)).add_subplot()
         st = self.state
         obstacles = None if self.obstacles is None else self.obstacles.geometry
-        draw_frame(ax, st.positions, st.params, st.group, st.radius, obstacles)
+        draw_frame(ax, st.positions, st.params, st.group, st.radius, obstacles,
+                   headings=headings_of(self.engine))  # fmt: skip
         ax.set_title(f"{self.scenario.name}: t = {self.step_count * self.dt:.1f} s")
         ax.autoscale_view()
         return ax

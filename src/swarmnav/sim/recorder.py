@@ -34,6 +34,18 @@ FloatArray = NDArray[np.float64]
 FIELDS = ("positions", "velocities")
 
 
+def headings_of(sim: Engine) -> FloatArray:
+    """The robots' headings now, ``(N,)`` radians: a robot model's own ``headings`` (a
+    differential drive's), else the direction of each velocity (0 for a robot at rest)."""
+    robots = getattr(sim, "robots", None)
+    own = getattr(robots, "headings", None)
+    if own is not None:
+        return np.array(own, dtype=np.float64)
+    v = sim.state.velocities
+    moving = (v[:, 0] != 0) | (v[:, 1] != 0)
+    return np.where(moving, np.arctan2(v[:, 1], v[:, 0]), 0.0)
+
+
 def _save(path: Path, array: np.ndarray) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
@@ -51,6 +63,7 @@ class Recorder:
         self.steps: list[int] = []
         self.positions: list[FloatArray] = []
         self.velocities: list[FloatArray] = []
+        self.headings: list[FloatArray] = []
         self.params: list[FloatArray] = []
 
     def maybe_record(self, sim: Engine, force: bool = False) -> None:
@@ -61,6 +74,7 @@ class Recorder:
             self.steps.append(sim.step_count)
             self.positions.append(sim.state.positions.copy())
             self.velocities.append(sim.state.velocities.copy())
+            self.headings.append(headings_of(sim))
             self.params.append(sim.state.params.copy())
 
     def arrays(self, sim: Engine) -> dict[str, np.ndarray]:
@@ -70,6 +84,9 @@ class Recorder:
             "time": np.asarray(self.steps, dtype=float) * sim.dt,
             "positions": np.asarray(self.positions),
             "velocities": np.asarray(self.velocities),
+            "headings": np.array(self.headings, dtype=np.float64).reshape(
+                len(self.steps), sim.state.n_robots
+            ),
             "params": np.asarray(self.params),
             "group": sim.state.group.copy(),
             "radius": sim.state.radius.copy(),

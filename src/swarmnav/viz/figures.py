@@ -14,7 +14,7 @@ import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import EllipseCollection
+from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 
@@ -58,9 +58,11 @@ def draw_frame(
     obstacles: Any = None,
     ellipses: bool = True,
     goals: np.ndarray | None = None,
+    headings: np.ndarray | None = None,
 ) -> None:
     """Robots as discs (true size) coloured by group, each group's ellipse outlined (dashed);
-    goal regions, if given, dotted."""
+    goal regions, if given, dotted; each robot's heading, if given, a line from its centre to
+    its rim."""
     if obstacles is not None:
         draw_obstacles(ax, obstacles)
     colours = np.array([COLOURS[g % len(COLOURS)] for g in group]).reshape(-1, 3)
@@ -72,6 +74,13 @@ def draw_frame(
             linewidths=0.3, zorder=3,
         )
     )  # fmt: skip
+    if headings is not None and len(positions):
+        tip = positions + radius[:, None] * np.stack((np.cos(headings), np.sin(headings)), 1)
+        ax.add_collection(
+            LineCollection(
+                np.stack((positions, tip), axis=1), colors="k", linewidths=0.6, zorder=4
+            )
+        )
     for gi, (x, y, th, s, t) in enumerate(goals if goals is not None else ()):
         ax.add_patch(
             EllipsePatch(
@@ -114,6 +123,11 @@ def draw_obstacles(ax: Axes, geometry: Any) -> None:
         ax.add_patch(PathPatch(path, facecolor="0.45", edgecolor="0.3", lw=0.5, zorder=1))
 
 
+def _headings(rec: dict[str, np.ndarray], i: int) -> np.ndarray | None:
+    h = rec.get("headings")
+    return None if h is None else h[i]
+
+
 def snapshot_indices(n_frames: int, panels: int = 6) -> list[int]:
     if n_frames <= panels:
         return list(range(n_frames))
@@ -138,7 +152,7 @@ def save_snapshots(
             continue
         i = idx[k]
         draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
-                   obstacles)  # fmt: skip
+                   obstacles, headings=_headings(rec, i))  # fmt: skip
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.tick_params(labelsize=7)
@@ -169,7 +183,7 @@ def save_animation(
     for i in idx:
         ax.clear()
         draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
-                   obstacles)  # fmt: skip
+                   obstacles, headings=_headings(rec, i))  # fmt: skip
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_title(f"t = {rec['time'][i]:.1f} s", fontsize=9)
@@ -205,7 +219,8 @@ def save_comparison(results: dict[str, Any], path: Path, panels: int = 4) -> Pat
             i = int(np.argmin(np.abs(rec["time"] - t)))
             ax = axes[row, k]
             draw_frame(ax, rec["positions"][i], rec["params"][i], rec["group"], rec["radius"],
-                       ellipses=abstraction, goals=None if abstraction else goals)  # fmt: skip
+                       ellipses=abstraction, goals=None if abstraction else goals,
+                       headings=_headings(rec, i))  # fmt: skip
             ax.set_xlim(x0, x1)
             ax.set_ylim(y0, y1)
             ax.tick_params(labelsize=6)
