@@ -1,0 +1,158 @@
+"""Differential-drive robots, noise and limited sensing (swarmnav.sim.differential, .sensing)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import swarmnav
+from swarmnav.control.controller import Controller
+from swarmnav.control.robot import robot_control_reference
+from swarmnav.scenario import Scenario, load_scenario
+from swarmnav.sim.differential import DifferentialDrive
+from swarmnav.sim.sensing import Sensing
+
+EPUCK = ("epuck-aggregation", "epuck-2groups", "epuck-4groups")
+
+
+def _scenario(name, **change):
+    d = load_scenario(name)[0].model_dump(mode="json")
+    for key, value in change.items():
+        d[key] = value
+    return Scenario.model_validate(d)
+
+
+def test_the_steered_point_moves_at_the_integrated_command_when_no_limit_binds():
+    # Independent of the mapping: finite differences of the point ahead of the axle against
+    # the holonomic velocity integrated from the commands.
+    r = DifferentialDrive([[0.0, 0.0], [0.3, 0.1]], headings=[0.3, -2.0],
+                          max_wheel_speed=100.0, max_wheel_accel=1e5)  # fmt: skip
+    dt = 1e-4
+    w = np.zeros((2, 2))
+    for k in range(300):
+        u = np.array([[0.5 * math.cos(k * 0.01), 1.0], [-0.7, 0.2 * math.sin(k * 0.02)]])
+        before = r.control_points().copy()
+        r.apply(u, dt)
+        w += u * dt
+        fd = (r.control_points() - before) / dt
+        np.testing.assert_allclose(fd, w, atol=2e-4)
+    np.testing.assert_allclose(r.point_velocities, w, rtol=1e-9, atol=1e-12)
+
+
+def test_wheel_speed_and_acceleration_limits_hold():
+    rng = np.random.default_rng(3)
+    r = DifferentialDrive(rng.uniform(-1, 1, (20, 2)), rng.uniform(-3, 3, 20),
+                          max_wheel_speed=0.13, max_wheel_accel=1.0, wheel_noise=0.2,
+                          rng=np.random.default_rng(1))  # fmt: skip
+    dt = 0.02
+    prev = r.wheels.copy()
+    for _ in range(200):
+        r.apply(rng.normal(0, 5.0, (20, 2)), dt)
+        assert np.abs(r.wheels).max() <= 0.13 * (1 + 1e-12)
+        assert np.abs(r.wheels - prev).max() <= 1.0 * dt * (1 + 1e-9)
+        prev = r.wheels.copy()
+    speed = np.hypot(r.velocities[:, 0], r.velocities[:, 1])
+    assert speed.max() <= 0.13 + 1e-12
+
+
+def test_headings_are_recorded():
+    world = swarmnav.make("epuck-2groups", max_steps=60)
+    rec = world.run().recording
+    n = world.state.n_robots
+    assert rec["headings"].shape == (len(rec["steps"]), n)
+    np.testing.assert_array_equal(rec["headings"][-1], world.engine.robots.headings)
+    # Double integrators: the direction of the velocity, 0 at rest.
+    di = swarmnav.make("deviation-2groups", max_steps=50).run().recording
+    assert np.all(di["headings"][0] == 0.0)
+    v = di["velocities"][-1]
+    np.testing.assert_allclose(di["headings"][-1], np.arctan2(v[:, 1], v[:, 0]))
+
+
+def test_same_seed_same_noisy_run_and_another_seed_another():
+    runs = [swarmnav.make("epuck-2groups", max_steps=150, seed=s).run() for s in (1, 1, 2)]
+    a, b, c = (r.recording for r in runs)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert not np.array_equal(a["positions"], c["positions"])
+
+
+def test_no_noise_draws_nothing():
+    sc = _scenario("epuck-2groups", noise={}, sensing={})
+    world = swarmnav.make(sc, max_steps=80)
+    robots, sensing = world.engine.robots, world.engine.sensing
+    gens = (robots.rng, robots.heading_rng, sensing.position_rng, sensing.dropout_rng)
+    states = [json.dumps(g.bit_generator.state) for g in gens]
+    world.run()
+    assert [json.dumps(g.bit_generator.state) for g in gens] == states
+    assert sensing.sensed is None
+
+
+def _brute_force_eq4(pos, vel, group, radius, ctl, sensed_mask):
+    # Eq. 4 with only the sensed neighbours: the reference form's attraction and damping plus
+    # each sensed pair's repulsion, summed pair by pair.
+    args = (pos, vel, group, radius, ctl.params, ctl.k1, ctl.k2, ctl.gamma, ctl.delta)
+    u, _, _ = robot_control_reference(*args, np.zeros_like(ctl.k_rep))
+    from swarmnav.control.robot import repulsion_magnitude
+
+    for i in range(len(pos)):
+        for j in range(len(pos)):
+            d = math.dist(pos[i], pos[j])
+            g = group[i]
+            if i == j or d >= ctl.delta[g] or not sensed_mask(i, j, d):
+                continue
+            gap0 = ctl.delta[g] - radius[i] - radius[j]
+            mag = repulsion_magnitude(np.array(d - radius[i] - radius[j]), gap0,
+                                      ctl.k_rep[g], radius[i])  # fmt: skip
+            u[i] += (pos[i] - pos[j]) * float(mag) / d
+    return u
+
+
+def test_a_neighbour_beyond_the_sensing_range_does_not_repel():
+    sc = load_scenario("epuck-2groups")[0]
+    ctl = Controller.from_scenario(sc)
+    pos = np.array([[-0.8, 0.0], [-0.8 + 0.09, 0.0], [-0.8, 0.075], [0.8, 0.0]])
+    vel = np.zeros_like(pos)
+    group = np.array([0, 0, 0, 1])
+    radius = np.full(4, 0.035)
+    sensing = Sensing(range=0.08)
+    u = ctl.commands(pos, vel, group, radius, sensed=sensing.sensed)
+    want = _brute_force_eq4(pos, vel, group, radius, ctl, lambda i, j, d: d < 0.08)
+    np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-12)
+    # Robot 1 (0.09 away) is beyond range: robot 0 feels only robot 2, straight down.
+    full = ctl.commands(pos, vel, group, radius)
+    assert abs(u[0, 0] - full[0, 0]) > 1e-6
+    assert not np.allclose(u, full)
+
+
+def test_dropout_one_means_no_repulsion():
+    sc = load_scenario("epuck-2groups")[0]
+    ctl = Controller.from_scenario(sc)
+    pos = np.array([[-0.8, 0.0], [-0.74, 0.0], [-0.8, 0.06]])
+    args = (pos, np.zeros_like(pos), np.zeros(3, dtype=np.int64), np.full(3, 0.035))
+    u = ctl.commands(*args, sensed=Sensing(dropout=1.0).sensed)
+    ref, _, _ = robot_control_reference(*args, ctl.params, ctl.k1, ctl.k2, ctl.gamma, ctl.delta,
+                                        np.zeros_like(ctl.k_rep))  # fmt: skip
+    np.testing.assert_array_equal(u, ref)
+
+
+@pytest.mark.parametrize("name", EPUCK)
+@pytest.mark.parametrize("method", ["coordinated", "uncoordinated"])
+def test_the_epuck_scenarios_run(name, method):
+    world = swarmnav.make(name, method=method, max_steps=300)
+    m = world.run().metrics
+    assert 0 < m["steps"] <= 300 and m["unresolved_overlaps"] == 0
+    assert np.all(np.isfinite(world.state.positions))
+    assert np.abs(world.engine.robots.wheels).max() <= 0.13 + 1e-12
+
+
+def test_double_integrator_runs_are_unchanged():
+    # Reference values of the unchanged engine (computed before robot models existed): the
+    # default path must not move a bit.
+    m = swarmnav.make("deviation-2groups", max_steps=400, engine="reference").run().metrics
+    assert m["scenario_hash"] == "d65609c2b3a9ee73"
+    w = swarmnav.make("deviation-2groups", max_steps=400)
+    assert type(w.engine).__name__ == "Simulator"
+    m2 = w.run().metrics
+    assert m2["scenario_hash"] == load_scenario("deviation-2groups")[0].with_overrides(
+        max_steps=400).content_hash()  # fmt: skip
