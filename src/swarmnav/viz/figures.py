@@ -77,9 +77,7 @@ def draw_frame(
     if headings is not None and len(positions):
         tip = positions + radius[:, None] * np.stack((np.cos(headings), np.sin(headings)), 1)
         ax.add_collection(
-            LineCollection(
-                np.stack((positions, tip), axis=1), colors="k", linewidths=0.6, zorder=4
-            )
+            LineCollection(np.stack((positions, tip), axis=1), colors="k", linewidths=0.6, zorder=4)
         )
     for gi, (x, y, th, s, t) in enumerate(goals if goals is not None else ()):
         ax.add_patch(
