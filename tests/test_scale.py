@@ -356,9 +356,9 @@ def test_streaming_recorder_sizes_its_chunk_by_bytes(tmp_path):
     for _ in range(12):
         rec.maybe_record(sim)
         sim.step()
-        assert rec.buffered * 5000 * 32 <= 1_000_000
+        assert rec.buffered * 5000 * 40 <= 1_000_000  # 32 B of state, 8 of heading
     rec.close()
-    assert rec.chunk == 1_000_000 // (5000 * 32 + 40)
+    assert rec.chunk == 1_000_000 // (5000 * 40 + 40)
     assert len(load_recording(tmp_path / "big")["steps"]) == 12
 
 

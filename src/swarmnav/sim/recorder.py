@@ -138,12 +138,13 @@ class StreamingRecorder:
         n, g = st.n_robots, st.n_groups
         dtype = np.dtype(self._dtype or st.positions.dtype)
         if self._chunk is None:
-            frame = 2 * n * 2 * dtype.itemsize + g * 5 * 8
+            frame = 2 * n * 2 * dtype.itemsize + n * 8 + g * 5 * 8
             self._chunk = max(1, self._chunk_bytes // max(frame, 1))
         c = self._chunk
         self._buffers = {
             "positions": np.empty((c, n, 2), dtype=dtype),
             "velocities": np.empty((c, n, 2), dtype=dtype),
+            "headings": np.empty((c, n)),
             "params": np.empty((c, g, 5)),
         }
         _save(self.path / "group.npy", np.asarray(st.group))
@@ -180,6 +181,7 @@ class StreamingRecorder:
         st = sim.state
         self._buffers["positions"][k] = st.positions
         self._buffers["velocities"][k] = st.velocities
+        self._buffers["headings"][k] = headings_of(sim)
         self._buffers["params"][k] = st.params
         self._steps.append(sim.step_count)
         self._last_step = sim.step_count
@@ -213,16 +215,19 @@ class StreamingRecorder:
 
 
 def iter_chunks(path: str | os.PathLike[str], mmap: bool = True) -> Iterator[dict[str, Any]]:
-    """The recording's chunks in order: ``steps``, ``positions``, ``velocities``, ``params``
-    (memory-mapped with ``mmap``), one chunk in memory at a time."""
+    """The recording's chunks in order: ``steps``, ``positions``, ``velocities``, ``headings``
+    (absent from recordings made before headings were kept), ``params`` (memory-mapped with
+    ``mmap``), one chunk in memory at a time."""
     root = Path(path)
     meta = json.loads((root / "meta.json").read_text())
     mode = "r" if mmap else None
     for c in meta["chunks"]:
         tag = c["tag"]
+        names = ("steps", *FIELDS, "headings", "params")
         yield {
             name: np.load(root / f"{name}.{tag}.npy", mmap_mode=mode)
-            for name in ("steps", *FIELDS, "params")
+            for name in names
+            if (root / f"{name}.{tag}.npy").exists()
         }
 
 
@@ -237,8 +242,15 @@ def load_recording(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         "time": steps.astype(float) * float(meta["dt"]),
     }
     n, g = int(meta["n_robots"]), int(meta["n_groups"])
-    empty = {"positions": (0, n, 2), "velocities": (0, n, 2), "params": (0, g, 5)}
-    for name in (*FIELDS, "params"):
+    empty = {
+        "positions": (0, n, 2),
+        "velocities": (0, n, 2),
+        "headings": (0, n),
+        "params": (0, g, 5),
+    }
+    for name in (*FIELDS, "headings", "params"):
+        if chunks and name not in chunks[0]:
+            continue  # an older recording without headings
         out[name] = np.concatenate([c[name] for c in chunks]) if chunks else np.zeros(empty[name])
     out["group"] = np.load(root / "group.npy")
     out["radius"] = np.load(root / "radius.npy")
