@@ -19,6 +19,10 @@ def test_quick_paper_report(tmp_path):
         assert (tmp_path / img).read_bytes()[:4] == b"\x89PNG", img
     for fig in ("Fig. 4", "Fig. 5", "Figs. 6 and 7", "Fig. 8", "Fig. 9", "Fig. 12"):
         assert fig in text
+    # The real-robot figures, as simulated e-pucks beside the double integrators.
+    for title in ("E-pucks: aggregation", "E-pucks: two groups deviating",
+                  "E-pucks: four groups deviating"):  # fmt: skip
+        assert title in text
     claims = {c["claim"]: c for s in json.loads((tmp_path / "report.json").read_text())
               for c in s["claims"]}  # fmt: skip
     gain = next(c for k, c in claims.items() if k.startswith("gain at 100 robots"))

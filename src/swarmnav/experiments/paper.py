@@ -51,19 +51,16 @@ def _iters(m: dict[str, Any]) -> str:
     return str(m["completion_step"]) if m["completed"] else f"did not complete ({m['steps']})"
 
 
-def section_aggregation(out: Path) -> Section:
-    m = _run("aggregation", out / "aggregation", render=True).metrics
-    s = Section(
-        "Aggregation",
-        "Fig. 4",
-        [
-            (
-                "aggregation/snapshots.png",
-                "Fig. 4: normally distributed robots gathered into five elliptical formations "
-                "in turn by transforming the shape and orientation of their ellipse.",
-            )
-        ],
-    )
+def section_aggregation(
+    out: Path,
+    name: str = "aggregation",
+    figure: str = "Fig. 4",
+    title: str = "Aggregation",
+    caption: str = "normally distributed robots gathered into five elliptical formations in "
+    "turn by transforming the shape and orientation of their ellipse.",
+) -> Section:
+    m = _run(name, out / name, render=True).metrics
+    s = Section(title, figure, [(f"{name}/snapshots.png", f"{figure}: {caption}")])
     s.claims += [
         (
             "robots gather into the ellipse and follow its changes of shape",
@@ -364,6 +361,31 @@ def run_paper(
         ("scalability sweep (Fig. 8)", lambda: section_scalability(out, quick, workers, progress)),
         ("obstacles (Fig. 9)", lambda: section_obstacles(out)),
         ("corridor", lambda: section_corridor(out)),
+        # The real-robot experiments, as simulated e-pucks: differential drive, wheel and
+        # localisation noise, limited sensing (the scenarios' comments give the figures).
+        (
+            "e-puck aggregation (Fig. 10)",
+            lambda: section_aggregation(
+                out,
+                "epuck-aggregation",
+                "Fig. 10",
+                "E-pucks: aggregation",
+                "simulated e-pucks (differential drive, wheel and localisation noise) gathered "
+                "into their ellipse.",
+            ),
+        ),
+        (
+            "e-pucks, two groups (Fig. 11)",
+            lambda: section_deviation(
+                out, "epuck-2groups", "Fig. 11", "E-pucks: two groups deviating"
+            ),
+        ),
+        (
+            "e-pucks, four groups (Fig. 12)",
+            lambda: section_deviation(
+                out, "epuck-4groups", "Fig. 12", "E-pucks: four groups deviating"
+            ),
+        ),
     ]
     sections = []
     for label, make in steps:
