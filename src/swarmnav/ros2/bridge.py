@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from swarmnav.control.controller import Controller
 from swarmnav.scenario import Scenario
+from swarmnav.sim.differential import feedback_linearisation, point_velocity
 from swarmnav.sim.placement import initial_state
 
 FloatArray = NDArray[np.float64]
@@ -59,24 +60,19 @@ def point_ahead(x: float, y: float, yaw: float, lookahead: float) -> tuple[float
 def point_ahead_velocity(linear: float, angular: float, yaw: float,
                          lookahead: float) -> tuple[float, float]:  # fmt: skip
     """The world-frame velocity of the point ``lookahead`` ahead of the axle, given the robot's
-    forward speed ``linear`` and turn rate ``angular``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return linear * c - lookahead * angular * s, linear * s + lookahead * angular * c
+    forward speed ``linear`` and turn rate ``angular`` (``differential.point_velocity``)."""
+    vx, vy = point_velocity(linear, angular, yaw, lookahead)
+    return float(vx), float(vy)
 
 
 def unicycle_command(vx: float, vy: float, yaw: float, lookahead: float) -> tuple[float, float]:
-    """Feedback linearisation of a differential-drive (unicycle) robot about the point
-    ``lookahead > 0`` ahead of its axle: the forward speed and turn rate ``(v, omega)`` that
-    give that point the world-frame velocity ``(vx, vy)``.
-
-    The point ``p = q + l (cos yaw, sin yaw)`` moves at ``dp/dt = R(yaw) [v, l omega]``, and
-    ``R(yaw)`` is a rotation, so ``[v, omega] = [c vx + s vy, (-s vx + c vy) / l]``: the point
-    is a fully actuated (single-integrator) robot, which eq. 4's command then drives.
-    """
+    """Forward speed and turn rate that give the point ``lookahead > 0`` ahead of the axle the
+    world-frame velocity ``(vx, vy)`` (``differential.feedback_linearisation``, the mapping the
+    simulated differential drive uses)."""
     if lookahead <= 0:
         raise ValueError("lookahead must be > 0")
-    c, s = math.cos(yaw), math.sin(yaw)
-    return c * vx + s * vy, (-s * vx + c * vy) / lookahead
+    v, omega = feedback_linearisation(vx, vy, yaw, lookahead)
+    return float(v), float(omega)
 
 
 def ellipse_outline(params: Sequence[float], n: int = 48) -> FloatArray:

@@ -70,6 +70,32 @@ def _per_robot(value: ArrayLike, n: int) -> FloatArray:
     return np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), n), dtype=np.float64)
 
 
+def feedback_linearisation(
+    vx: ArrayLike, vy: ArrayLike, heading: ArrayLike, offset: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Forward speed and turn rate ``(v, omega)`` that give the point ``offset > 0`` ahead of a
+    unicycle's axle the world-frame velocity ``(vx, vy)``.
+
+    The point ``p = q + l (cos h, sin h)`` moves at ``dp/dt = R(h) [v, l omega]`` and ``R(h)``
+    is a rotation, so ``[v, omega] = [c vx + s vy, (-s vx + c vy) / l]``: the point is a fully
+    actuated robot, which eq. 4's command drives. Broadcasts over arrays.
+    """
+    c, s = np.cos(heading), np.sin(heading)
+    vx, vy = np.asarray(vx, dtype=float), np.asarray(vy, dtype=float)
+    return c * vx + s * vy, (-s * vx + c * vy) / np.asarray(offset, dtype=float)
+
+
+def point_velocity(
+    v: ArrayLike, omega: ArrayLike, heading: ArrayLike, offset: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """The world-frame velocity of the point ``offset`` ahead of the axle of a unicycle moving
+    at forward speed ``v`` and turn rate ``omega`` (the inverse of ``feedback_linearisation``)."""
+    c, s = np.cos(heading), np.sin(heading)
+    v = np.asarray(v, dtype=float)
+    lw = np.asarray(offset, dtype=float) * np.asarray(omega, dtype=float)
+    return v * c - lw * s, v * s + lw * c
+
+
 class DifferentialDrive:
     """Differential-drive robots as discs, driven by eq. 4 through feedback linearisation.
 
@@ -185,12 +211,10 @@ class DifferentialDrive:
         th = self._headings
         if self.heading_noise > 0:
             th = th + self.heading_noise * self.heading_rng.standard_normal(len(th))
-        c, s = np.cos(th), np.sin(th)
         # The point's holonomic velocity, integrated under the command.
         tx = self.point_velocities[:, 0] + commands[:, 0] * dt
         ty = self.point_velocities[:, 1] + commands[:, 1] * dt
-        v_cmd = c * tx + s * ty
-        omega_cmd = (-s * tx + c * ty) / self.offset
+        v_cmd, omega_cmd = feedback_linearisation(tx, ty, th, self.offset)
         half = 0.5 * self.wheel_distance * omega_cmd
         out = np.stack((v_cmd - half, v_cmd + half), axis=1)
         out[self.holonomic] = 0.0
@@ -226,9 +250,7 @@ class DifferentialDrive:
         omega = (wheels[:, 1] - wheels[:, 0]) / self.wheel_distance
         # What the point's velocity became, in the heading the mapping used: the command's
         # when no limit bound (nothing winds up when one does).
-        c, s = np.cos(seen), np.sin(seen)
-        lw = self.offset * omega
-        self.point_velocities = np.stack((v * c - lw * s, v * s + lw * c), axis=1)
+        self.point_velocities = np.stack(point_velocity(v, omega, seen, self.offset), axis=1)
         self.point_velocities[hol] = 0.0
         th0 = self._headings
         th1 = th0 + omega * dt
