@@ -9,9 +9,16 @@ description: >
 # acceleration) by 0.175^4. Ellipses hold five robots at deviation-2groups' density.
 # k3 (eq. 7: an acceleration per metre of overlap) is kept.
 # Noise: 5 % on each wheel speed (stepper slip), 1 mm and 0.01 rad of localisation error (an
-# overhead camera), neighbours sensed within 10 cm centre to centre (the e-puck's IR proximity
-# sensors reach about 6 cm from its rim), one detection in twenty dropped. Offset 1 cm: at 2 cm
-# the centre lags enough for bodies to touch when the groups cross.
+# overhead camera), neighbours sensed within 12 cm centre to centre (the e-puck's IR proximity
+# sensors reach about 6 cm from its rim, 13 cm centre to centre), one detection in twenty dropped.
+# delta 0.12 (not 0.105 scaled): eq. 4 steers the point ahead of the axle, and a robot turning
+# round swings its centre up to two offsets (2 cm) from it, so bodies touched while the points
+# were still 2 cm apart (epuck-2groups, seed 1, as the groups spread out); the longer range
+# pushes the points apart sooner. Sensing reaches 12 cm so the whole range is felt.
+# Offset 1 cm: at 2 cm the centre lags enough for bodies to touch when the groups cross.
+# Uncoordinated often never completes: after the groups squeeze through, a robot stays jammed
+# just outside its goal ellipse by its neighbours (at rest, so the wheel noise, relative to the
+# wheel speed, does not shake it loose); more steps would not help.
 world: {xmin: -1.0, xmax: 1.0, ymin: -0.6, ymax: 0.6}
 method: coordinated
 groups:
@@ -27,7 +34,7 @@ groups:
       offset: 0.01
     ellipse: [-0.8, 0, 0, 0.18, 0.18]
     target: [0.8, 0, 0, 0.18, 0.18]
-    gains: &gains {k1: 0.092, k2: 1.0, gamma: 130.0, delta: 0.105, k_rep: 9.4e-6}
+    gains: &gains {k1: 0.092, k2: 1.0, gamma: 130.0, delta: 0.12, k_rep: 9.4e-6}
     controller: &abstraction
       max_speed: 0.0525
       max_accel: 0.0875
@@ -42,6 +49,6 @@ groups:
     gains: *gains
     controller: *abstraction
 noise: {wheel_speed: 0.05, position: 0.001, heading: 0.01}
-sensing: {range: 0.1, dropout: 0.05}
+sensing: {range: 0.12, dropout: 0.05}
 simulation: {dt: 0.02, max_steps: 15000, record_stride: 25, seed: 0, max_speed: 0.175, max_accel: 1.75}
 completion: {kind: goal_region, congestion_speed: 0.00525}
