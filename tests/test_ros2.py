@@ -184,3 +184,50 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
     r = np.hypot(pos[others, 0], pos[others, 1])
     assert np.all(r < 1.4), f"not gathered: distances {np.round(r, 2)}"
     assert math.isfinite(state["sim_time"])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie (exited, not yet reaped by init) is gone too.
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
+def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, command) -> None:
+    _rclpy()
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text(SCENARIO)
+    # A parent that starts the command, says its pid, and then is killed outright (no chance
+    # to clean up): the kernel's parent-death signal must end the child.
+    parent_code = (
+        "import subprocess, sys, time\n"
+        f"p = subprocess.Popen([sys.executable, '-m', 'swarmnav.cli', {command!r}, "
+        f"{str(scenario)!r}])\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", parent_code], stdout=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    child = None
+    try:
+        child = int(parent.stdout.readline())
+        time.sleep(6.0)  # up and spinning (rclpy loaded, the parent-death signal armed)
+        assert _alive(child)
+        parent.kill()
+        parent.wait(5)
+        end = time.monotonic() + 15
+        while time.monotonic() < end and _alive(child):
+            time.sleep(0.1)
+        assert not _alive(child), f"{command} outlived its parent"
+    finally:
+        _stop(parent)
+        if child is not None and _alive(child):
+            os.kill(child, signal.SIGKILL)
