@@ -313,14 +313,23 @@ def spin_until_signal(rclpy: Any, node: Any, on_stop: Callable[[], None],
 def run_bridge(scenario: Scenario, names: list[str], options: BridgeOptions,
                duration: float | None = None) -> int:  # fmt: skip
     """Run the bridge until a signal (or ``duration``); the robots get a zero Twist at the end."""
+    return run_node(lambda rclpy: Bridge(rclpy, scenario, names, options),
+                    lambda bridge: bridge.stop_all, duration)  # fmt: skip
+
+
+def run_node(make: Callable[[Any], Any], on_stop: Callable[[Any], Callable[[], None]],
+             duration: float | None = None) -> int:  # fmt: skip
+    """ROS up, ``make(rclpy)`` (anything with a ``node``), spun until a signal or ``duration``,
+    then ``on_stop(it)()``, the node destroyed and ROS shut down, whatever happens. Returns the
+    signal number, or 0."""
     from swarmnav.ros2.env import load_rclpy
 
     rclpy = init_ros(load_rclpy())
     try:
-        bridge = Bridge(rclpy, scenario, names, options)
+        it = make(rclpy)
         try:
-            return spin_until_signal(rclpy, bridge.node, bridge.stop_all, duration)
+            return spin_until_signal(rclpy, it.node, on_stop(it), duration)
         finally:
-            bridge.node.destroy_node()
+            it.node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -11,7 +11,6 @@ as a real robot's watchdog would.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -21,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from swarmnav.ros2.bridge import CMD_PATTERN, ODOM_PATTERN, init_ros, spin_until_signal
+from swarmnav.io import atomic_write_json
+from swarmnav.ros2.bridge import CMD_PATTERN, ODOM_PATTERN, run_node
 from swarmnav.scenario import Scenario
 from swarmnav.sim.placement import initial_state
 from swarmnav.sim.robots import DoubleIntegrator, RobotModel
@@ -147,23 +147,12 @@ class FleetSim:
 
     def write_out(self) -> None:
         if self.options.out is not None:
-            tmp = self.options.out.with_suffix(self.options.out.suffix + ".part")
-            tmp.write_text(json.dumps(self.final_state(), indent=1))
-            tmp.replace(self.options.out)
+            atomic_write_json(self.options.out, self.final_state())
 
 
 def run_sim(scenario: Scenario, names: list[str], options: SimOptions,
             duration: float | None = None,
             make_robot_model: RobotModelFactory = double_integrators) -> int:  # fmt: skip
     """Simulate until a signal (or ``duration``); the final state is written on the way out."""
-    from swarmnav.ros2.env import load_rclpy
-
-    rclpy = init_ros(load_rclpy())
-    try:
-        sim = FleetSim(rclpy, scenario, names, options, make_robot_model)
-        try:
-            return spin_until_signal(rclpy, sim.node, sim.write_out, duration)
-        finally:
-            sim.node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+    return run_node(lambda rclpy: FleetSim(rclpy, scenario, names, options, make_robot_model),
+                    lambda sim: sim.write_out, duration)  # fmt: skip

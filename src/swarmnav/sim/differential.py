@@ -44,7 +44,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmnav.geometry.cells import build_cell_list
 from swarmnav.scenario import (
     EPUCK_MAX_WHEEL_SPEED,
     EPUCK_RADIUS,
@@ -52,7 +51,7 @@ from swarmnav.scenario import (
     Scenario,
 )
 from swarmnav.sim import physics
-from swarmnav.sim.robots import SERIAL_BELOW
+from swarmnav.sim.robots import contact_pass
 
 FloatArray = NDArray[np.float64]
 
@@ -276,17 +275,7 @@ class DifferentialDrive:
         vel[drive] = (v[:, None] * np.stack((np.cos(heading), np.sin(heading)), axis=1))[drive]
 
     def _contacts(self) -> None:
-        pos, vel = self._positions, self._velocities
-        if len(pos) == 0:
-            return
-        sweeps = physics.CONTACT_SWEEPS
-        if self.engine == "reference":
-            c, left = physics.resolve_contacts_reference(pos, vel, self._radius, sweeps)
-        else:
-            serial = len(pos) < SERIAL_BELOW
-            side = 3.0 * float(self._radius.max())
-            cells = build_cell_list(pos, side, parallel=not serial)
-            c, left = physics.resolve_contacts(pos, vel, self._radius, cells, sweeps, not serial)
+        c, left = contact_pass(self._positions, self._velocities, self._radius, self.engine)
         self.contacts += c
         self.unresolved_overlaps += left
 

@@ -108,18 +108,27 @@ class DoubleIntegrator:
         pos, vel = self._positions, self._velocities
         if u.shape != pos.shape:
             raise ValueError(f"expected commands of shape {pos.shape}, got {u.shape}")
-        sweeps = physics.CONTACT_SWEEPS
         if self.engine == "reference":
             physics.integrate_reference(pos, vel, u, dt, self.max_speed, self.max_accel)
-            c, left = physics.resolve_contacts_reference(pos, vel, self._radius, sweeps)
         else:
-            serial = len(pos) < SERIAL_BELOW
-            integrate = physics.integrate_serial if serial else physics.integrate
+            integrate = physics.integrate_serial if len(pos) < SERIAL_BELOW else physics.integrate
             integrate(pos, vel, u, dt, self.max_speed, self.max_accel)
-            if len(pos) == 0:
-                return
-            side = 3.0 * float(self._radius.max())  # room for the sweeps to move robots
-            cells = build_cell_list(pos, side, parallel=not serial)
-            c, left = physics.resolve_contacts(pos, vel, self._radius, cells, sweeps, not serial)
+        c, left = contact_pass(pos, vel, self._radius, self.engine)
         self.contacts += c
         self.unresolved_overlaps += left
+
+
+def contact_pass(
+    positions: FloatArray, velocities: FloatArray, radius: FloatArray, engine: str = "numba"
+) -> tuple[int, int]:
+    """Separate the discs that overlap, in place (``swarmnav.sim.physics``); returns the pairs
+    that touched and the overlaps left. ``engine="reference"``: the NumPy and cKDTree form."""
+    if len(positions) == 0:
+        return 0, 0
+    sweeps = physics.CONTACT_SWEEPS
+    if engine == "reference":
+        return physics.resolve_contacts_reference(positions, velocities, radius, sweeps)
+    serial = len(positions) < SERIAL_BELOW
+    side = 3.0 * float(radius.max())  # room for the sweeps to move robots
+    cells = build_cell_list(positions, side, parallel=not serial)
+    return physics.resolve_contacts(positions, velocities, radius, cells, sweeps, not serial)
