@@ -56,6 +56,42 @@ def test_wheel_speed_and_acceleration_limits_hold():
     assert speed.max() <= 0.13 + 1e-12
 
 
+def test_a_twist_drives_the_unicycle_along_its_arc_within_the_limits():
+    # Constant (v, omega) within the limits: the centre runs on the circle of radius v/omega
+    # (closed form), the heading turns at omega; one robot asked for too much is limited.
+    r = DifferentialDrive([[0.0, 0.0], [1.0, 1.0]], headings=[0.4, 0.0],
+                          max_wheel_speed=0.13, max_wheel_accel=1e6)  # fmt: skip
+    v, omega, dt, steps = 0.08, 0.9, 0.01, 250
+    for _ in range(steps):
+        r.apply_unicycle([v, 1.0], [omega, 0.0], dt)
+    t = steps * dt
+    h0 = 0.4
+    want = [v / omega * (math.sin(h0 + omega * t) - math.sin(h0)),
+            -v / omega * (math.cos(h0 + omega * t) - math.cos(h0))]  # fmt: skip
+    np.testing.assert_allclose(r.positions[0], want, atol=1e-12)
+    assert math.isclose(r.headings[0], math.remainder(h0 + omega * t, 2 * math.pi))
+    assert math.isclose(r.turn_rates[0], omega)
+    np.testing.assert_allclose(r.wheels[1], [0.13, 0.13])
+    np.testing.assert_allclose(r.positions[1], [1.0 + 0.13 * t, 1.0], atol=1e-12)
+
+
+def test_a_twist_and_a_command_giving_the_same_wheels_move_alike():
+    # The two entry points share the wheel model: the wheels apply() sets, fed back to
+    # apply_unicycle() on a copy, give the same motion (and the double integrator among them
+    # follows its command in both).
+    args = dict(positions=[[0.0, 0.0], [0.5, 0.2], [-0.3, 0.4]], headings=[0.2, -1.0, 2.0],
+                holonomic=[False, False, True])  # fmt: skip
+    a, b = DifferentialDrive(**args), DifferentialDrive(**args)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        u = rng.normal(0, 0.5, (3, 2))
+        a.apply(u, 0.02)
+        v = 0.5 * (a.wheels[:, 0] + a.wheels[:, 1])
+        b.apply_unicycle(v, a.turn_rates, 0.02, u)
+        np.testing.assert_allclose(b.positions, a.positions, atol=1e-12)
+        np.testing.assert_allclose(b.headings, a.headings, atol=1e-12)
+
+
 def test_headings_are_recorded():
     world = swarmnav.make("epuck-2groups", max_steps=60)
     rec = world.run().recording

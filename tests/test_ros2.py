@@ -1,6 +1,7 @@
 """The ROS 2 bridge against its simulator, as two processes on loopback (skipped without rclpy).
 
-The fleet gathers into its ellipse; a robot whose odometry stops is sent zero Twists within
+The fleet (double integrators, and e-pucks with noise: differential drives taking linear x and
+angular z) gathers into its ellipse; a robot whose odometry stops is sent zero Twists within
 the bridge's timeout; every robot gets a zero Twist when the bridge is stopped with SIGTERM.
 """
 
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _util import one_line_error, swarmnav
 from swarmnav.ros2.bridge import (
     point_ahead_velocity,
     unicycle_command,
@@ -37,10 +39,33 @@ groups:
     ellipse: [0, 0, 0, 1.4, 1.4]
 simulation: {dt: 0.02, max_steps: 15000, seed: 3, engine: reference}
 """
+# Five e-pucks with the bundled scenarios' noise, spread up to 0.28 m from the centre, gathered
+# into a circle of 0.16 m as their ellipse shrinks to it.
+EPUCKS = """\
+name: ros2-epucks
+world: {xmin: -0.8, xmax: 0.8, ymin: -0.8, ymax: 0.8}
+groups:
+  - name: swarm
+    robots:
+      count: 5
+      radius: 0.035
+      distribution: {inside_ellipse: true, kind: normal, std: [0.25, 0.25], clearance: 0.015}
+      model: differential_drive
+      offset: 0.01
+    gains: {k1: 0.092, k2: 1.0, gamma: 130.0, delta: 0.12, k_rep: 9.4e-6}
+    controller: {max_speed: 0.0525, max_accel: 0.0875, max_shape_rate: 0.07}
+    ellipse: [0, 0, 0, 0.45, 0.45]
+    waypoints:
+      - [0, 0, 0, 0.16, 0.16]
+noise: {wheel_speed: 0.05, position: 0.001, heading: 0.01}
+simulation: {dt: 0.02, max_steps: 15000, seed: 3, engine: reference, max_speed: 0.175,
+             max_accel: 1.75}
+"""
+# name -> (scenario, radius the others end within, seconds of the bridge running, diff drive)
+FLEETS = {"holonomic": (SCENARIO, 1.4, 14.0, False), "epuck": (EPUCKS, 0.16, 18.0, True)}
 N = 5
 DROPPED, DROP_AFTER = "robot4", 6.0  # the sim stops this robot's odometry after DROP_AFTER s
 RATE, TIMEOUT = 20.0, 0.5
-RUN = 14.0  # seconds of the bridge running before SIGTERM
 
 
 def test_velocity_command_integrates_and_limits() -> None:
@@ -77,6 +102,8 @@ class _Listener:
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = rclpy.create_node("swarmnav_test", context=self.ctx)
         self.cmds: dict[str, list[tuple[float, bool]]] = {f"robot{i}": [] for i in range(N)}
+        self.sideways: list[float] = []  # every command's linear.y
+        self.turning: list[float] = []  # and angular.z
         self.odom: list[float] = []
         self.lock = threading.Lock()
 
@@ -86,6 +113,8 @@ class _Listener:
                                 m.angular.z))  # fmt: skip
                 with self.lock:
                     self.cmds[name].append((time.monotonic(), zero))
+                    self.sideways.append(m.linear.y)
+                    self.turning.append(m.angular.z)
 
             return f
 
@@ -122,7 +151,9 @@ def _stop(p: subprocess.Popen | None) -> None:
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
-def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
+@pytest.mark.parametrize("fleet", FLEETS)
+def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch, fleet: str) -> None:
+    text, gathered, run, diff = FLEETS[fleet]
     rclpy = _rclpy()
     domain = os.getpid() % 100 + 1
     # Discovery on this machine only, in a domain of the test's own (the variable of Jazzy
@@ -130,7 +161,7 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     scenario = tmp_path / "tiny.yaml"
-    scenario.write_text(SCENARIO)
+    scenario.write_text(text)
     final = tmp_path / "final.json"
     cli = [sys.executable, "-m", "swarmnav.cli"]
     env = dict(os.environ)
@@ -144,7 +175,7 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
         bridge_args = ["ros2", str(scenario), "--rate", str(RATE), "--timeout", str(TIMEOUT)]
         bridge = subprocess.Popen([*cli, *bridge_args], env=env, stdout=logs["bridge"],
                                   stderr=subprocess.STDOUT)  # fmt: skip
-        time.sleep(RUN)
+        time.sleep(run)
         assert bridge.poll() is None, (tmp_path / "bridge.log").read_text()
         assert sim.poll() is None, (tmp_path / "sim.log").read_text()
         t_term = time.monotonic()
@@ -156,6 +187,7 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
         with listener.lock:
             cmds = {k: list(v) for k, v in listener.cmds.items()}
             odom = list(listener.odom)
+            sideways, turning = list(listener.sideways), list(listener.turning)
     finally:
         _stop(bridge)
         _stop(sim)
@@ -177,12 +209,17 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch) -> None:
     assert after and all(zero for _, zero in after), "the stale robot was still driven"
     first_zero = min(t for t, zero in cmds[DROPPED] if zero and t > last_pose)
     assert first_zero - last_pose <= slack
-    # The others gathered into their ellipse (radius 1.4 about the origin).
+    # Differential drives are sent forward speeds and turn rates, holonomic robots velocities.
+    if diff:
+        assert not any(sideways) and sum(abs(w) > 0.05 for w in turning) > 10
+    else:
+        assert any(sideways) and not any(turning)
+    # The others gathered into their ellipse (a circle about the origin).
     state = json.loads(final.read_text())
     pos = np.array(state["positions"])
     others = [i for i, n in enumerate(state["names"]) if n != DROPPED]
     r = np.hypot(pos[others, 0], pos[others, 1])
-    assert np.all(r < 1.4), f"not gathered: distances {np.round(r, 2)}"
+    assert np.all(r < gathered), f"not gathered: distances {np.round(r, 2)}"
     assert math.isfinite(state["sim_time"])
 
 
@@ -231,3 +268,12 @@ def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, comm
         _stop(parent)
         if child is not None and _alive(child):
             os.kill(child, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
+def test_robots_that_cannot_be_placed_are_one_error_line(tmp_path: Path, command) -> None:
+    _rclpy()
+    bad = tmp_path / "crowded.yaml"
+    bad.write_text(EPUCKS.replace("clearance: 0.015", "clearance: 0.5"))
+    r = swarmnav(command, str(bad), "--duration", "5")
+    one_line_error(r, f"{bad}: groups[0].robots: 5 robots")

@@ -61,10 +61,15 @@ def _prepare(spec: str, robots: str | None, pattern: str) -> tuple[Any, list[str
     except RosUnavailable as exc:
         _no_extra(str(exc))
     die_with_parent()
+    from swarmnav.sim.placement import PlacementError, initial_state
+
     try:
         scenario, _ = load_scenario(spec)
+        initial_state(scenario)  # robots that cannot be placed: said now, not in the node
     except ScenarioError as exc:
         fail(str(exc))
+    except PlacementError as exc:
+        fail(f"{spec}: {exc}")
     n = sum(g.robots.count for g in scenario.groups)
     try:
         names = robot_names(n, robots, pattern)
@@ -90,16 +95,18 @@ def ros2(
     drive: Annotated[
         str,
         typer.Option(
-            help="holonomic (Twist linear x, y) or diff (linear x, angular z about a point "
-            "ahead of the axle)."
+            help="auto (each robot as its group's model), holonomic (Twist linear x, y) or "
+            "diff (linear x, angular z about a point ahead of the axle)."
         ),
-    ] = "holonomic",
+    ] = "auto",
     lookahead: Annotated[
-        float,
+        float | None,
         typer.Option(
-            min=0.001, help="diff drive: the controlled point's distance ahead of the axle (m)."
+            min=0.001,
+            help="Differential drives: the controlled point's distance ahead of the axle (m; "
+            "default: the group's robots.offset).",
         ),
-    ] = 0.1,
+    ] = None,
     robots: RobotsOpt = None,
     name_pattern: PatternOpt = "robot{i}",
     odom_topic: OdomOpt = "/{robot}/odom",
@@ -109,8 +116,8 @@ def ros2(
 ) -> None:
     """Drive a ROS 2 fleet with the scenario's controller (odom in, cmd_vel out, ellipses as
     markers on /swarmnav/ellipses); every robot gets a zero Twist on SIGINT/SIGTERM."""
-    if drive not in ("holonomic", "diff"):
-        fail(f"--drive: {drive!r}: holonomic or diff")
+    if drive not in ("auto", "holonomic", "diff"):
+        fail(f"--drive: {drive!r}: auto, holonomic or diff")
     sc, names = _prepare(scenario, robots, name_pattern)
     from swarmnav.ros2.bridge import BridgeOptions, run_bridge
 

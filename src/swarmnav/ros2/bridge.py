@@ -37,6 +37,8 @@ FloatArray = NDArray[np.float64]
 ODOM_PATTERN = "/{robot}/odom"
 CMD_PATTERN = "/{robot}/cmd_vel"
 ELLIPSES_TOPIC = "/swarmnav/ellipses"
+#: ``BridgeOptions.drive``'s values.
+DRIVES = ("auto", "holonomic", "diff")
 
 
 # -- pure pieces --------------------------------------------------------------------------------
@@ -106,8 +108,11 @@ class BridgeOptions:
     rate: float = 20.0  # commands per second
     timeout: float = 0.5  # seconds: a pose older than this stops its robot
     max_speed: float | None = None  # None: the scenario's simulation.max_speed
-    drive: str = "holonomic"  # or "diff": feedback linearisation about a point ahead
-    lookahead: float = 0.1  # metres, for drive == "diff"
+    # "auto": each robot as its group's model (differential drives by feedback linearisation
+    # about a point ahead of the axle, linear x and angular z); "holonomic": linear x, y for
+    # all; "diff": linear x, angular z for all.
+    drive: str = "auto"
+    lookahead: float | None = None  # metres ahead of the axle; None: the group's offset
     frame_id: str = "odom"
     odom_pattern: str = ODOM_PATTERN
     cmd_pattern: str = CMD_PATTERN
@@ -136,8 +141,10 @@ class Bridge:
 
         if options.rate <= 0 or options.timeout <= 0:
             raise ValueError("rate and timeout must be > 0")
-        if options.drive not in ("holonomic", "diff"):
-            raise ValueError("drive must be holonomic or diff")
+        if options.drive not in DRIVES:
+            raise ValueError(f"drive must be one of {', '.join(DRIVES)}")
+        if options.lookahead is not None and options.lookahead <= 0:
+            raise ValueError("lookahead must be > 0")
         self._Twist = Twist
         self.options = options
         self.scenario = scenario
@@ -147,6 +154,16 @@ class Bridge:
         if len(state.group) != len(names):
             raise ValueError(f"the scenario has {len(state.group)} robots, got {len(names)} names")
         self.group = state.group.copy()
+        robots = [g.robots for g in scenario.groups]
+        if options.drive == "auto":
+            models = np.array([r.model == "differential_drive" for r in robots])
+            self.diff = models[self.group]
+        else:
+            self.diff = np.full(len(names), options.drive == "diff")
+        offsets = np.array([r.offset for r in robots])[self.group]
+        self.lookahead = (
+            offsets if options.lookahead is None else np.full(len(names), options.lookahead)
+        )
         self.radius = np.asarray(state.radius, dtype=float).copy()
         sim = scenario.simulation
         self.max_speed = sim.max_speed if options.max_speed is None else options.max_speed
@@ -183,14 +200,14 @@ class Bridge:
     def measured(self) -> tuple[FloatArray, FloatArray]:
         """The controlled points' positions and world-frame velocities, ``(N, 2)`` each (the
         point ahead of the axle for differential-drive robots)."""
-        o = self.options
         pos, vel = np.zeros((len(self.names), 2)), np.zeros((len(self.names), 2))
         for i, p in enumerate(self.poses):
-            if o.drive == "diff":
-                pos[i] = point_ahead(p.x, p.y, p.yaw, o.lookahead)
+            if self.diff[i]:
+                ahead = float(self.lookahead[i])
+                pos[i] = point_ahead(p.x, p.y, p.yaw, ahead)
                 c, s = math.cos(p.yaw), math.sin(p.yaw)
                 forward = c * p.vx + s * p.vy
-                vel[i] = point_ahead_velocity(forward, p.angular, p.yaw, o.lookahead)
+                vel[i] = point_ahead_velocity(forward, p.angular, p.yaw, ahead)
             else:
                 pos[i], vel[i] = (p.x, p.y), (p.vx, p.vy)
         return pos, vel
@@ -199,8 +216,9 @@ class Bridge:
         """The Twist giving robot ``i`` the world-frame velocity ``v`` (in its body frame)."""
         msg = self._Twist()
         yaw = self.poses[i].yaw
-        if self.options.drive == "diff":
-            msg.linear.x, msg.angular.z = unicycle_command(v[0], v[1], yaw, self.options.lookahead)
+        if self.diff[i]:
+            msg.linear.x, msg.angular.z = unicycle_command(v[0], v[1], yaw,
+                                                           float(self.lookahead[i]))  # fmt: skip
         else:
             c, s = math.cos(yaw), math.sin(yaw)
             msg.linear.x, msg.linear.y = c * v[0] + s * v[1], -s * v[0] + c * v[1]

@@ -183,6 +183,12 @@ class DifferentialDrive:
         return self._headings
 
     @property
+    def turn_rates(self) -> FloatArray:
+        """Each robot's angular velocity, ``(N,)`` rad/s (its wheels'; 0 for holonomic
+        robots)."""
+        return (self.wheels[:, 1] - self.wheels[:, 0]) / self.wheel_distance
+
+    @property
     def control_positions(self) -> FloatArray:
         """What eq. 4 is computed at: ``control_points()`` (the controller fed the centres
         while the points move as it commands loses robots over the wall of U)."""
@@ -222,13 +228,38 @@ class DifferentialDrive:
     def apply(self, commands: ArrayLike, dt: float) -> None:
         """Follow ``commands`` for ``dt``: wheel speeds by feedback linearisation, limited,
         the unicycles integrated exactly, then the contact pass."""
+        u = self._commands(commands)
+        want, seen = self.wheel_commands(u, dt)
+        self._drive(want, seen, u, dt)
+
+    def apply_unicycle(self, linear: ArrayLike, angular: ArrayLike, dt: float,
+                       commands: ArrayLike | None = None) -> None:  # fmt: skip
+        """Follow a forward speed ``linear`` and a turn rate ``angular`` (``(N,)`` each, or one
+        value: what a ``geometry_msgs/Twist`` asks of a differential drive) for ``dt``: the
+        wheel speeds they give, with the same noise, limits, integration and contact pass as
+        ``apply``. Holonomic robots follow ``commands`` (accelerations, ``(N, 2)``; default
+        none) instead."""
+        n = len(self._positions)
+        u = self._commands(np.zeros((n, 2)) if commands is None else commands)
+        v, omega = _per_robot(linear, n), _per_robot(angular, n)
+        half = 0.5 * self.wheel_distance * omega
+        want = np.stack((v - half, v + half), axis=1)
+        want[self.holonomic] = 0.0
+        self._drive(want, self._headings, u, dt)
+
+    def _commands(self, commands: ArrayLike) -> FloatArray:
         u = np.ascontiguousarray(commands, dtype=np.float64)
+        if u.shape != self._positions.shape:
+            raise ValueError(f"expected commands of shape {self._positions.shape}, got {u.shape}")
+        return u
+
+    def _drive(self, want: FloatArray, seen: FloatArray, u: FloatArray, dt: float) -> None:
+        """Wheel speeds ``want`` (``(N, 2)``; ``seen``: the headings they were computed in)
+        with noise and limits, the unicycles integrated exactly, the holonomic robots under
+        ``u``, then the contact pass."""
         pos = self._positions
-        if u.shape != pos.shape:
-            raise ValueError(f"expected commands of shape {pos.shape}, got {u.shape}")
         hol = self.holonomic
         drive = ~hol
-        want, seen = self.wheel_commands(u, dt)
         if self.wheel_noise > 0:
             k = int(drive.sum())
             want[drive] *= 1.0 + self.wheel_noise * self.rng.standard_normal((k, 2))

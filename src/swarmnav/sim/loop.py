@@ -155,14 +155,19 @@ def robot_model_loop(
     """``ControlLoop`` for a scenario with robot models, noise or sensing: its robots as
     ``swarmnav.sim.differential.DifferentialDrive`` (double-integrator groups mixed in) if a
     group is a differential drive, else ``DoubleIntegrator``, and its ``Sensing``."""
-    sim = scenario.simulation
     controller.params = np.array(state.params, dtype=float)
     controller.rates = np.array(state.rates, dtype=float)
-    robots: RobotModel
-    if any(g.robots.model == "differential_drive" for g in scenario.groups):
-        robots = robots_for_scenario(scenario, state.positions, state.group)
-    else:
-        robots = DoubleIntegrator(state.positions, state.velocities, state.radius,
-                                  sim.max_speed, sim.max_accel, engine=sim.engine)  # fmt: skip
-    return ControlLoop(controller, robots, state.group, sim.dt, robot_hook=robot_hook,
+    return ControlLoop(controller, robot_model(scenario, state), state.group,
+                       scenario.simulation.dt, robot_hook=robot_hook,
                        sensing=Sensing.from_scenario(scenario))  # fmt: skip
+
+
+def robot_model(scenario: Scenario, state: SwarmState) -> RobotModel:
+    """The scenario's robots at ``state``: ``swarmnav.sim.differential.DifferentialDrive``
+    (double-integrator groups mixed in) if a group is a differential drive, else
+    ``DoubleIntegrator``."""
+    if any(g.robots.model == "differential_drive" for g in scenario.groups):
+        return robots_for_scenario(scenario, state.positions, state.group)
+    sim = scenario.simulation
+    return DoubleIntegrator(state.positions, state.velocities, state.radius, sim.max_speed,
+                            sim.max_accel, engine=sim.engine)  # fmt: skip
