@@ -182,6 +182,36 @@ def test_the_epuck_scenarios_run(name, method):
     assert np.abs(world.engine.robots.wheels).max() <= 0.13 + 1e-12
 
 
+def test_the_uncoordinated_attraction_brings_a_differential_drives_body_into_its_goal():
+    # A lone robot facing the goal's centre from its west edge. Its point (what the controller
+    # is fed) an offset ahead of its centre: pulled on while the centre is outside the goal,
+    # left alone once the point is more than an offset inside (the centre then is inside).
+    sc = load_scenario("epuck-2groups")[0].with_overrides(method="uncoordinated")
+    ctl = Controller.from_scenario(sc)
+    goal = ctl.goals[0]
+    offset = sc.groups[0].robots.offset
+    edge = goal[0] - goal[3]
+
+    def command(centre_x: float) -> np.ndarray:
+        point = np.array([[centre_x + offset, goal[1]]])
+        return ctl.commands(point, np.zeros((1, 2)), np.zeros(1, dtype=np.int64),
+                            np.full(1, 0.035))[0]  # fmt: skip
+
+    assert command(edge - 0.5 * offset)[0] > 0.0  # point in, centre out: pulled on
+    np.testing.assert_array_equal(command(edge + 0.1 * offset), [0.0, 0.0])
+    # Double integrators: the attraction stops at the goal's edge, as before.
+    di = Controller.from_scenario(load_scenario("deviation-2groups")[0].with_overrides(
+        method="uncoordinated"))  # fmt: skip
+    np.testing.assert_array_equal(di.seek_goals, di.goals)
+    np.testing.assert_allclose(ctl.seek_goals[:, 3:], ctl.goals[:, 3:] - offset)
+
+
+def test_uncoordinated_epucks_reach_their_goal():
+    world = swarmnav.make("epuck-2groups", method="uncoordinated", seed=0, max_steps=6000)
+    m = world.run().metrics
+    assert m["completed"] and m["contacts"] == 0
+
+
 def test_double_integrator_runs_are_unchanged():
     # Reference values of the unchanged engine (computed before robot models existed): the
     # default path must not move a bit.

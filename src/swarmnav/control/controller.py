@@ -122,6 +122,17 @@ class Controller:
             self.waypoints[gi, : len(p)] = p
         self.goals = np.array([x.path()[-1] for x in g], dtype=float)
         self.goals[:, 3:] *= goal_scale
+        # A differential drive's steered point is its offset ahead of the centre: its
+        # attraction holds on until the point is that far inside the goal region, so the body
+        # ends inside too (stopped at the edge, the point in and the centre out, a robot neither
+        # moves on nor counts as arrived).
+        inset = np.array([x.robots.offset if x.robots.model == "differential_drive" else 0.0
+                          for x in g])  # fmt: skip
+        #: Where the uncoordinated baseline's attraction stops: ``goals``, each semi-axis less
+        #: the group's robots' offset for differential drives (at most halved).
+        self.seek_goals = self.goals.copy()
+        self.seek_goals[:, 3:] = np.maximum(self.goals[:, 3:] - inset[:, None],
+                                            0.5 * self.goals[:, 3:])  # fmt: skip
         #: The uncoordinated baseline's attraction: on, with each group's k2 * max_speed.
         self.goal_seeking = uncoordinated
         self.goal_gain = self.k2 * self.max_speed
@@ -227,7 +238,7 @@ class Controller:
         # The terms are summed first, then added (the order the fused engine adds them in).
         terms = []
         if self.goal_seeking:
-            terms.append(goal_seeking(pos, grp, self.goals, self.max_speed, self.k2))
+            terms.append(goal_seeking(pos, grp, self.seek_goals, self.max_speed, self.k2))
         if extra is not None:
             terms.append(np.asarray(extra, dtype=float))
         if terms:

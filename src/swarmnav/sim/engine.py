@@ -444,7 +444,7 @@ class Simulator:
             if self._extra_goal.shape != (self._n, 2):
                 self._extra_goal = np.zeros((self._n, 2))
             c = self._cur
-            goal_seeking_into(c.pos, c.grp, c.ids, ctl.goals, ctl.goal_gain, self._extra_goal)
+            goal_seeking_into(c.pos, c.grp, c.ids, ctl.seek_goals, ctl.goal_gain, self._extra_goal)
             extra = self._extra_goal
         if self.robot_hook is not None:
             hook = np.broadcast_to(self.robot_hook(self), (self._n, 2))
@@ -559,7 +559,7 @@ class Simulator:
         if ctl.goal_seeking and self._extra_goal.shape != (self._n, 2):
             self._extra_goal = np.zeros((self._n, 2))
         extra = self._extra_goal if ctl.goal_seeking else self._extra
-        goal_terms = (ctl.goal_seeking, ctl.goals, ctl.goal_gain)
+        goal_terms = (ctl.goal_seeking, ctl.seek_goals, ctl.goal_gain)
         c = self._cur
         robots = c.pos, c.vel, c.grp, c.rad, c.ids
         limits = (self.dt, self.max_speed, self.max_accel, self._r_max, self._cut2,

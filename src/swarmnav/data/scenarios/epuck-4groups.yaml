@@ -16,9 +16,6 @@ description: >
 # were still 2 cm apart (epuck-2groups, seed 1, as the groups spread out); the longer range
 # pushes the points apart sooner. Sensing reaches 12 cm so the whole range is felt.
 # Offset 1 cm: at 2 cm the centre lags enough for bodies to touch when the groups cross.
-# Uncoordinated often never completes: after the groups squeeze through, a robot stays jammed
-# just outside its goal ellipse by its neighbours (at rest, so the wheel noise, relative to the
-# wheel speed, does not shake it loose); more steps would not help.
 world: {xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0}
 method: coordinated
 groups:
