@@ -41,6 +41,7 @@ from swarmnav.scenario import (
     load_scenario,
     uses_robot_models,
 )
+from swarmnav.sim import batch
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import AMBIGUOUS
 from swarmnav.sim.loop import ControlLoop, make_engine, robot_model_loop
@@ -329,6 +330,35 @@ class World:
             near = coherence(eng.state.positions, self._group)
         self._sample(inside / n, near, float(speed.mean()), at_goal / n, congested / n)
 
+    # -- batched runs ----------------------------------------------------------------------------
+    def batchable(self) -> bool:
+        """Whether this world can run in a batch (``run_worlds``): the fused engine on one
+        thread (``sim.batch.Batch.accepts``), no obstacles and no Python hook."""
+        eng = self.engine
+        return (self.compiled and self.path_found and self.obstacles is None
+                and self._own_robots and isinstance(eng, Simulator)
+                and batch.Batch.accepts(eng))  # fmt: skip
+
+    def _add_to(self, runs: batch.Batch) -> int:
+        sim = self.scenario.simulation
+        return runs.add(self.engine, self._observer, sim.record_stride, sim.stop_on_completion,
+                        sim.max_steps)  # fmt: skip
+
+    def _take_batch(self, runs: batch.Batch, k: int, wall_time_s: float) -> None:
+        """This world's run made in a batch (run ``k`` of ``runs``): the engine takes back its
+        robots, the world its completion and its series' samples."""
+        self.completion_step, samples = runs.outcome(k)
+        n = self.engine.n_robots
+        stride = self.scenario.simulation.record_stride
+        for q, (inside, near, at_goal, congested, speed) in enumerate(samples.tolist()):
+            self.series["time"].append((q + 1) * stride * self.dt)
+            self.series["cohesion"].append(int(inside) / n)
+            self.series["coherence"].append(int(near) / n if n > 1 else 1.0)
+            self.series["mean_speed"].append(speed)
+            self.series["at_goal"].append(int(at_goal) / n)
+            self.series["congested"].append(int(congested) / n)
+        self.wall_time_s += wall_time_s
+
     def _decide_completion(self) -> None:
         """The completion test of this step, in NumPy (when the compiled one could not tell)."""
         st = self.engine.state
@@ -358,7 +388,6 @@ class World:
         names = [g.name for g in sc.groups]
         uncoordinated = sc.method == "uncoordinated"
         steps = eng.step_count
-        wall = self.wall_time_s
         return {
             "scenario": sc.name,
             "scenario_hash": sc.content_hash(),
@@ -385,12 +414,18 @@ class World:
             "robot_obstacle_contacts": self.obstacle_contacts,
             "plans": self.plans,
             "robots_outside_initial_ellipses": self.robots_outside,
-            "wall_time_s": wall,
-            "robot_steps_per_s": st.n_robots * steps / wall if wall > 0 else None,
+            **self.metrics_of_time(),
             "seed": sc.simulation.seed,
             "dt": sc.simulation.dt,
             "engine": sc.simulation.engine,
         }
+
+    def metrics_of_time(self) -> dict[str, Any]:
+        """The metrics that measure time: ``wall_time_s`` (the time spent stepping) and
+        ``robot_steps_per_s``."""
+        wall = self.wall_time_s
+        work = self.engine.n_robots * self.engine.step_count
+        return {"wall_time_s": wall, "robot_steps_per_s": work / wall if wall > 0 else None}
 
     def recording(self) -> dict[str, np.ndarray]:
         """Every ``record_stride``-th state and the current one, as arrays (trajectory.npz's
@@ -421,6 +456,42 @@ class World:
         ax.set_title(f"{self.scenario.name}: t = {self.step_count * self.dt:.1f} s")
         ax.autoscale_view()
         return ax
+
+
+def run_worlds(worlds: list[World]) -> list[RunResult]:
+    """Run every world to its end; the results in order, each what ``world.run()`` gives.
+
+    The batchable worlds (``World.batchable``) run together, in one compiled call
+    (``swarmnav.sim.batch``), and give the same results as alone; the others, and a batched
+    run the compiled loop could not finish (``sim.batch.UNDECIDED``, ``BROKEN``), run alone.
+    A batched run keeps no trajectory frames but its first and last (``recording()``); its
+    series are whole; its ``wall_time_s`` is its share of the batch's time, by robot-steps.
+    """
+    runs = batch.Batch()
+    index = {id(w): w._add_to(runs) for w in worlds if w.batchable()}
+    t0 = time.perf_counter()
+    status = runs.run()
+    wall = time.perf_counter() - t0
+    out: dict[int, RunResult] = {}
+    for w in worlds:
+        k = index.get(id(w))
+        if k is not None and status[k] == batch.DONE:
+            w._take_batch(runs, k, 0.0)
+            out[id(w)] = w.result()
+    work = sum(r.world.engine.n_robots * r.world.step_count for r in out.values())
+    for r in out.values():
+        w = r.world
+        w.wall_time_s = wall * w.engine.n_robots * w.step_count / max(work, 1)
+        r.metrics.update(w.metrics_of_time())
+    results = []
+    for w in worlds:
+        if id(w) in out:
+            results.append(out[id(w)])
+        elif id(w) in index:  # left for Python: run it again, alone
+            results.append(World(w.scenario, w.source).run())
+        else:
+            results.append(w.run())
+    return results
 
 
 def make(

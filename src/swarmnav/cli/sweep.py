@@ -89,6 +89,14 @@ def sweep(
     steps: Annotated[
         int | None, typer.Option(help="Override max_steps (part of the sweep's key).")
     ] = None,
+    batch: Annotated[
+        bool,
+        typer.Option(
+            "--batch/--no-batch",
+            help="Each worker runs its small swarms together in one compiled loop (the same "
+            "rows); --no-batch: one by one.",
+        ),
+    ] = True,
 ) -> None:
     """Fig. 8: run a scenario for many robot counts, seeds and methods; store every run."""
     from swarmnav.experiments.summary import linear_fit, summarise
@@ -162,6 +170,7 @@ def sweep(
                 scheduler=scheduler,
                 dask_local=dask_local,
                 progress=report,
+                batched=batch,
             )
     except SweepError as exc:
         fail(f"sweep: {exc}", code=1)

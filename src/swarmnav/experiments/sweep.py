@@ -190,11 +190,7 @@ def _init_worker(parent: int) -> None:
     watch_parent(parent)
 
 
-def run_task(scenario: dict[str, Any], parent: int | None = None) -> dict[str, Any]:
-    """Worker side: run one resolved scenario and return its metrics (JSON-able). With
-    ``parent`` (the sweep's pid, on this machine), the worker exits once the sweep is gone."""
-    if parent is not None:
-        watch_parent(parent)
+def _one_thread() -> None:
     import numba
 
     # One numba thread per run, so N workers use N cores rather than N x cores. Set at run
@@ -202,14 +198,90 @@ def run_task(scenario: dict[str, Any], parent: int | None = None) -> dict[str, A
     # has read that already, and refuses to compile once it changes under launched threads.
     # Thread-local in numba: also right for a dask worker's task thread.
     numba.set_num_threads(1)
+
+
+def run_task(scenario: dict[str, Any], parent: int | None = None) -> dict[str, Any]:
+    """Worker side: run one resolved scenario and return its metrics (JSON-able). With
+    ``parent`` (the sweep's pid, on this machine), the worker exits once the sweep is gone."""
+    if parent is not None:
+        watch_parent(parent)
+    _one_thread()
     from swarmnav.world import run_scenario
 
     return run_scenario(Scenario.model_validate(scenario)).metrics
 
 
-def _iter_processes(
-    tasks: list[SweepTask], workers: int
-) -> Iterator[tuple[SweepTask, dict[str, Any] | None, str | None]]:
+Outcome = tuple[dict[str, Any] | None, str | None]
+
+
+def _failure(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def run_tasks(
+    scenarios: list[dict[str, Any]], parent: int | None = None, batched: bool = True
+) -> list[Outcome]:
+    """Worker side: run resolved scenarios; one ``(metrics, None)`` or ``(None, error)`` each,
+    in order. ``batched``: the runs the batch can take run together in one compiled call
+    (``world.run_worlds``; the same metrics as alone but the wall times), the others alone;
+    else each alone (``run_task``). With ``parent``, the worker exits once the sweep is gone."""
+    if parent is not None:
+        watch_parent(parent)
+    _one_thread()
+    from swarmnav.world import World, run_worlds
+
+    if not batched:
+        out: list[Outcome] = []
+        for sc in scenarios:
+            try:
+                out.append((run_task(sc), None))
+            except Exception as exc:  # a failed run is reported, the others go on
+                out.append((None, _failure(exc)))
+        return out
+    worlds: dict[int, World] = {}
+    errors: dict[int, str] = {}
+    for k, sc in enumerate(scenarios):
+        try:
+            worlds[k] = World(Scenario.model_validate(sc))
+        except Exception as exc:
+            errors[k] = _failure(exc)
+    try:
+        results = dict(zip(worlds, run_worlds(list(worlds.values())), strict=True))
+    except Exception:  # one run raised: run them one by one, to say which
+        return run_tasks(scenarios, None, batched=False)
+    return [(results[k].metrics, None) if k in results else (None, errors[k])
+            for k in range(len(scenarios))]  # fmt: skip
+
+
+def task_batches(tasks: list[SweepTask], workers: int, batched: bool) -> list[list[SweepTask]]:
+    """``tasks`` (in order) cut into the batches the workers take: one task each unless
+    ``batched``; else consecutive tasks adding up to about an eighth of a worker's share of
+    the robots (at most ``MAX_BATCH`` tasks), so that the batches balance across the workers
+    and a sweep stopped early loses little."""
+    if not batched:
+        return [[t] for t in tasks]
+    target = sum(t.robots for t in tasks) / (8 * max(workers, 1))
+    out: list[list[SweepTask]] = []
+    cur: list[SweepTask] = []
+    cost = 0
+    for t in tasks:
+        cur.append(t)
+        cost += t.robots
+        if cost >= target or len(cur) >= MAX_BATCH:
+            out.append(cur)
+            cur, cost = [], 0
+    if cur:
+        out.append(cur)
+    return out
+
+
+#: The most tasks a worker takes at once.
+MAX_BATCH = 64
+
+TaskResult = tuple[SweepTask, dict[str, Any] | None, str | None]
+
+
+def _iter_processes(tasks: list[SweepTask], workers: int, batched: bool) -> Iterator[TaskResult]:
     # spawn: fresh interpreters, safe with numba's (and BLAS') threads in the parent.
     ex = ProcessPoolExecutor(
         max_workers=workers,
@@ -218,16 +290,18 @@ def _iter_processes(
         initargs=(os.getpid(),),
     )
     try:
-        pending = {ex.submit(run_task, t.scenario): t for t in tasks}
+        pending = {
+            ex.submit(run_tasks, [t.scenario for t in b], None, batched): b
+            for b in task_batches(tasks, workers, batched)
+        }
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                task = pending.pop(fut)
+                group = pending.pop(fut)
                 exc = fut.exception()
-                if exc is None:
-                    yield task, fut.result(), None
-                else:
-                    yield task, None, f"{type(exc).__name__}: {exc}"
+                outcomes = fut.result() if exc is None else [(None, _failure(exc))] * len(group)
+                for task, (metrics, error) in zip(group, outcomes, strict=True):
+                    yield task, metrics, error
     except BaseException:
         # Interrupted (Ctrl-C, or the consumer stopped): do not wait for the runs in flight.
         for p in list(getattr(ex, "_processes", {}).values()):
@@ -238,8 +312,8 @@ def _iter_processes(
 
 
 def _iter_dask(
-    tasks: list[SweepTask], scheduler: str | None, dask_local: int | None
-) -> Iterator[tuple[SweepTask, dict[str, Any] | None, str | None]]:
+    tasks: list[SweepTask], scheduler: str | None, dask_local: int | None, batched: bool
+) -> Iterator[TaskResult]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # the optional extra "sweep"
@@ -258,18 +332,23 @@ def _iter_dask(
     client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {}
-        for t in tasks:
-            key = f"swarmnav-run-{t.robots}-{t.seed}-{t.method}-{uuid.uuid4().hex[:8]}"
+        n_workers = len(client.scheduler_info().get("workers", {})) or dask_local or 1
+        for b in task_batches(tasks, n_workers, batched):
+            t = b[0]
+            key = f"swarmnav-runs-{t.robots}-{t.seed}-{t.method}-{uuid.uuid4().hex[:8]}"
             # A local cluster's workers watch this process; a remote cluster's are its own.
             parent = os.getpid() if cluster is not None else None
-            futures[client.submit(run_task, t.scenario, parent, key=key, pure=False)] = t
+            fut = client.submit(run_tasks, [x.scenario for x in b], parent, batched, key=key,
+                                pure=False)  # fmt: skip
+            futures[fut] = b
         for fut in as_completed(futures):
-            task = futures[fut]
+            group = futures[fut]
             if fut.status == "error":
-                exc = fut.exception()
-                yield task, None, f"{type(exc).__name__}: {exc}"
+                outcomes = [(None, _failure(fut.exception()))] * len(group)
             else:
-                yield task, fut.result(), None
+                outcomes = fut.result()
+            for task, (metrics, error) in zip(group, outcomes, strict=True):
+                yield task, metrics, error
             fut.release()
     finally:
         client.close()
@@ -291,12 +370,14 @@ def _run_batch(
     dask_local: int | None,
     outcome: SweepOutcome,
     advanced: Callable[[int], None],
+    batched: bool = True,
 ) -> None:
     """Compute the claimed runs ``batch`` on the backend, storing each as it arrives."""
     if backend == "processes":
-        results = _iter_processes(batch, min(workers or os.cpu_count() or 1, len(batch)))
+        n = min(workers or os.cpu_count() or 1, len(batch))
+        results = _iter_processes(batch, n, batched)
     else:
-        results = _iter_dask(batch, scheduler, dask_local)
+        results = _iter_dask(batch, scheduler, dask_local, batched)
     # closing(): if storing fails or is interrupted, the pool stops at once.
     with closing(results):
         for task, metrics, error in results:
@@ -319,6 +400,7 @@ def run_sweep(
     scheduler: str | None = None,
     dask_local: int | None = None,
     progress: ProgressCallback | None = None,
+    batched: bool = True,
 ) -> SweepOutcome:
     """Run the combinations not yet in ``db``; store each as it finishes.
 
@@ -328,6 +410,8 @@ def run_sweep(
     or a ``LocalCluster`` of ``dask_local`` single-threaded worker processes.
     ``progress(done, total, eta_seconds)``: ``done`` counts runs already stored; the ETA
     (None until a run has finished) comes from this sweep's throughput so far.
+    ``batched``: each worker runs its tasks in batches (``run_tasks``; the stored rows are
+    the same, but the wall times); else one by one.
     Raises ``ValueError`` on bad input before running anything, ``SweepError`` at the end if
     some runs raised (the others are stored).
     """
@@ -373,7 +457,7 @@ def run_sweep(
                 pending = [t for t in pending if t.key not in mine]
                 if batch:
                     _run_batch(store, key_hash, batch, backend, workers, scheduler, dask_local,
-                               outcome, advanced)  # fmt: skip
+                               outcome, advanced, batched)  # fmt: skip
                     continue
                 time.sleep(CLAIM_POLL_S)
                 stored = store.done_keys(key_hash)

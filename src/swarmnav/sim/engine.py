@@ -39,8 +39,6 @@ from swarmnav.geometry.cells import (
     assign_cells_serial,
     bounds_of,
     bounds_of_serial,
-    counting_sort,
-    grid_for,
     n_chunks,
 )
 from swarmnav.geometry.ellipse import contains
@@ -366,22 +364,18 @@ class Simulator:
         list on their positions (first step, after the positions were changed from outside,
         or once a robot has moved half the skin since the last rebuild)."""
         c = self._cur
-        k = self._k
-        n = self._n
-        reach = self._cell_cutoff + self._skin
-        nx, ny, x0, y0, size = grid_for(*k.bounds(c.pos, CHUNK), n, reach, 4)
-        if len(self._start) < nx * ny + 1:
-            self._start = np.zeros(max(nx * ny + 1, int(1.25 * len(self._start))), np.int64)
-        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
-        k.assign(c.pos, x0, y0, size, nx, ny, self._cell)
-        counting_sort(self._cell, nx * ny, start, self._order)
-        # Permute every robot array by the scratch of its type (acc and best2 are at rest).
-        k.permute(self._order, c.pos, c.vel, c.grp, c.rad, c.ids, self._pos_built,
-                  self._dvel, self._lst2, self._best2)  # fmt: skip
-        self._verlet.build(c.pos, start, nx, ny, reach, parallel=self.parallel)
+        v = self._verlet
+        lists = (v.offsets, v.partners, v.row_base, v.row_end, v.need, v.room, v.rate)
+        # Every robot array permuted by the scratch of its type (acc and best2 are at rest).
+        self._start, self._row_gap, grid, lists, scans = kernels.rebuild_lists(
+            c.arrays(), (self._pos_built, self._dvel, self._lst2, self._best2), self._cell,
+            self._order, self._start, self._row_gap, lists, self._cell_cutoff + self._skin,
+            self.parallel,
+        )  # fmt: skip
+        v.partners, v.row_base, v.row_end, v.need, v.room, v.rate = lists[1:]
+        v.scans += scans
+        x0, y0, size, nx, ny = grid
         self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
-        if len(self._row_gap) < ny:
-            self._row_gap = np.zeros(max(ny, int(1.25 * len(self._row_gap))))
         self._far = 0.0
         self._list_valid = True
         self.rebuilds += 1
@@ -550,6 +544,35 @@ class Simulator:
         begin = time.perf_counter()
         kept = self._k
         self._k = _SERIAL  # a rebuild between the loops runs on one thread too
+        robots, scratch, limits, groups, goal_terms = self.compiled_args(stride, stop)
+        params, rates = groups[1], groups[2]
+        done = -1 if completion_step is None else int(completion_step)
+        made, status = 0, kernels.RAN
+        while made < n:
+            fstate, istate = self.counters(done)
+            got, status = kernels.run_steps(n - made, robots, self.compiled_lists(),
+                                            (*scratch[:5], self._row_gap, *scratch[6:]),
+                                            limits, fstate, istate, groups, goal_terms,
+                                            observer)  # fmt: skip
+            made += got
+            done = self.take_counters(fstate, istate)
+            if status != kernels.REBUILD:
+                break
+            self._rebuild()
+        self._k = kept
+        self.controller.params, self.controller.rates = params, rates
+        if self.threads is not None:
+            self.threads.record(False, time.perf_counter() - begin, made)
+        if status == kernels.INVALID:
+            raise ValueError("ellipse parameters must be finite with positive semi-axes")
+        return made, status, None if done < 0 else done
+
+    def compiled_args(self, stride: int, stop: bool) -> tuple[tuple, ...]:
+        """``kernels.run_steps``'s arguments that stay for a stretch of steps: ``(robots,
+        scratch, limits, groups, goal_terms)`` (the lists, the counters and the observer are
+        the caller's). ``groups`` holds copies of the controller's ellipses and rates (at 1
+        and 2), which the steps advance in place: the caller hands them back to the
+        controller. (``scratch[5]``, the rows' gaps, is replaced when a rebuild grows it.)"""
         self._take_back()
         ctl = self.controller
         params = np.array(ctl.params, dtype=float)
@@ -561,44 +584,59 @@ class Simulator:
         extra = self._extra_goal if ctl.goal_seeking else self._extra
         goal_terms = (ctl.goal_seeking, ctl.goals, ctl.goal_gain)
         c = self._cur
-        robots = c.pos, c.vel, c.grp, c.rad, c.ids
         limits = (self.dt, self.max_speed, self.max_accel, self._r_max, self._cut2,
                   0.5 * self._skin, self.contact_sweeps, int(stride), bool(stop), CHUNK, True,
                   False)  # fmt: skip
-        done = -1 if completion_step is None else int(completion_step)
-        made, status = 0, kernels.RAN
-        while made < n:
-            fstate = np.array([self._far, self.min_pair_distance, self.min_intergroup_gap])
-            istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
-                               int(self._list_valid), done], dtype=np.int64)  # fmt: skip
-            _, _, size, nx, ny = self._grid
-            v = self._verlet
-            lists = (self._start, self._cell, self._order, nx, ny, size, v.offsets, v.row_end,
-                     v.partners)  # fmt: skip
-            scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
-                       self._row_gap, self._lst2, self._dpos, self._dvel, self._hit,
-                       extra)  # fmt: skip
-            got, status = kernels.run_steps(n - made, robots, lists, scratch, limits, fstate,
-                                            istate, groups, goal_terms, observer)  # fmt: skip
-            made += got
-            self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
-            self._list_valid = bool(istate[3])
-            done = int(istate[4])
-            self._far = float(fstate[0])
-            self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])
-            if status != kernels.REBUILD:
-                break
-            self._rebuild()
-        self._k = kept
-        ctl.params, ctl.rates = params, rates
-        if self.threads is not None:
-            self.threads.record(False, time.perf_counter() - begin, made)
-        # The handed-out positions and velocities are out of date now.
+        scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
+                   self._row_gap, self._lst2, self._dpos, self._dvel, self._hit,
+                   extra)  # fmt: skip
+        # The handed-out positions and velocities will be out of date.
         self._fresh.difference_update(("positions", "velocities"))
         self._handed.difference_update(("positions", "velocities"))
-        if status == kernels.INVALID:
-            raise ValueError("ellipse parameters must be finite with positive semi-axes")
-        return made, status, None if done < 0 else done
+        return c.arrays(), scratch, limits, groups, goal_terms
+
+    def adopt_slots(
+        self, pos: FloatArray, vel: FloatArray, grp: NDArray[np.int64], rad: FloatArray,
+        ids: NDArray[np.int64],
+    ) -> None:  # fmt: skip
+        """Take the robots in slot order (robot ``ids[k]`` at slot ``k``), as a batch of runs
+        leaves them (``sim.batch``); the lists are spent (the next step rebuilds them)."""
+        c = self._cur
+        c.pos[:], c.vel[:], c.grp[:], c.rad[:], c.ids[:] = pos, vel, grp, rad, ids
+        self._fresh.difference_update(("positions", "velocities"))
+        self._list_valid = False
+
+    def compiled_lists(self) -> tuple:
+        """``kernels.run_steps``'s ``lists``: the grid and the Verlet list of the last
+        rebuild."""
+        _, _, size, nx, ny = self._grid
+        v = self._verlet
+        return (self._start, self._cell, self._order, nx, ny, size, v.offsets, v.row_end,
+                v.partners)  # fmt: skip
+
+    def rebuild_args(self) -> tuple:
+        """``kernels.rebuild_lists``' arguments but the lists' own: ``(cell, order, verlet,
+        reach)``."""
+        v = self._verlet
+        return (self._cell, self._order,
+                (v.offsets, v.partners, v.row_base, v.row_end, v.need, v.room, float(v.rate)),
+                self._cell_cutoff + self._skin)  # fmt: skip
+
+    def counters(self, done: int) -> tuple[np.ndarray, np.ndarray]:
+        """``kernels.run_steps``' ``fstate`` and ``istate`` now (``done``: the completion
+        step, or -1)."""
+        fstate = np.array([self._far, self.min_pair_distance, self.min_intergroup_gap])
+        istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
+                           int(self._list_valid), done], dtype=np.int64)  # fmt: skip
+        return fstate, istate
+
+    def take_counters(self, fstate: np.ndarray, istate: np.ndarray) -> int:
+        """Take back ``kernels.run_steps``' counters; returns the completion step (or -1)."""
+        self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
+        self._list_valid = bool(istate[3])
+        self._far = float(fstate[0])
+        self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])
+        return int(istate[4])
 
     # -- measurements ------------------------------------------------------------------------
     @property
