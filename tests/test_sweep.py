@@ -323,6 +323,30 @@ def test_dask_local_cluster_matches_process_pool(tiny, pool_db, tmp_path):
     assert all(v[0] for v in rows.values())  # the tiny runs all complete: steps are compared
 
 
+def _stored(db: Path) -> dict[tuple, tuple]:
+    # Every stored column of every run but the wall times, the metrics JSON too.
+    with ResultStore(db) as store:
+        out = {}
+        for r in store.rows():
+            m = {k: v for k, v in r["metrics"].items()
+                 if k not in ("wall_time_s", "robot_steps_per_s")}  # fmt: skip
+            cols = tuple(v for k, v in r.items() if k not in ("wall_time_s", "metrics"))
+            out[(r["robots"], r["seed"], r["method"])] = (cols, m)
+        return out
+
+
+def test_batched_and_unbatched_sweeps_store_the_same_rows(tiny, pool_db, tmp_path):
+    # pool_db's workers ran their tasks in batches (the default); here one by one.
+    scenario, _ = load_scenario(tiny)
+    db = tmp_path / "alone.sqlite"
+    out = run_sweep(scenario, ROBOTS, SEEDS, METHODS, db, workers=2, batched=False)
+    assert (out.ran, out.failures) == (12, [])
+    alone, batched = _stored(db), _stored(pool_db)
+    assert set(alone) == EXPECTED_KEYS
+    assert alone == batched
+    assert all(m["completed"] for _, m in alone.values())
+
+
 def test_plot_sweep_writes_png_and_csv(pool_db, tmp_path):
     png, table = tmp_path / "fig" / "fig8.png", tmp_path / "runs.csv"
     r = subprocess.run([*CLI, "plot-sweep", str(pool_db), "--out", str(png), "--csv", str(table)],
