@@ -39,14 +39,41 @@ def bench(
         bool,
         typer.Option(
             "--busy",
-            help="With --scenario: also time each run beside a CPU-bound "
+            help="With --scenario or --sweep: also time each beside a CPU-bound "
             "process (interleaved with the quiet runs).",
         ),
     ] = False,
+    sweep: Annotated[
+        bool,
+        typer.Option(
+            "--sweep",
+            help="Time the whole Fig. 8 sweep (deviation-2groups, 10:110:10 robots, 10 seeds, "
+            "both methods), batched and one run at a time, against the throughput of 10^4 "
+            "robots measured in the same run.",
+        ),
+    ] = False,
+    workers: Annotated[
+        int | None, typer.Option(help="With --sweep: worker processes (default: CPU count).")
+    ] = None,
+    compare_unbatched: Annotated[
+        bool,
+        typer.Option(
+            "--compare-unbatched/--no-compare-unbatched",
+            help="With --sweep: also time the sweep one run at a time.",
+        ),
+    ] = True,
 ) -> None:
     """Measure simulator throughput; print one JSON object per line."""
     from swarmnav.experiments import bench as b
 
+    if sweep:
+        if scenario is not None:
+            fail("--sweep: give either --sweep or --scenario, not both")
+        if workers is not None and workers < 1:
+            fail(f"--workers: {workers}: must be >= 1")
+        for line in b.run_sweep_bench(busy=busy, compare=compare_unbatched, workers=workers):
+            print(json.dumps(line), flush=True)
+        return
     if scenario is not None:
         try:
             load_scenario(scenario)

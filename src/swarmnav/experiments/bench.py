@@ -426,6 +426,97 @@ def run_scenario_bench(
         yield out
 
 
+# -- whole sweeps --------------------------------------------------------------------------------
+
+#: The paper's Fig. 8 sweep: ``swarmnav sweep deviation-2groups`` with its defaults.
+FIG8 = {"scenario": "deviation-2groups", "robots": "10:110:10", "seeds": 10}
+#: The swarm whose throughput a sweep's is compared with (one group, on the engine's threads),
+#: and its timed steps: enough for the engine's choice of threads to probe one thread once
+#: (``engine.ThreadChooser``), as a run of a user's does on a busy machine.
+REFERENCE_ROBOTS = 10_000
+REFERENCE_STEPS = 400
+
+
+def sweep_once(spec: str, robots: str, seeds: int, batched: bool, workers: int | None,
+               busy: bool) -> dict[str, Any]:  # fmt: skip
+    """One whole sweep (``experiments.sweep.run_sweep``, both methods) into a new store, timed
+    end to end (workers started, runs made and stored); with ``busy``, beside a CPU-bound
+    process. Its robot-steps are counted from the stored rows."""
+    import tempfile
+
+    from swarmnav.experiments.store import ResultStore
+    from swarmnav.experiments.sweep import parse_robots, run_sweep
+    from swarmnav.planning.map_bench import busy_cpu
+    from swarmnav.scenario import load_scenario
+
+    scenario, _ = load_scenario(spec)
+    counts = parse_robots(robots)
+    with tempfile.TemporaryDirectory(prefix="swarmnav-bench-") as tmp:
+        db = os.path.join(tmp, "sweep.sqlite")
+        with busy_cpu(busy):
+            t0 = time.perf_counter()
+            out = run_sweep(scenario, counts, seeds, ["coordinated", "uncoordinated"], db,
+                            workers=workers, batched=batched)  # fmt: skip
+            wall = time.perf_counter() - t0
+        with ResultStore(db) as store:
+            rows = store.rows()
+    work = sum(r["robots"] * r["steps"] for r in rows)
+    return {
+        "benchmark": "sweep",
+        "scenario": spec,
+        "robots": robots,
+        "seeds": seeds,
+        "runs": out.total,
+        "failures": len(out.failures),
+        "batched": batched,
+        "busy": busy,
+        "workers": workers or os.cpu_count(),
+        "wall_s": round(wall, 3),
+        "robot_steps": work,
+        "steps": sum(r["steps"] for r in rows),
+        "robot_steps_per_s": round(work / wall, 1),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+
+
+def run_sweep_bench(
+    spec: str = FIG8["scenario"],
+    robots: str = FIG8["robots"],
+    seeds: int = FIG8["seeds"],
+    busy: bool = False,
+    compare: bool = True,
+    workers: int | None = None,
+    steps: int = REFERENCE_STEPS,
+) -> Iterator[dict[str, Any]]:
+    """Yield the figures of whole sweeps, one JSON-able line each: first the throughput of
+    ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh process, the
+    engine's threads),
+    then the sweep with batched runs (``fraction_of_reference``: its robot-steps per second
+    over the reference's) and, with ``compare``, the same sweep one run at a time
+    (``batched_speedup`` on the batched line: the unbatched wall time over its own), quiet,
+    then with ``busy`` both again beside a CPU-bound process. A small sweep first loads (or
+    compiles) the workers' kernels, untimed."""
+    modes = [True, False] if compare else [True]
+    for batched in modes:  # warm-up: numba's cache, for both paths
+        sweep_once(spec, "10", 1, batched, workers, False)
+    ref = _run_child(REFERENCE_ROBOTS, 1, steps, "numba")
+    ref["benchmark"] = "reference"
+    yield ref
+    for loaded in [False, True] if busy else [False]:
+        lines = {b: sweep_once(spec, robots, seeds, b, workers, loaded) for b in modes}
+        for b in modes:
+            line = lines[b]
+            line["reference_robot_steps_per_s"] = ref["robot_steps_per_s"]
+            line["fraction_of_reference"] = round(
+                line["robot_steps_per_s"] / ref["robot_steps_per_s"], 3
+            )
+        if compare:
+            lines[True]["batched_speedup"] = round(lines[False]["wall_s"] / lines[True]["wall_s"],
+                                                   2)  # fmt: skip
+        yield from lines.values()
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "--scenario":
         spec_, method_ = sys.argv[2], sys.argv[3]

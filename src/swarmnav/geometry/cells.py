@@ -399,12 +399,13 @@ RATE_ROWS = 32
 
 @numba.njit(cache=True, error_model="numpy")
 def build_verlet(
-    positions, start, nx, ny, reach2, rate, offsets, partners, row_base, row_end, need, room,
-    parallel,
-):  # fmt: skip  # pragma: no cover - compiled
-    """``VerletList.build`` compiled (for compiled callers too): the list of the pairs closer
-    than ``sqrt(reach2)``, rows on threads if ``parallel``. The arrays are reused, or replaced
-    when too small: returns ``(partners, row_base, row_end, need, room, rate, scans)``."""
+    positions, start, nx, ny, reach2, rate, offsets, partners, row_base, row_end, need, room
+):  # pragma: no cover - compiled
+    """``VerletList.build`` on one thread, compiled (for compiled callers too): the list of
+    the pairs closer than ``sqrt(reach2)``. The arrays are reused, or replaced when too small:
+    returns ``(partners, row_base, row_end, need, room, rate, scans)``. (A compiled function
+    calls no parallel kernel: numba's cache does not hold those; ``VerletList.build`` runs
+    the threaded scan from Python.)"""
     if need.shape[0] != ny:
         need = np.zeros(ny, dtype=np.int64)
         row_end = np.zeros(ny, dtype=np.int64)
@@ -415,17 +416,14 @@ def build_verlet(
     while True:
         if partners.shape[0] < total:
             partners = np.empty(total + total // 8 + 16, dtype=np.int32)
-        if parallel:
-            fill_rows(positions, start, nx, ny, reach2, row_base, offsets, partners, row_end, need)
-        else:
-            fill_rows_serial(positions, start, nx, ny, reach2, row_base, offsets, partners,
-                             row_end, need)  # fmt: skip
+        fill_rows_serial(positions, start, nx, ny, reach2, row_base, offsets, partners, row_end,
+                         need)  # fmt: skip
         scans += 1
         total = _regrow_rows(need, room, row_base)
         if total < 0:
             break
-    return partners, row_base, row_end, need, room, _densest_rate(start, nx, ny, need,
-                                                                  RATE_ROWS), scans  # fmt: skip
+    rate = _densest_rate(start, nx, ny, need, RATE_ROWS)
+    return partners, row_base, row_end, need, room, rate, scans
 
 
 class VerletList:
@@ -475,11 +473,31 @@ class VerletList:
     ) -> None:
         """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``
         (rows of cells on threads if ``parallel``; the same list either way)."""
-        out = build_verlet(positions, start, nx, ny, reach * reach, self.rate, self.offsets,
-                           self.partners, self.row_base, self.row_end, self.need, self.room,
-                           parallel)  # fmt: skip
-        self.partners, self.row_base, self.row_end, self.need, self.room, self.rate = out[:6]
-        self.scans += out[6]
+        if not parallel:
+            out = build_verlet(positions, start, nx, ny, reach * reach, self.rate, self.offsets,
+                               self.partners, self.row_base, self.row_end, self.need,
+                               self.room)  # fmt: skip
+            self.partners, self.row_base, self.row_end, self.need, self.room = out[:5]
+            self.rate = out[5]
+            self.scans += out[6]
+            return
+        # build_verlet's steps, the scans on threads.
+        if len(self.need) != ny:
+            self.need = np.zeros(ny, dtype=np.int64)
+            self.row_end = np.zeros(ny, dtype=np.int64)
+            self.room = np.zeros(ny, dtype=np.int64)
+            self.row_base = np.zeros(ny + 1, dtype=np.int64)
+        total = _size_rows(start, nx, ny, 1.15 * self.rate, self.room, self.row_base)
+        while True:
+            if len(self.partners) < total:
+                self.partners = np.empty(total + total // 8 + 16, dtype=np.int32)
+            fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
+                      self.partners, self.row_end, self.need)  # fmt: skip
+            self.scans += 1
+            total = _regrow_rows(self.need, self.room, self.row_base)
+            if total < 0:
+                break
+        self.rate = _densest_rate(start, nx, ny, self.need, self.RATE_ROWS)
 
     def pairs(self, start: NDArray[np.int64], nx: int, ny: int) -> NDArray[np.int64]:
         """The listed pairs as ``(slot, partner slot)`` rows, slot by slot (for inspection)."""

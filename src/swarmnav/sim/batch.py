@@ -196,7 +196,7 @@ def _run_one(
         if why == REBUILD:
             start, row_gap, grid, verlet, _ = rebuild_lists(
                 robots, (pos_built, dvel, lst2, best2), cell, order, start, row_gap, verlet,
-                reach, False,
+                reach,
             )  # fmt: skip
             size, nx, ny = grid[2], grid[3], grid[4]
             fs[0] = 0.0

@@ -39,6 +39,8 @@ from swarmnav.geometry.cells import (
     assign_cells_serial,
     bounds_of,
     bounds_of_serial,
+    counting_sort,
+    grid_for,
     n_chunks,
 )
 from swarmnav.geometry.ellipse import contains
@@ -364,17 +366,39 @@ class Simulator:
         list on their positions (first step, after the positions were changed from outside,
         or once a robot has moved half the skin since the last rebuild)."""
         c = self._cur
+        if self.parallel:
+            self._rebuild_on_threads()
+            return
         v = self._verlet
         lists = (v.offsets, v.partners, v.row_base, v.row_end, v.need, v.room, v.rate)
         # Every robot array permuted by the scratch of its type (acc and best2 are at rest).
         self._start, self._row_gap, grid, lists, scans = kernels.rebuild_lists(
             c.arrays(), (self._pos_built, self._dvel, self._lst2, self._best2), self._cell,
             self._order, self._start, self._row_gap, lists, self._cell_cutoff + self._skin,
-            self.parallel,
         )  # fmt: skip
         v.partners, v.row_base, v.row_end, v.need, v.room, v.rate = lists[1:]
         v.scans += scans
-        x0, y0, size, nx, ny = grid
+        self._rebuilt(*grid)
+
+    def _rebuild_on_threads(self) -> None:
+        # kernels.rebuild_lists' steps, with the parallel kernels.
+        c = self._cur
+        k = self._k
+        reach = self._cell_cutoff + self._skin
+        nx, ny, x0, y0, size = grid_for(*k.bounds(c.pos, CHUNK), self._n, reach, 4)
+        if len(self._start) < nx * ny + 1:
+            self._start = np.zeros(max(nx * ny + 1, int(1.25 * len(self._start))), np.int64)
+        start = self._start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
+        k.assign(c.pos, x0, y0, size, nx, ny, self._cell)
+        counting_sort(self._cell, nx * ny, start, self._order)
+        k.permute(self._order, *c.arrays(), self._pos_built, self._dvel, self._lst2,
+                  self._best2)  # fmt: skip
+        self._verlet.build(c.pos, start, nx, ny, reach, parallel=True)
+        if len(self._row_gap) < ny:
+            self._row_gap = np.zeros(max(ny, int(1.25 * len(self._row_gap))))
+        self._rebuilt(x0, y0, size, nx, ny)
+
+    def _rebuilt(self, x0: float, y0: float, size: float, nx: int, ny: int) -> None:
         self._grid = (float(x0), float(y0), float(size), int(nx), int(ny))
         self._far = 0.0
         self._list_valid = True

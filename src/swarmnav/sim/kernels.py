@@ -22,9 +22,7 @@ from swarmnav.control.robot_kernels import (
 )
 from swarmnav.geometry.cells import (
     CHUNK,
-    assign_cells,
     assign_cells_serial,
-    bounds_of,
     bounds_of_serial,
     build_verlet,
     counting_sort,
@@ -137,11 +135,12 @@ max_distance = parallel_kernel(max_distance)
 
 @numba.njit(cache=True, error_model="numpy")
 def rebuild_lists(
-    robots, scratch, cell, order, start, row_gap, verlet, reach, parallel
+    robots, scratch, cell, order, start, row_gap, verlet, reach
 ):  # pragma: no cover - compiled
-    """``Simulator``'s rebuild: a stable counting sort of the robots by cell (cells of side
-    ``reach``), every robot array permuted into that order, and the Verlet list of the pairs
-    closer than ``reach`` on the new positions (kernels on threads if ``parallel``).
+    """``Simulator``'s rebuild on one thread: a stable counting sort of the robots by cell
+    (cells of side ``reach``), every robot array permuted into that order, and the Verlet list
+    of the pairs closer than ``reach`` on the new positions. (The engine on threads makes the
+    same steps from Python, with the parallel kernels: a compiled function calls none.)
 
     ``robots``: ``(pos, vel, grp, rad, ids)``; ``scratch``: ``(pos_built, vel_tmp, int_tmp,
     best2)`` (``pos_built`` gets the new positions); ``verlet``: ``build_verlet``'s arrays and
@@ -153,26 +152,16 @@ def rebuild_lists(
     pos_built, vel_tmp, int_tmp, best2 = scratch
     offsets, partners, row_base, row_end, need, room, rate = verlet
     n = pos.shape[0]
-    if parallel:
-        bx0, by0, bx1, by1 = bounds_of(pos, CHUNK)
-    else:
-        bx0, by0, bx1, by1 = bounds_of_serial(pos, CHUNK)
+    bx0, by0, bx1, by1 = bounds_of_serial(pos, CHUNK)
     nx, ny, x0, y0, size = grid_for(bx0, by0, bx1, by1, n, reach, np.int64(4))
     if start.shape[0] < nx * ny + 1:
         start = np.zeros(max(nx * ny + 1, int(1.25 * start.shape[0])), dtype=np.int64)
     cells = start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
-    if parallel:
-        assign_cells(pos, x0, y0, size, nx, ny, cell)
-    else:
-        assign_cells_serial(pos, x0, y0, size, nx, ny, cell)
+    assign_cells_serial(pos, x0, y0, size, nx, ny, cell)
     counting_sort(cell, nx * ny, cells, order)
-    if parallel:
-        permute_robots(order, pos, vel, grp, rad, ids, pos_built, vel_tmp, int_tmp, best2)
-    else:
-        permute_robots_serial(order, pos, vel, grp, rad, ids, pos_built, vel_tmp, int_tmp,
-                              best2)  # fmt: skip
+    permute_robots_serial(order, pos, vel, grp, rad, ids, pos_built, vel_tmp, int_tmp, best2)
     out = build_verlet(pos, cells, nx, ny, reach * reach, rate, offsets, partners, row_base,
-                       row_end, need, room, parallel)  # fmt: skip
+                       row_end, need, room)  # fmt: skip
     if row_gap.shape[0] < ny:
         row_gap = np.zeros(max(ny, int(1.25 * row_gap.shape[0])))
     verlet = (offsets,) + out[:6]  # noqa: RUF005 (numba builds no starred tuple)
