@@ -89,6 +89,15 @@ def sweep(
     steps: Annotated[
         int | None, typer.Option(help="Override max_steps (part of the sweep's key).")
     ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="A parameter study: PATH=VALUES, any scenario field by its dotted path "
+            "(gains.k1=1,2,4; controller.max_speed=0.2:0.6:0.1; groups[0].gains.k1=2); several "
+            "--set span a grid.",
+        ),
+    ] = None,
     batch: Annotated[
         bool,
         typer.Option(
@@ -99,12 +108,14 @@ def sweep(
     ] = True,
 ) -> None:
     """Fig. 8: run a scenario for many robot counts, seeds and methods; store every run."""
+    from swarmnav.experiments.study import StudyError, grid, parse_set
     from swarmnav.experiments.summary import linear_fit, summarise
     from swarmnav.experiments.sweep import (
         SweepError,
         parse_robots,
         plan_sweep,
         run_sweep,
+        study_cells,
         sweep_hash,
     )
 
@@ -136,7 +147,11 @@ def sweep(
     except OverrideError as exc:
         override_failure(exc)
     try:
-        plan_sweep(scen, counts, seeds, method_list)  # validates everything before a run
+        cells = grid([parse_set(spec, len(scen.groups)) for spec in set_ or []])
+    except StudyError as exc:
+        fail(f"--set: {exc}")
+    try:
+        plan_sweep(scen, counts, seeds, method_list, cells)  # validates everything before a run
     except ValueError as exc:
         fail(str(exc))
     _open_store(db).close()
@@ -171,6 +186,7 @@ def sweep(
                 dask_local=dask_local,
                 progress=report,
                 batched=batch,
+                cells=cells,
             )
     except SweepError as exc:
         fail(f"sweep: {exc}", code=1)
@@ -181,15 +197,19 @@ def sweep(
             raise
         fail(f"--scheduler: {scheduler or 'local cluster'}: {exc}".replace("\n", " "))
 
-    with _open_store(db) as store:
-        summary = summarise(store.rows(key))
     say(
         f"{scen.name} (scenario hash {key}): {outcome.total} runs, {outcome.skipped} already in "
         f"{db}, {outcome.ran} run now"
         + (f", {outcome.shared} by another sweep meanwhile" if outcome.shared else "")
     )
-    _out.print(_summary_table(summary))
-    say(_fit_line(linear_fit(summary)))
+    with _open_store(db) as store:
+        for cell in study_cells(scen, cells):
+            summary = summarise(store.rows(cell.hash))
+            if cell.overrides:
+                shown = ", ".join(f"{k}={v}" for k, v in cell.overrides.items())
+                say(f"cell {shown} (scenario hash {cell.hash}):")
+            _out.print(_summary_table(summary))
+            say(_fit_line(linear_fit(summary)))
 
 
 @app.command("plot-sweep")
@@ -202,10 +222,29 @@ def plot_sweep_cmd(
     scenario_hash: Annotated[
         str | None, typer.Option(help="Which sweep, if the store holds several.")
     ] = None,
+    x: Annotated[
+        str, typer.Option("--x", help="The swept field on the x axis: robots or a --set path.")
+    ] = "robots",
+    y: Annotated[
+        str,
+        typer.Option(
+            "--y",
+            help="The stored metric on the y axis: iterations (to completion) or any "
+            "column or metrics.json key (contacts, congestion, min_coherence...).",
+        ),
+    ] = "iterations",
 ) -> None:
-    """Fig. 8 from a sweep's store: mean ± std of iterations vs robots; gains and the fit."""
-    from swarmnav.experiments.summary import export_csv, gains, linear_fit, summarise
-    from swarmnav.viz.sweep_plot import plot_sweep
+    """Fig. 8 from a sweep's store: mean ± std of iterations vs robots; gains and the fit.
+    With --x / --y: any stored metric against any swept field, one curve per method."""
+    from swarmnav.experiments.summary import (
+        ITERATIONS,
+        export_csv,
+        gains,
+        linear_fit,
+        study_points,
+        summarise,
+    )
+    from swarmnav.viz.sweep_plot import plot_study, plot_sweep
 
     if not db.is_file():
         fail(f"{db}: (file): no such result store")
@@ -213,19 +252,37 @@ def plot_sweep_cmd(
     if csv is not None:
         check_out_file(csv, "--csv")
     with _open_store(db, read_only=True) as store:
-        sweeps = store.hashes()
+        sweeps = store.studies()
         if not sweeps:
             fail(f"{db}: runs: the store holds no runs")
         if scenario_hash is None:
             if len(sweeps) > 1:
-                known = ", ".join(f"{h} ({name}, {n} runs)" for h, name, n in sweeps)
+                known = ", ".join(f"{h} ({name}, {n} runs)" for h, name, _, n in sweeps)
                 fail(f"{db}: --scenario-hash: the store holds several sweeps: {known}")
             scenario_hash = sweeps[0][0]
-        elif scenario_hash not in {h for h, _, _ in sweeps}:
-            known = ", ".join(h for h, _, _ in sweeps)
+        elif scenario_hash not in {h for h, _, _, _ in sweeps}:
+            known = ", ".join(h for h, _, _, _ in sweeps)
             fail(f"{db}: --scenario-hash: {scenario_hash!r} not in the store ({known})")
-        rows = store.rows(scenario_hash)
-    name = next(name for h, name, _ in sweeps if h == scenario_hash)
+        cells = store.cells(scenario_hash) or {scenario_hash: {}}
+        rows = [r for h in cells for r in store.rows(h)]
+    name = next(name for h, name, _, _ in sweeps if h == scenario_hash)
+    if (x, y) != ("robots", ITERATIONS) or len(cells) > 1:
+        try:
+            points = study_points(rows, cells, x, y)
+        except ValueError as exc:
+            fail(str(exc))
+        plot_study(points, out, x, y, title=f"{name}: {y} vs {x}")
+        if csv is not None:
+            export_csv(rows, csv)
+        t = Table(title=f"{name} ({scenario_hash}): {y} vs {x} (mean, sample std)")
+        for col in ("curve", x, "runs", "no value", "mean", "std"):
+            t.add_column(col, justify="left" if col == "curve" else "right")
+        for p in points:
+            t.add_row(p["curve"], str(p["x"]), str(p["n"]), str(p["n_missing"]),
+                      _fmt(p["mean"], ".4g"), _fmt(p["std"], ".3g"))  # fmt: skip
+        _out.print(t)
+        say(f"figure: {out}" + (f", runs: {csv}" if csv is not None else ""))
+        return
     summary = summarise(rows)
     plot_sweep(summary, out, title=f"{name}: iterations vs robots", fit=linear_fit(summary))
     if csv is not None:

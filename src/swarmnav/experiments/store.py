@@ -59,6 +59,11 @@ CREATE TABLE IF NOT EXISTS scenarios (
     name TEXT NOT NULL,
     yaml TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS cells (
+    scenario_hash TEXT PRIMARY KEY,
+    study_hash TEXT NOT NULL,
+    overrides TEXT NOT NULL
+);
 CREATE TABLE IF NOT EXISTS claims (
     scenario_hash TEXT NOT NULL,
     robots INTEGER NOT NULL,
@@ -164,7 +169,7 @@ class ResultStore:
         expected = [*RUN_COLUMNS, "metrics", "created_at"]
         if (
             app not in (0, APPLICATION_ID)
-            or tables - {"runs", "scenarios", "claims"}
+            or tables - {"runs", "scenarios", "claims", "cells", "stops"}
             or ("runs" in tables and cols != expected)
         ):
             raise NotAStore("not a swarmnav result store (it holds other tables)")
@@ -206,6 +211,36 @@ class ResultStore:
                 "INSERT OR IGNORE INTO scenarios VALUES (?, ?, ?)",
                 (scenario_hash, scenario.name, scenario.to_yaml()),
             )
+
+    def add_cell(self, scenario_hash: str, study_hash: str, overrides: dict[str, Any]) -> None:
+        """Remember that the runs of ``scenario_hash`` are the cell ``overrides`` (``{path:
+        value}``, see ``experiments.study``) of the study of base ``study_hash``."""
+        row = (scenario_hash, study_hash, json.dumps(overrides, sort_keys=True))
+        with self.transaction() as c:
+            c.execute("INSERT OR IGNORE INTO cells VALUES (?, ?, ?)", row)
+
+    def cells(self, study_hash: str | None = None) -> dict[str, dict[str, Any]]:
+        """``{scenario_hash: overrides}`` of the cells of a study (of every study if None)."""
+        sql, args = "SELECT scenario_hash, overrides FROM cells", ()
+        if study_hash is not None:
+            sql, args = sql + " WHERE study_hash = ?", (study_hash,)
+        return {str(h): json.loads(o) for h, o in self.conn.execute(sql, args)}
+
+    def studies(self) -> list[tuple[str, str, int, int]]:
+        """``(study_hash, scenario name, cells, runs)`` of each study in the store; a sweep
+        stored before cells were kept counts as a study of one cell."""
+        out = {}
+        named = {str(h): str(n) for h, n in self.conn.execute(
+            "SELECT scenario_hash, name FROM scenarios")}  # fmt: skip
+        counts = {str(h): int(k) for h, k in self.conn.execute(
+            "SELECT scenario_hash, COUNT(*) FROM runs GROUP BY scenario_hash")}  # fmt: skip
+        of = {str(h): str(s) for h, s in self.conn.execute(
+            "SELECT scenario_hash, study_hash FROM cells")}  # fmt: skip
+        for h, k in counts.items():
+            study = of.get(h, h)
+            cells, runs = out.get(study, (0, 0))
+            out[study] = (cells + 1, runs + k)
+        return [(h, named.get(h, "?"), c, r) for h, (c, r) in sorted(out.items())]
 
     def insert(
         self, scenario_hash: str, robots: int, seed: int, method: str, metrics: dict[str, Any]

@@ -106,3 +106,69 @@ def export_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
         for r in rows:
             w.writerow({**r, "completed": int(bool(r["completed"]))})
     return path
+
+
+#: ``study_points``' name of the iterations to completion (completed runs only).
+ITERATIONS = "iterations"
+
+
+def _metric(row: dict[str, Any], y: str) -> float | None:
+    # The value of metric y in a stored run (None: not defined for this run).
+    if y == ITERATIONS:
+        return float(row["completion_step"]) if row["completed"] else None
+    v = row[y] if y in row and y != "metrics" else row["metrics"].get(y)
+    if isinstance(v, bool):
+        return float(v)
+    return float(v) if isinstance(v, int | float) else None
+
+
+def metric_names(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The numeric metrics stored in ``rows`` (columns and ``metrics.json`` keys), and
+    ``ITERATIONS``."""
+    names = {ITERATIONS}
+    for r in rows:
+        for k, v in (*r.items(), *r["metrics"].items()):
+            if k != "metrics" and isinstance(v, int | float) and v is not None:
+                names.add(k)
+    return sorted(names)
+
+
+def study_points(
+    rows: Sequence[dict[str, Any]], overrides: dict[str, dict[str, Any]], x: str, y: str
+) -> list[dict[str, Any]]:
+    """Metric ``y`` against swept field ``x`` (``robots`` or a ``--set`` path), per curve and
+    value of ``x``: ``curve`` (the method, and the values of the other swept fields when
+    they vary), ``method``, ``x``, ``n`` (runs), ``n_missing`` (runs without a value: for
+    ``iterations``, the runs that did not complete), ``mean``, ``std`` (sample, None below two
+    values), sorted. ``overrides``: each row's cell (``ResultStore.cells``). ``ValueError``
+    naming ``--x`` or ``--y`` for a field not swept or a metric not stored."""
+    fields = sorted({k for r in rows for k in overrides.get(r["scenario_hash"], {})})
+    swept = ["robots", *fields]
+    if x not in swept:
+        raise ValueError(f"--x: {x!r}: not a swept field here (swept: {', '.join(swept)})")
+    known = metric_names(rows)
+    if y not in known:
+        raise ValueError(f"--y: {y!r}: not a stored metric (stored: {', '.join(known)})")
+    setting = {r["scenario_hash"]: overrides.get(r["scenario_hash"], {}) for r in rows}
+
+    def value(r: dict[str, Any], f: str) -> Any:
+        return r["robots"] if f == "robots" else setting[r["scenario_hash"]].get(f)
+
+    others = [f for f in swept if f != x and len({repr(value(r, f)) for r in rows}) > 1]
+    cells: dict[tuple[str, Any], list[float | None]] = {}
+    for r in rows:
+        label = ", ".join([str(r["method"]), *(f"{f}={value(r, f)}" for f in others)])
+        cells.setdefault((label, r["method"], value(r, x)), []).append(_metric(r, y))
+    out = []
+    for (label, method, xv), vals in cells.items():
+        got = np.array([v for v in vals if v is not None], dtype=float)
+        out.append({"curve": label, "method": method, "x": xv, "n": len(vals),
+                    "n_missing": len(vals) - len(got),
+                    "mean": float(got.mean()) if len(got) else None,
+                    "std": float(got.std(ddof=1)) if len(got) > 1 else None})  # fmt: skip
+    out.sort(key=lambda p: (p["curve"], _sortable(p["x"])))
+    return out
+
+
+def _sortable(v: Any) -> tuple[int, Any]:
+    return (0, v) if isinstance(v, int | float) and not isinstance(v, bool) else (1, repr(v))

@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Any
 
 from swarmnav.experiments.store import Key, ResultStore, pid_alive
-from swarmnav.scenario import METHODS, Scenario, resize_scenario
+from swarmnav.experiments.study import StudyError, apply_overrides
+from swarmnav.scenario import METHODS, OverrideError, Scenario, resize_scenario
 
 ProgressCallback = Callable[[int, int, float | None], None]
 
@@ -84,12 +85,15 @@ def sweep_hash(scenario: Scenario) -> str:
 
 @dataclass(frozen=True)
 class SweepTask:
-    """One run of a sweep: the key and the resolved scenario (as JSON-able data for workers)."""
+    """One run of a sweep: the key, the resolved scenario (as JSON-able data for workers) and
+    the cell of the study it belongs to (its scenario hash, and the overrides that made it)."""
 
     robots: int
     seed: int
     method: str
     scenario: dict[str, Any] = field(repr=False, compare=False)
+    cell: str = ""
+    overrides: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
     def key(self) -> Key:
@@ -128,17 +132,42 @@ def _seed_list(seeds: int | Sequence[int]) -> list[int]:
     return sorted(set(out))
 
 
+@dataclass(frozen=True)
+class Cell:
+    """A cell of a study: the overrides of the base scenario, the scenario they make and its
+    hash (the store's key of the cell's runs, ``sweep_hash``)."""
+
+    overrides: dict[str, Any]
+    scenario: Scenario
+    hash: str
+
+
+def study_cells(scenario: Scenario, cells: Sequence[dict[str, Any]] | None) -> list[Cell]:
+    """The cells of a study on ``scenario`` (``study.grid``'s overrides; None: the scenario
+    alone), each validated (``ValueError`` naming ``--set`` and the field)."""
+    out = []
+    for overrides in cells or [{}]:
+        try:
+            variant = apply_overrides(scenario, overrides)
+        except StudyError as exc:
+            raise ValueError(f"--set: {exc}") from None
+        out.append(Cell(dict(overrides), variant, sweep_hash(variant)))
+    return out
+
+
 def plan_sweep(
     scenario: Scenario,
     robots: Sequence[int],
     seeds: int | Sequence[int],
     methods: Sequence[str],
+    cells: Sequence[dict[str, Any]] | None = None,
 ) -> list[SweepTask]:
     """Every combination, validated (``ValueError`` naming the option) before anything runs.
 
-    Seeds: an int ``k`` means seeds ``0 .. k-1``. Ordered largest robots first: the longest
-    runs start first, which shortens the makespan on a pool and makes the ETA pessimistic
-    rather than optimistic.
+    Seeds: an int ``k`` means seeds ``0 .. k-1``. ``cells``: the overrides of a study's cells
+    (``study.grid``), each applied to ``scenario`` before it is resized. Ordered largest robots
+    first: the longest runs start first, which shortens the makespan on a pool and makes the
+    ETA pessimistic rather than optimistic.
     """
     try:
         seed_list = _seed_list(seeds)
@@ -153,14 +182,18 @@ def plan_sweep(
         raise ValueError("--robots: give at least one count")
     tasks = []
     for n in sorted(set(robots), reverse=True):
-        try:
-            sized = resize_scenario(scenario, n)
-        except ValueError as exc:
-            raise ValueError(f"--robots: {n}: {exc}") from None
-        for m in dict.fromkeys(methods):
-            for s in seed_list:
-                data = sized.with_overrides(method=m, seed=s).model_dump(mode="json")
-                tasks.append(SweepTask(n, s, m, data))
+        for cell in study_cells(scenario, cells):
+            try:
+                sized = resize_scenario(cell.scenario, n)
+            except ValueError as exc:
+                raise ValueError(f"--robots: {n}: {exc}") from None
+            for m in dict.fromkeys(methods):
+                for s in seed_list:
+                    try:
+                        data = sized.with_overrides(method=m, seed=s).model_dump(mode="json")
+                    except OverrideError as exc:
+                        raise ValueError(f"--set: {cell.overrides}: {exc}") from None
+                    tasks.append(SweepTask(n, s, m, data, cell.hash, cell.overrides))
     return tasks
 
 
@@ -382,11 +415,16 @@ def _run_batch(
     with closing(results):
         for task, metrics, error in results:
             if metrics is not None:
-                store.insert(key_hash, task.robots, task.seed, task.method, metrics)
+                store.insert(task.cell or key_hash, task.robots, task.seed, task.method, metrics)
                 outcome.ran += 1
             else:
                 outcome.failures.append((task.key, error or "unknown error"))
             advanced(1)
+
+
+def _stored(store: ResultStore, tasks: Sequence[SweepTask]) -> dict[str, set[Key]]:
+    """The keys stored for each cell of ``tasks``."""
+    return {h: store.done_keys(h) for h in dict.fromkeys(t.cell for t in tasks)}
 
 
 def run_sweep(
@@ -401,6 +439,7 @@ def run_sweep(
     dask_local: int | None = None,
     progress: ProgressCallback | None = None,
     batched: bool = True,
+    cells: Sequence[dict[str, Any]] | None = None,
 ) -> SweepOutcome:
     """Run the combinations not yet in ``db``; store each as it finishes.
 
@@ -410,7 +449,9 @@ def run_sweep(
     or a ``LocalCluster`` of ``dask_local`` single-threaded worker processes.
     ``progress(done, total, eta_seconds)``: ``done`` counts runs already stored; the ETA
     (None until a run has finished) comes from this sweep's throughput so far.
-    ``batched``: each worker runs its tasks in batches (``run_tasks``; the stored rows are
+    ``cells``: a study's overrides (``study.grid``), each cell stored under its own scenario
+    hash (``ResultStore.add_cell`` links it to the base's). ``batched``: each worker runs its
+    tasks in batches (``run_tasks``; the stored rows are
     the same, but the wall times); else one by one.
     Raises ``ValueError`` on bad input before running anything, ``SweepError`` at the end if
     some runs raised (the others are stored).
@@ -425,12 +466,15 @@ def run_sweep(
         raise ValueError(f"--dask-local: {dask_local}: must be >= 1")
     if scheduler is not None and dask_local is not None:
         raise ValueError("--scheduler: give either --scheduler or --dask-local, not both")
-    tasks = plan_sweep(scenario, robots, seeds, methods)
+    tasks = plan_sweep(scenario, robots, seeds, methods, cells)
     key_hash = sweep_hash(scenario)
     with ResultStore(db) as store:
         store.add_scenario(key_hash, scenario)
-        done_keys = store.done_keys(key_hash)
-        todo = [t for t in tasks if t.key not in done_keys]
+        for cell in study_cells(scenario, cells):
+            store.add_scenario(cell.hash, cell.scenario)
+            store.add_cell(cell.hash, key_hash, cell.overrides)
+        stored = _stored(store, tasks)
+        todo = [t for t in tasks if t.key not in stored[t.cell]]
         outcome = SweepOutcome(key_hash, len(tasks), len(tasks) - len(todo), 0)
         done = outcome.skipped
         if progress is not None:
@@ -450,24 +494,28 @@ def run_sweep(
         pending = todo
         try:
             while pending:
-                # Claim what no live sweep is on (one transaction), compute it, and wait for
-                # the rest: runs of the same sweep started twice are computed once.
-                mine = set(store.claim(key_hash, [t.key for t in pending]))
-                batch = [t for t in pending if t.key in mine]
-                pending = [t for t in pending if t.key not in mine]
+                # Claim what no live sweep is on (one transaction per cell), compute it, and
+                # wait for the rest: runs of the same sweep started twice are computed once.
+                mine = set()
+                for h in dict.fromkeys(t.cell for t in pending):
+                    keys = [t.key for t in pending if t.cell == h]
+                    mine.update((h, k) for k in store.claim(h, keys))
+                batch = [t for t in pending if (t.cell, t.key) in mine]
+                pending = [t for t in pending if (t.cell, t.key) not in mine]
                 if batch:
                     _run_batch(store, key_hash, batch, backend, workers, scheduler, dask_local,
                                outcome, advanced, batched)  # fmt: skip
                     continue
                 time.sleep(CLAIM_POLL_S)
-                stored = store.done_keys(key_hash)
-                theirs = [t for t in pending if t.key in stored]
+                stored = _stored(store, pending)
+                theirs = [t for t in pending if t.key in stored[t.cell]]
                 if theirs:
                     outcome.shared += len(theirs)
                     advanced(len(theirs))
-                pending = [t for t in pending if t.key not in stored]
+                pending = [t for t in pending if t.key not in stored[t.cell]]
         finally:
-            store.release(key_hash)
+            for h in dict.fromkeys(t.cell for t in tasks):
+                store.release(h)
     if outcome.failures:
         raise SweepError(outcome)
     return outcome

@@ -76,3 +76,43 @@ def plot_sweep(
     fig.tight_layout()
     atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
     return path
+
+
+def plot_study(
+    points: Sequence[dict[str, Any]], path: str | Path, x_label: str, y_label: str,
+    title: str = "",
+) -> Path:  # fmt: skip
+    """A metric against a swept field (``experiments.summary.study_points``): one curve per
+    method (and other swept values), the mean with its spread (mean ± sample standard
+    deviation, shaded). Non-numeric values of the field are drawn at equal spacing, labelled.
+    Written atomically as PNG."""
+    path = Path(path)
+    fig = Figure(figsize=(6.4, 4.4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    xs = list(dict.fromkeys(p["x"] for p in points))
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in xs)
+    where = {v: (float(v) if numeric else float(k)) for k, v in enumerate(xs)}
+    for curve in dict.fromkeys(p["curve"] for p in points):
+        pts = [p for p in points if p["curve"] == curve and p["mean"] is not None]
+        if not pts:
+            continue
+        x = np.array([where[p["x"]] for p in pts])
+        y = np.array([p["mean"] for p in pts])
+        e = np.array([p["std"] or 0.0 for p in pts])
+        style = dict(_STYLE.get(pts[0]["method"], {"marker": "o"}))
+        if curve != pts[0]["method"]:
+            style.pop("color", None)  # several curves of one method: colours of their own
+        (line,) = ax.plot(x, y, label=curve, **style)
+        ax.fill_between(x, y - e, y + e, color=line.get_color(), alpha=0.18, linewidth=0)
+    if not numeric:
+        ax.set_xticks([where[v] for v in xs], [str(v) for v in xs])
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    if title:
+        ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    return path
