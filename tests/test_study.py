@@ -1,0 +1,139 @@
+"""Parameter studies (``swarmnav sweep --set``, ``plot-sweep --x/--y``): paths into the schema,
+value lists and ranges, the grid, the store's cells, and one-line errors before any work."""
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from _util import one_line_error, swarmnav
+from swarmnav.experiments.store import ResultStore
+from swarmnav.experiments.study import StudyError, apply_overrides, check_path, grid, parse_set
+from swarmnav.experiments.summary import study_points
+from swarmnav.experiments.sweep import run_sweep, sweep_hash
+from swarmnav.scenario import load_scenario
+
+SMALL = textwrap.dedent(
+    """\
+    name: small-swap
+    world: {xmin: -6, xmax: 6, ymin: -4, ymax: 4}
+    groups:
+      - name: east
+        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
+        ellipse: [-2.5, 0, 0, 1.0, 1.0]
+        target: [2.5, 0, 0, 1.0, 1.0]
+      - name: west
+        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
+        ellipse: [2.5, 0, 0, 1.0, 1.0]
+        target: [-2.5, 0, 0, 1.0, 1.0]
+    simulation: {dt: 0.02, max_steps: 4000, record_stride: 50}
+    completion: {kind: goal_region}
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    path = tmp_path_factory.mktemp("study") / "small.yaml"
+    path.write_text(SMALL)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("spec", "values"),
+    [("gains.k1=1,2,4", [1, 2, 4]), ("controller.max_speed=0.2:0.6:0.1", [0.2, 0.3, 0.4, 0.5, 0.6]),
+     ("simulation.dt=0.01,0.02", [0.01, 0.02]), ("groups[1].gains.k2=1:5:2", [1, 3, 5]),
+     ("simulation.stop_on_completion=true,false", [True, False])],
+)  # fmt: skip
+def test_set_values(spec, values):
+    assert parse_set(spec, 2)[1] == values
+
+
+@pytest.mark.parametrize(
+    ("spec", "says"),
+    [("gains.nope=1", "no field 'nope'"), ("gains=1", "is a section"),
+     ("method=coordinated", "--methods"), ("simulation.seed=1,2", "--seeds"),
+     ("robots.count=4", "--robots"), ("groups[2].gains.k1=1", "2 group"),
+     ("nowhere.x=1", "no such field"), ("gains.k1", "PATH=VALUES"), ("gains.k1=", "no values"),
+     ("gains.k1=1:2", "START:STOP:STEP"), ("gains.k1=3:1:1", "STOP must be"),
+     ("gains.k1=1:2:0", "STEP must be"), ("gains.k1=1,1", "repeated"),
+     ("gains.k1.x=1", "a value, not a section")],
+)  # fmt: skip
+def test_bad_sets_say_why(spec, says):
+    with pytest.raises(StudyError, match=says.replace("[", r"\[")):
+        parse_set(spec, 2)
+
+
+def test_overrides_reach_every_group_or_one(small):
+    sc, _ = load_scenario(small)
+    every = apply_overrides(sc, {"gains.k1": 7.0, "simulation.dt": 0.01})
+    assert [g.gains.k1 for g in every.groups] == [7.0, 7.0] and every.simulation.dt == 0.01
+    one = apply_overrides(sc, {"groups[1].controller.max_speed": 0.5})
+    assert [g.controller.max_speed for g in one.groups] == [0.3, 0.5]
+    with pytest.raises(StudyError, match=r"groups\[0\]\.gains\.k1"):
+        apply_overrides(sc, {"gains.k1": -1})  # validated like the file
+    assert check_path("completion.goal_scale", 2) == (None, ["completion", "goal_scale"])
+    assert grid([("a.b", [1, 2]), ("c.d", ["x", "y"])]) == [
+        {"a.b": 1, "c.d": "x"}, {"a.b": 1, "c.d": "y"}, {"a.b": 2, "c.d": "x"},
+        {"a.b": 2, "c.d": "y"},
+    ]  # fmt: skip
+    with pytest.raises(StudyError, match="set twice"):
+        grid([("a.b", [1]), ("a.b", [2])])
+
+
+def test_a_study_is_stored_by_cell_and_resumes(small, tmp_path):
+    sc, _ = load_scenario(small)
+    db = tmp_path / "study.sqlite"
+    cells = grid([parse_set("controller.max_speed=0.2,0.4", 2)])
+    out = run_sweep(sc, [4], 2, ["coordinated", "uncoordinated"], db, workers=2, cells=cells)
+    assert (out.total, out.ran, out.failures) == (8, 8, [])
+    with ResultStore(db) as store:
+        linked = store.cells(sweep_hash(sc))
+        assert sorted(linked.values(), key=str) == sorted(cells, key=str)
+        steps = {}
+        for h, over in linked.items():
+            rows = store.rows(h)
+            assert len(rows) == 4
+            steps[over["controller.max_speed"]] = sorted(r["completion_step"] for r in rows)
+        assert steps[0.2] != steps[0.4]  # the override changed the runs
+        assert store.studies() == [(sweep_hash(sc), "small-swap", 2, 8)]
+    again = run_sweep(sc, [4], 2, ["coordinated", "uncoordinated"], db, workers=2, cells=cells)
+    assert (again.skipped, again.ran) == (8, 0)
+
+
+def test_plot_sweep_against_a_swept_field(small, tmp_path):
+    db = tmp_path / "s.sqlite"
+    r = swarmnav("sweep", str(small), "--robots", "4", "--seeds", "2", "--db", str(db),
+                 "--set", "controller.max_speed=0.2,0.4", timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "cell controller.max_speed=0.4" in r.stdout
+    png = tmp_path / "k.png"
+    r = swarmnav("plot-sweep", str(db), "--x", "controller.max_speed", "--y", "congestion",
+                 "--out", str(png))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with ResultStore(db) as store:
+        cells = store.cells()
+        rows = [x for h in cells for x in store.rows(h)]
+    # The plotted means are the stored runs' means, per method and value.
+    points = study_points(rows, cells, "controller.max_speed", "congestion")
+    assert len(points) == 4
+    for p in points:
+        vals = [x["congestion"] for x in rows if x["method"] == p["method"]
+                and cells[x["scenario_hash"]]["controller.max_speed"] == p["x"]]  # fmt: skip
+        assert p["n"] == len(vals) == 2 and p["mean"] == pytest.approx(np.mean(vals))
+    one_line_error(swarmnav("plot-sweep", str(db), "--x", "gains.k2", "--out", str(png)), "--x")
+    one_line_error(swarmnav("plot-sweep", str(db), "--y", "nope", "--x", "robots",
+                            "--out", str(png)), "--y")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--set", "gains.nope=1"], ["--set", "gains.k1=-1"], ["--set", "gains.k1=1:2"],
+     ["--set", "method=coordinated"], ["--set", "gains.k1=1", "--set", "gains.k1=2"]],
+)  # fmt: skip
+def test_bad_set_is_one_line_before_any_work(small, tmp_path, args):
+    db = tmp_path / "never.sqlite"
+    r = swarmnav("sweep", str(small), "--robots", "4", "--seeds", "1", "--db", str(db), *args)
+    one_line_error(r, "--set")
+    assert not db.exists()
