@@ -10,7 +10,7 @@ from _util import one_line_error, swarmnav
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.study import StudyError, apply_overrides, check_path, grid, parse_set
 from swarmnav.experiments.summary import study_points
-from swarmnav.experiments.sweep import run_sweep, sweep_hash
+from swarmnav.experiments.sweep import run_sweep, standard_error, sweep_hash
 from swarmnav.scenario import load_scenario
 
 SMALL = textwrap.dedent(
@@ -136,4 +136,56 @@ def test_bad_set_is_one_line_before_any_work(small, tmp_path, args):
     db = tmp_path / "never.sqlite"
     r = swarmnav("sweep", str(small), "--robots", "4", "--seeds", "1", "--db", str(db), *args)
     one_line_error(r, "--set")
+    assert not db.exists()
+
+
+def test_standard_error_is_the_sample_one():
+    vals = [3.0, 5.0, 4.0, 10.0]
+    mean, sem = standard_error(vals)
+    assert mean == pytest.approx(np.mean(vals))
+    assert sem == pytest.approx(np.std(vals, ddof=1) / np.sqrt(len(vals)))
+    assert standard_error([1.0]) is None
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.002])
+def test_until_sem_adds_seeds_until_the_error_is_small(small, tmp_path, fraction):
+    sc, _ = load_scenario(small)
+    db = tmp_path / "sem.sqlite"
+    cap = 8
+    out = run_sweep(sc, [4, 6], cap, ["coordinated", "uncoordinated"], db, workers=2,
+                    until_sem=fraction)  # fmt: skip
+    assert out.failures == []
+    with ResultStore(db) as store:
+        h = sweep_hash(sc)
+        stops = store.stops(h)
+        rows = store.rows(h)
+    assert len(stops) == 4
+    for s in stops:
+        mine = [r for r in rows if (r["robots"], r["method"]) == (s["robots"], s["method"])]
+        # The store says how many seeds the cell took: those and no more were run.
+        assert s["seeds"] == len(mine) and {r["seed"] for r in mine} == set(range(s["seeds"]))
+        assert s["seeds"] in (3, 6, cap)
+        steps = [r["completion_step"] for r in mine if r["completed"]]
+        est = standard_error(steps) if len(steps) == len(mine) else None
+        assert s["reached"] == (est is not None and est[1] < fraction * est[0])
+        assert s["reached"] or s["seeds"] == cap
+        if s["seeds"] > 3:  # it went on because the round before did not reach the target
+            before = {6: 3, cap: 6}[s["seeds"]]
+            fewer = [r for r in mine if r["seed"] < before]
+            est = standard_error([r["completion_step"] for r in fewer if r["completed"]])
+            assert not all(r["completed"] for r in fewer) or not est[1] < fraction * est[0]
+    if fraction == 0.5:
+        assert all(s["reached"] and s["seeds"] == 3 for s in stops)
+    else:
+        assert any(s["seeds"] > 3 for s in stops)
+    again = run_sweep(sc, [4, 6], cap, ["coordinated", "uncoordinated"], db, workers=2,
+                      until_sem=fraction)  # fmt: skip
+    assert again.ran == 0  # resumed: every round's runs are stored
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "1.5", "nan"])
+def test_bad_until_sem_is_one_line(small, tmp_path, value):
+    db = tmp_path / "never.sqlite"
+    r = swarmnav("sweep", str(small), "--robots", "4", "--db", str(db), "--until-sem", value)
+    one_line_error(r, "--until-sem")
     assert not db.exists()

@@ -98,6 +98,14 @@ def sweep(
             "--set span a grid.",
         ),
     ] = None,
+    until_sem: Annotated[
+        float | None,
+        typer.Option(
+            help="Adaptive seeds: more seeds per cell (3, then doubling) until the standard "
+            "error of the mean iterations is below this fraction of the mean; --seeds caps "
+            "them.",
+        ),
+    ] = None,
     batch: Annotated[
         bool,
         typer.Option(
@@ -112,6 +120,7 @@ def sweep(
     from swarmnav.experiments.summary import linear_fit, summarise
     from swarmnav.experiments.sweep import (
         SweepError,
+        check_until_sem,
         parse_robots,
         plan_sweep,
         run_sweep,
@@ -129,6 +138,11 @@ def sweep(
         fail(f"--robots: {exc}")
     if seeds < 1:
         fail(f"--seeds: {seeds}: must be >= 1")
+    if until_sem is not None:
+        try:
+            check_until_sem(until_sem)
+        except ValueError as exc:
+            fail(str(exc))
     if steps is not None and steps < 1:
         fail(f"--steps: {steps}: must be >= 1")
     if workers is not None and workers < 1:
@@ -187,6 +201,7 @@ def sweep(
                 progress=report,
                 batched=batch,
                 cells=cells,
+                until_sem=until_sem,
             )
     except SweepError as exc:
         fail(f"sweep: {exc}", code=1)
@@ -210,6 +225,15 @@ def sweep(
                 say(f"cell {shown} (scenario hash {cell.hash}):")
             _out.print(_summary_table(summary))
             say(_fit_line(linear_fit(summary)))
+            if until_sem is not None:
+                stops = [x for x in store.stops(cell.hash) if x["target"] == until_sem]
+                reached = sum(x["reached"] for x in stops)
+                each = ", ".join(
+                    f"{x['robots']} {x['method']}: {x['seeds']} seeds"
+                    + ("" if x["reached"] else " (capped)")
+                    for x in stops
+                )
+                say(f"--until-sem {until_sem:g}: {reached} of {len(stops)} reached it: {each}")
 
 
 @app.command("plot-sweep")

@@ -64,6 +64,17 @@ CREATE TABLE IF NOT EXISTS cells (
     study_hash TEXT NOT NULL,
     overrides TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS stops (
+    scenario_hash TEXT NOT NULL,
+    robots INTEGER NOT NULL,
+    method TEXT NOT NULL,
+    target REAL NOT NULL,
+    seeds INTEGER NOT NULL,
+    mean REAL,
+    sem REAL,
+    reached INTEGER NOT NULL,
+    PRIMARY KEY (scenario_hash, robots, method, target)
+);
 CREATE TABLE IF NOT EXISTS claims (
     scenario_hash TEXT NOT NULL,
     robots INTEGER NOT NULL,
@@ -241,6 +252,29 @@ class ResultStore:
             cells, runs = out.get(study, (0, 0))
             out[study] = (cells + 1, runs + k)
         return [(h, named.get(h, "?"), c, r) for h, (c, r) in sorted(out.items())]
+
+    def add_stop(
+        self, scenario_hash: str, robots: int, method: str, seeds: int, target: float,
+        estimate: tuple[float, float] | None, reached: bool,
+    ) -> None:  # fmt: skip
+        """Record where an adaptive sweep (``--until-sem target``) stopped a cell: after
+        ``seeds`` seeds, with ``estimate`` = ``(mean, standard error)`` of its iterations
+        (None if undefined), ``reached`` if the error fell below ``target`` x mean (else the
+        cap of seeds stopped it)."""
+        mean, sem = estimate if estimate is not None else (None, None)
+        row = (scenario_hash, int(robots), str(method), float(target), int(seeds), mean, sem,
+               int(reached))  # fmt: skip
+        with self.transaction() as c:
+            c.execute("INSERT OR REPLACE INTO stops VALUES (?, ?, ?, ?, ?, ?, ?, ?)", row)
+
+    def stops(self, scenario_hash: str) -> list[dict[str, Any]]:
+        """The stops of adaptive sweeps on ``scenario_hash`` (``add_stop``), by robots, method
+        and target."""
+        cols = ("robots", "method", "target", "seeds", "mean", "sem", "reached")
+        cur = self.conn.execute(
+            f"SELECT {', '.join(cols)} FROM stops WHERE scenario_hash = ? "
+            "ORDER BY robots, method, target", (scenario_hash,))  # fmt: skip
+        return [{**dict(zip(cols, r, strict=True)), "reached": bool(r[-1])} for r in cur]
 
     def insert(
         self, scenario_hash: str, robots: int, seed: int, method: str, metrics: dict[str, Any]

@@ -440,6 +440,7 @@ def run_sweep(
     progress: ProgressCallback | None = None,
     batched: bool = True,
     cells: Sequence[dict[str, Any]] | None = None,
+    until_sem: float | None = None,
 ) -> SweepOutcome:
     """Run the combinations not yet in ``db``; store each as it finishes.
 
@@ -451,8 +452,9 @@ def run_sweep(
     (None until a run has finished) comes from this sweep's throughput so far.
     ``cells``: a study's overrides (``study.grid``), each cell stored under its own scenario
     hash (``ResultStore.add_cell`` links it to the base's). ``batched``: each worker runs its
-    tasks in batches (``run_tasks``; the stored rows are
-    the same, but the wall times); else one by one.
+    tasks in batches (``run_tasks``; the stored rows are the same, but the wall times); else
+    one by one. ``until_sem``: adaptive seeds (``adaptive_rounds``), ``seeds`` (an int) the
+    most a cell may take.
     Raises ``ValueError`` on bad input before running anything, ``SweepError`` at the end if
     some runs raised (the others are stored).
     """
@@ -466,56 +468,134 @@ def run_sweep(
         raise ValueError(f"--dask-local: {dask_local}: must be >= 1")
     if scheduler is not None and dask_local is not None:
         raise ValueError("--scheduler: give either --scheduler or --dask-local, not both")
+    if until_sem is not None:
+        check_until_sem(until_sem)
+        if not isinstance(seeds, int):
+            raise ValueError("--until-sem: give --seeds as a count (the most seeds a cell takes)")
     tasks = plan_sweep(scenario, robots, seeds, methods, cells)
     key_hash = sweep_hash(scenario)
+    run = (backend, workers, scheduler, dask_local, batched)
     with ResultStore(db) as store:
         store.add_scenario(key_hash, scenario)
         for cell in study_cells(scenario, cells):
             store.add_scenario(cell.hash, cell.scenario)
             store.add_cell(cell.hash, key_hash, cell.overrides)
-        stored = _stored(store, tasks)
-        todo = [t for t in tasks if t.key not in stored[t.cell]]
-        outcome = SweepOutcome(key_hash, len(tasks), len(tasks) - len(todo), 0)
-        done = outcome.skipped
-        if progress is not None:
-            progress(done, outcome.total, None if todo else 0.0)
-        if not todo:
-            return outcome
-        t0 = time.monotonic()
-
-        def advanced(n: int) -> None:
-            nonlocal done
-            done += n
-            if progress is not None:
-                finished = done - outcome.skipped
-                rate = finished / max(time.monotonic() - t0, 1e-9)
-                progress(done, outcome.total, (outcome.total - done) / max(rate, 1e-9))
-
-        pending = todo
-        try:
-            while pending:
-                # Claim what no live sweep is on (one transaction per cell), compute it, and
-                # wait for the rest: runs of the same sweep started twice are computed once.
-                mine = set()
-                for h in dict.fromkeys(t.cell for t in pending):
-                    keys = [t.key for t in pending if t.cell == h]
-                    mine.update((h, k) for k in store.claim(h, keys))
-                batch = [t for t in pending if (t.cell, t.key) in mine]
-                pending = [t for t in pending if (t.cell, t.key) not in mine]
-                if batch:
-                    _run_batch(store, key_hash, batch, backend, workers, scheduler, dask_local,
-                               outcome, advanced, batched)  # fmt: skip
-                    continue
-                time.sleep(CLAIM_POLL_S)
-                stored = _stored(store, pending)
-                theirs = [t for t in pending if t.key in stored[t.cell]]
-                if theirs:
-                    outcome.shared += len(theirs)
-                    advanced(len(theirs))
-                pending = [t for t in pending if t.key not in stored[t.cell]]
-        finally:
-            for h in dict.fromkeys(t.cell for t in tasks):
-                store.release(h)
+        outcome = SweepOutcome(key_hash, 0, 0, 0)
+        if until_sem is None:
+            _compute(store, tasks, outcome, progress, run)
+        else:
+            for round_tasks in adaptive_rounds(store, tasks, until_sem):
+                _compute(store, round_tasks, outcome, progress, run)
     if outcome.failures:
         raise SweepError(outcome)
     return outcome
+
+
+#: Seeds of every cell in the first round of an adaptive sweep (a standard error needs two).
+FIRST_ROUND_SEEDS = 3
+
+
+def check_until_sem(fraction: float) -> None:
+    """``ValueError`` naming ``--until-sem`` unless ``0 < fraction <= 1``."""
+    if not (isinstance(fraction, int | float) and 0 < fraction <= 1):
+        raise ValueError(f"--until-sem: {fraction}: expected a fraction of the mean in (0, 1]")
+
+
+def standard_error(values: Sequence[float]) -> tuple[float, float] | None:
+    """``(mean, standard error of the mean)`` (sample standard deviation over sqrt(n)); None
+    below two values."""
+    if len(values) < 2:
+        return None
+    n = len(values)
+    mean = sum(values) / n
+    var = sum((v - mean) ** 2 for v in values) / (n - 1)
+    return mean, (var / n) ** 0.5
+
+
+def adaptive_rounds(
+    store: ResultStore, tasks: list[SweepTask], fraction: float
+) -> Iterator[list[SweepTask]]:
+    """The rounds of an adaptive sweep over ``tasks`` (every seed up to the cap): each yields
+    the tasks to compute; once they are stored, each cell (a study's cell, a robot count and
+    a method) whose iterations to completion have a standard error of the mean below
+    ``fraction`` of their mean, over at least two completed runs and no run left incomplete,
+    stops; the others double their seeds (``FIRST_ROUND_SEEDS`` first), up to the cap. Each
+    cell's stop is stored (``ResultStore.add_stop``): its seeds, mean, standard error and
+    whether it reached the target."""
+    cap = 1 + max(t.seed for t in tasks)
+    want = {(t.cell, t.robots, t.method): min(FIRST_ROUND_SEEDS, cap) for t in tasks}
+    had = dict.fromkeys(want, 0)  # seeds of the rounds before
+    while want:
+        yield [t for t in tasks if (t.cell, t.robots, t.method) in want
+               and had[(t.cell, t.robots, t.method)] <= t.seed < want[(t.cell, t.robots,
+                                                                          t.method)]]  # fmt: skip
+        had.update(want)
+        for cell in dict.fromkeys(c for c, _, _ in want):
+            rows = store.rows(cell)
+            for key in [k for k in want if k[0] == cell]:
+                _, n, m = key
+                mine = [r for r in rows if r["robots"] == n and r["method"] == m
+                        and r["seed"] < want[key]]  # fmt: skip
+                steps = [float(r["completion_step"]) for r in mine if r["completed"]]
+                est = standard_error(steps) if len(steps) == len(mine) else None
+                reached = est is not None and est[1] < fraction * est[0]
+                if reached or want[key] >= cap:
+                    store.add_stop(cell, n, m, want[key], fraction, est, reached)
+                    del want[key]
+                else:
+                    want[key] = min(2 * want[key], cap)
+
+
+def _compute(
+    store: ResultStore,
+    tasks: list[SweepTask],
+    outcome: SweepOutcome,
+    progress: ProgressCallback | None,
+    run: tuple[str, int | None, str | None, int | None, bool],
+) -> None:
+    """Compute the ``tasks`` not stored yet, claiming them, storing each as it arrives;
+    ``outcome`` counts them (a sweep may call it round after round)."""
+    stored = _stored(store, tasks)
+    todo = [t for t in tasks if t.key not in stored[t.cell]]
+    outcome.total += len(tasks)
+    outcome.skipped += len(tasks) - len(todo)
+    done = outcome.skipped + outcome.ran + outcome.shared + len(outcome.failures)
+    if progress is not None:
+        progress(done, outcome.total, None if todo else 0.0)
+    if not todo:
+        return
+    t0 = time.monotonic()
+    first = done
+
+    def advanced(n: int) -> None:
+        nonlocal done
+        done += n
+        if progress is not None:
+            rate = (done - first) / max(time.monotonic() - t0, 1e-9)
+            progress(done, outcome.total, (outcome.total - done) / max(rate, 1e-9))
+
+    pending = todo
+    try:
+        while pending:
+            # Claim what no live sweep is on (one transaction per cell), compute it, and
+            # wait for the rest: runs of the same sweep started twice are computed once.
+            mine = set()
+            for h in dict.fromkeys(t.cell for t in pending):
+                keys = [t.key for t in pending if t.cell == h]
+                mine.update((h, k) for k in store.claim(h, keys))
+            batch = [t for t in pending if (t.cell, t.key) in mine]
+            pending = [t for t in pending if (t.cell, t.key) not in mine]
+            if batch:
+                _run_batch(store, outcome.scenario_hash, batch, *run[:4], outcome, advanced,
+                           run[4])  # fmt: skip
+                continue
+            time.sleep(CLAIM_POLL_S)
+            stored = _stored(store, pending)
+            theirs = [t for t in pending if t.key in stored[t.cell]]
+            if theirs:
+                outcome.shared += len(theirs)
+                advanced(len(theirs))
+            pending = [t for t in pending if t.key not in stored[t.cell]]
+    finally:
+        for h in dict.fromkeys(t.cell for t in tasks):
+            store.release(h)
