@@ -10,8 +10,15 @@ from _util import one_line_error, swarmnav
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.study import StudyError, apply_overrides, check_path, grid, parse_set
 from swarmnav.experiments.summary import study_points
-from swarmnav.experiments.sweep import run_sweep, standard_error, sweep_hash
-from swarmnav.scenario import load_scenario
+from swarmnav.experiments.sweep import (
+    LAYOUTS,
+    resize_for_layout,
+    run_sweep,
+    standard_error,
+    study_cells,
+    sweep_hash,
+)
+from swarmnav.scenario import load_scenario, resize_scenario
 
 SMALL = textwrap.dedent(
     """\
@@ -189,3 +196,36 @@ def test_bad_until_sem_is_one_line(small, tmp_path, value):
     r = swarmnav("sweep", str(small), "--robots", "4", "--db", str(db), "--until-sem", value)
     one_line_error(r, "--until-sem")
     assert not db.exists()
+
+
+def test_layouts_scale_the_start_as_they_say():
+    sc, _ = load_scenario("deviation-2groups")
+    dense = resize_for_layout(sc, 60, "density", 110)
+    assert dense == resize_scenario(sc, 60)
+    spaced = resize_for_layout(sc, 60, "spacing", 110)
+    base = [g.ellipse for g in sc.groups]
+    for layout in (dense, spaced):
+        assert [g.robots.count for g in layout.groups] == [30, 30]
+    # spacing: the same ellipses as density, moved out so that the gap between the two start
+    # ellipses (and from each start to the other's, its target) is the scenario file's.
+    e0, e1 = (g.ellipse for g in spaced.groups)
+    assert e0[3:] == dense.groups[0].ellipse[3:]
+    gap = (e1[0] - e1[3]) - (e0[0] + e0[3])
+    assert gap == pytest.approx((base[1][0] - base[1][3]) - (base[0][0] + base[0][3]))
+    assert spaced.groups[0].target[0] == pytest.approx(e1[0])
+    assert abs(e0[0]) > abs(dense.groups[0].ellipse[0])  # larger groups start farther apart
+    # area: the largest swarm's ellipses for every size, so the density grows.
+    area = resize_for_layout(sc, 20, "area", 110)
+    big = resize_scenario(sc, 110)
+    assert [g.ellipse for g in area.groups] == [g.ellipse for g in big.groups]
+    assert [g.robots.count for g in area.groups] == [10, 10]
+
+
+def test_each_layout_is_a_cell_of_its_own(small, tmp_path):
+    sc, _ = load_scenario(small)
+    hashes = {lay: study_cells(sc, None, lay)[0].hash for lay in LAYOUTS}
+    assert hashes["density"] == sweep_hash(sc) and len(set(hashes.values())) == 3
+    assert study_cells(sc, None, "spacing")[0].overrides == {"layout": "spacing"}
+    one_line_error(swarmnav("sweep", str(small), "--layout", "wide", "--db",
+                            str(tmp_path / "x.sqlite")), "--layout")  # fmt: skip
+    assert not (tmp_path / "x.sqlite").exists()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 import sqlite3
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,6 +21,14 @@ from swarmnav.cli.app import app, check_out_file, fail, override_failure, say
 from swarmnav.cli.app import err as _err
 from swarmnav.cli.app import out as _out
 from swarmnav.scenario import OverrideError, ScenarioError, load_scenario
+
+
+class Layout(StrEnum):
+    """How a sweep's start layout scales with the robots (``experiments.sweep.LAYOUTS``)."""
+
+    density = "density"
+    spacing = "spacing"
+    area = "area"
 
 
 def _fmt(v: float | None, spec: str = ".1f") -> str:
@@ -106,6 +115,14 @@ def sweep(
             "them.",
         ),
     ] = None,
+    layout: Annotated[
+        Layout,
+        typer.Option(
+            help="How the start layout scales with the robots: density (ellipses and spread "
+            "grow, centres stay), spacing (also the gaps between groups stay: centres move "
+            "out), area (the largest swarm's ellipses for every size).",
+        ),
+    ] = Layout.density,
     batch: Annotated[
         bool,
         typer.Option(
@@ -165,7 +182,8 @@ def sweep(
     except StudyError as exc:
         fail(f"--set: {exc}")
     try:
-        plan_sweep(scen, counts, seeds, method_list, cells)  # validates everything before a run
+        # Validates everything before a run.
+        plan_sweep(scen, counts, seeds, method_list, cells, layout.value)
     except ValueError as exc:
         fail(str(exc))
     _open_store(db).close()
@@ -202,6 +220,7 @@ def sweep(
                 batched=batch,
                 cells=cells,
                 until_sem=until_sem,
+                layout=layout.value,
             )
     except SweepError as exc:
         fail(f"sweep: {exc}", code=1)
@@ -218,7 +237,7 @@ def sweep(
         + (f", {outcome.shared} by another sweep meanwhile" if outcome.shared else "")
     )
     with _open_store(db) as store:
-        for cell in study_cells(scen, cells):
+        for cell in study_cells(scen, cells, layout.value):
             summary = summarise(store.rows(cell.hash))
             if cell.overrides:
                 shown = ", ".join(f"{k}={v}" for k, v in cell.overrides.items())

@@ -21,6 +21,8 @@ SQLite in WAL mode needs a local file system (not NFS): put the database on a lo
 
 from __future__ import annotations
 
+import hashlib
+import math
 import os
 import re
 import signal
@@ -142,16 +144,81 @@ class Cell:
     hash: str
 
 
-def study_cells(scenario: Scenario, cells: Sequence[dict[str, Any]] | None) -> list[Cell]:
+#: How the start layout scales with the number of robots (``resize_for_layout``).
+LAYOUTS = ("density", "spacing", "area")
+
+
+def resize_for_layout(scenario: Scenario, robots: int, layout: str, largest: int) -> Scenario:
+    """``scenario`` with ``robots`` robots, its start layout scaled as ``layout`` says:
+
+    * ``density`` (``scenario.resize_scenario``): the ellipses and the start spread grow with
+      the square root of the robots, so the density stays; the centres stay, so the groups
+      travel as far whatever their size, and the gaps between them shrink as they grow;
+    * ``spacing``: as ``density``, and every ellipse (start, waypoints, target, and the start
+      spread's centre or region with its start) moves away from the centre of the start
+      layout (the mean of the groups' start centres) by what its largest semi-axis grew: the
+      gaps between the groups' ellipses, and between each and the layout's centre, stay those
+      of the scenario file, so larger groups start farther apart and travel farther;
+    * ``area``: the ellipses and spreads of the sweep's ``largest`` swarm for every size (the
+      start areas stay), so the density grows with the robots.
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"--layout: {layout!r}: one of {', '.join(LAYOUTS)}")
+    sized = resize_scenario(scenario, robots)
+    if layout == "density":
+        return sized
+    if layout == "area":
+        data = resize_scenario(scenario, max(largest, robots)).model_dump(mode="json")
+        for g, mine in zip(data["groups"], sized.groups, strict=True):
+            g["robots"]["count"] = mine.robots.count
+        return Scenario.model_validate(data)
+    data = sized.model_dump(mode="json")
+    cx = sum(g.ellipse[0] for g in scenario.groups) / len(scenario.groups)
+    cy = sum(g.ellipse[1] for g in scenario.groups) / len(scenario.groups)
+
+    def moved(base: list[float], new: list[float]) -> tuple[list[float], float, float]:
+        # new (base resized) moved out by its growth; returns it and the shift.
+        dx, dy = base[0] - cx, base[1] - cy
+        d = math.hypot(dx, dy)
+        grow = max(new[3], new[4]) - max(base[3], base[4])
+        sx, sy = (dx / d * grow, dy / d * grow) if d > 0 else (0.0, 0.0)
+        return [new[0] + sx, new[1] + sy, *new[2:]], sx, sy
+
+    for base, g in zip(scenario.groups, data["groups"], strict=True):
+        g["ellipse"], sx, sy = moved(base.ellipse, g["ellipse"])
+        if base.target is not None:
+            g["target"] = moved(base.target, g["target"])[0]
+        if base.waypoints is not None:
+            g["waypoints"] = [moved(b, w)[0] for b, w in zip(base.waypoints, g["waypoints"],
+                                                              strict=True)]  # fmt: skip
+        dist = g["robots"]["distribution"]
+        if dist["centre"] is not None:
+            dist["centre"] = [dist["centre"][0] + sx, dist["centre"][1] + sy]
+        if dist["region"] is not None:
+            x0, y0, x1, y1 = dist["region"]
+            dist["region"] = [x0 + sx, y0 + sy, x1 + sx, y1 + sy]
+    return Scenario.model_validate(data)
+
+
+def study_cells(
+    scenario: Scenario, cells: Sequence[dict[str, Any]] | None, layout: str = "density"
+) -> list[Cell]:
     """The cells of a study on ``scenario`` (``study.grid``'s overrides; None: the scenario
-    alone), each validated (``ValueError`` naming ``--set`` and the field)."""
+    alone), each validated (``ValueError`` naming ``--set`` and the field). A layout other than
+    ``density`` is part of every cell (its overrides and its hash)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"--layout: {layout!r}: one of {', '.join(LAYOUTS)}")
     out = []
     for overrides in cells or [{}]:
         try:
             variant = apply_overrides(scenario, overrides)
         except StudyError as exc:
             raise ValueError(f"--set: {exc}") from None
-        out.append(Cell(dict(overrides), variant, sweep_hash(variant)))
+        h = sweep_hash(variant)
+        if layout != "density":
+            overrides = {**overrides, "layout": layout}
+            h = hashlib.sha256(f"{h}:layout={layout}".encode()).hexdigest()[:16]
+        out.append(Cell(dict(overrides), variant, h))
     return out
 
 
@@ -161,11 +228,13 @@ def plan_sweep(
     seeds: int | Sequence[int],
     methods: Sequence[str],
     cells: Sequence[dict[str, Any]] | None = None,
+    layout: str = "density",
 ) -> list[SweepTask]:
     """Every combination, validated (``ValueError`` naming the option) before anything runs.
 
     Seeds: an int ``k`` means seeds ``0 .. k-1``. ``cells``: the overrides of a study's cells
-    (``study.grid``), each applied to ``scenario`` before it is resized. Ordered largest robots
+    (``study.grid``), each applied to ``scenario`` before it is resized (as ``layout`` says,
+    ``resize_for_layout``). Ordered largest robots
     first: the longest runs start first, which shortens the makespan on a pool and makes the
     ETA pessimistic rather than optimistic.
     """
@@ -182,9 +251,9 @@ def plan_sweep(
         raise ValueError("--robots: give at least one count")
     tasks = []
     for n in sorted(set(robots), reverse=True):
-        for cell in study_cells(scenario, cells):
+        for cell in study_cells(scenario, cells, layout):
             try:
-                sized = resize_scenario(cell.scenario, n)
+                sized = resize_for_layout(cell.scenario, n, layout, max(robots))
             except ValueError as exc:
                 raise ValueError(f"--robots: {n}: {exc}") from None
             for m in dict.fromkeys(methods):
@@ -441,6 +510,7 @@ def run_sweep(
     batched: bool = True,
     cells: Sequence[dict[str, Any]] | None = None,
     until_sem: float | None = None,
+    layout: str = "density",
 ) -> SweepOutcome:
     """Run the combinations not yet in ``db``; store each as it finishes.
 
@@ -453,8 +523,9 @@ def run_sweep(
     ``cells``: a study's overrides (``study.grid``), each cell stored under its own scenario
     hash (``ResultStore.add_cell`` links it to the base's). ``batched``: each worker runs its
     tasks in batches (``run_tasks``; the stored rows are the same, but the wall times); else
-    one by one. ``until_sem``: adaptive seeds (``adaptive_rounds``), ``seeds`` (an int) the
-    most a cell may take.
+    one by one. ``layout``: how the start layout scales with the robots (``LAYOUTS``, part of
+    the cells' keys unless ``density``). ``until_sem``: adaptive seeds (``adaptive_rounds``),
+    ``seeds`` (an int) the most a cell may take.
     Raises ``ValueError`` on bad input before running anything, ``SweepError`` at the end if
     some runs raised (the others are stored).
     """
@@ -472,12 +543,12 @@ def run_sweep(
         check_until_sem(until_sem)
         if not isinstance(seeds, int):
             raise ValueError("--until-sem: give --seeds as a count (the most seeds a cell takes)")
-    tasks = plan_sweep(scenario, robots, seeds, methods, cells)
+    tasks = plan_sweep(scenario, robots, seeds, methods, cells, layout)
     key_hash = sweep_hash(scenario)
     run = (backend, workers, scheduler, dask_local, batched)
     with ResultStore(db) as store:
         store.add_scenario(key_hash, scenario)
-        for cell in study_cells(scenario, cells):
+        for cell in study_cells(scenario, cells, layout):
             store.add_scenario(cell.hash, cell.scenario)
             store.add_cell(cell.hash, key_hash, cell.overrides)
         outcome = SweepOutcome(key_hash, 0, 0, 0)
