@@ -247,6 +247,76 @@ def section_scalability(
     return s
 
 
+def section_layouts(
+    out: Path, quick: bool, workers: int | None, progress: Callable | None
+) -> Section:
+    """Which start layout gives the paper's rising coordinated curve: the Fig. 8 sweep with
+    the start layout scaled three ways (``sweep.LAYOUTS``); the density sweep is the
+    scalability section's (``sweep.sqlite``), the others go to ``layouts.sqlite``."""
+    from swarmnav.experiments.store import ResultStore
+    from swarmnav.experiments.summary import ITERATIONS, linear_fit, study_points, summarise
+    from swarmnav.experiments.sweep import LAYOUTS, run_sweep, study_cells, sweep_hash
+    from swarmnav.viz.sweep_plot import plot_study
+
+    robots, seeds = QUICK_SWEEP if quick else FULL_SWEEP
+    sc, _ = load_scenario(bundled_path("deviation-2groups"))
+    methods = ["coordinated", "uncoordinated"]
+    rows: list[dict[str, Any]] = []
+    cells: dict[str, dict[str, Any]] = {}
+    for layout in LAYOUTS:
+        db = out / ("sweep.sqlite" if layout == "density" else "layouts.sqlite")
+        run_sweep(sc, robots, seeds, methods, db, workers=workers, progress=progress,
+                  layout=layout)  # fmt: skip
+        h = study_cells(sc, None, layout)[0].hash if layout != "density" else sweep_hash(sc)
+        with ResultStore(db) as store:
+            rows += [r for r in store.rows(h) if r["robots"] in robots]
+        cells[h] = {"layout": layout}
+    coord = [r for r in rows if r["method"] == "coordinated"]
+    plot_study(study_points(coord, cells, "robots", ITERATIONS), out / "layouts.png",
+               "number of robots", "iterations to completion (coordinated)",
+               title="coordinated iterations against robots, by start layout")  # fmt: skip
+    trend = {}
+    for h, c in cells.items():
+        summary = summarise([r for r in rows if r["scenario_hash"] == h])
+        fit = linear_fit(summary)
+        curve = sorted((x["robots"], x["mean"]) for x in summary
+                       if x["method"] == "coordinated" and x["mean"] is not None)  # fmt: skip
+        rise = curve[-1][1] / curve[0][1] - 1 if len(curve) > 1 else None
+        gain = next((x["gain"] for x in summary if x["robots"] == curve[-1][0]), None)
+        trend[c["layout"]] = (rise, fit, gain)
+    s = Section(
+        "Why the coordinated curve is flat: how the start layout scales",
+        "Fig. 8",
+        [("layouts.png", f"Coordinated iterations (mean ± std over {seeds} seeds) for "
+          f"{robots[0]} to {robots[-1]} robots, with the start layout scaled three ways: "
+          "density (the groups' ellipses grow, their centres stay), spacing (the gaps between "
+          "the groups stay: larger groups start farther apart), area (the largest swarm's "
+          "ellipses for every size: the density grows).")],
+    )  # fmt: skip
+    for layout, (rise, fit, gain) in trend.items():
+        s.claims.append((
+            f"layout {layout}: the coordinated curve rises with the robots, linearly",
+            "yes: a steady rise (Fig. 8)",
+            f"{_pct(rise)} from {robots[0]} to {robots[-1]} robots; "
+            + (f"{fit['slope']:.2f} iterations per robot, R² = {fit['r2']:.3f}" if fit else "")
+            + f"; gain of coordination at {robots[-1]}: {_pct(gain)}",
+        ))  # fmt: skip
+    best = max(trend, key=lambda k: trend[k][0] or -1.0)
+    fit = trend[best][1]
+    linear = fit is not None and fit["r2"] >= 0.95
+    s.notes.append(
+        f"The layout whose coordinated curve rises most is {best} "
+        f"({_pct(trend[best][0])}, {'linear' if linear else 'not linear'} by least squares); "
+        f"density rises {_pct(trend['density'][0])} and area {_pct(trend['area'][0])}. "
+        "With density or area kept, the ellipses travel the same distance at the same top "
+        "speed whatever their size, so the time barely changes; with the spacing kept, larger "
+        "groups start farther apart and travel farther, which is what the paper's rising "
+        "curve suggests its set-up did (its text does not say how the start areas were "
+        "chosen for each number of robots)."
+    )
+    return s
+
+
 def section_obstacles(out: Path) -> Section:
     res = _run("obstacles", out / "obstacles")
     m = res.metrics
@@ -359,6 +429,7 @@ def run_paper(
             lambda: section_deviation(out, "deviation-4groups", "Fig. 12", "Four groups deviating"),
         ),
         ("scalability sweep (Fig. 8)", lambda: section_scalability(out, quick, workers, progress)),
+        ("start layouts (Fig. 8)", lambda: section_layouts(out, quick, workers, progress)),
         ("obstacles (Fig. 9)", lambda: section_obstacles(out)),
         ("corridor", lambda: section_corridor(out)),
         # The real-robot experiments, as simulated e-pucks: differential drive, wheel and
