@@ -21,6 +21,25 @@ GOOD = textwrap.dedent(
     """
 )
 
+#: Two groups of three robots swapping places 5 m apart (~0.3 s a run): sweeps' tests.
+TINY = textwrap.dedent(
+    """\
+    name: tiny-swap
+    world: {xmin: -6, xmax: 6, ymin: -4, ymax: 4}
+    groups:
+      - name: east
+        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
+        ellipse: [-2.5, 0, 0, 1.0, 1.0]
+        target: [2.5, 0, 0, 1.0, 1.0]
+      - name: west
+        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
+        ellipse: [2.5, 0, 0, 1.0, 1.0]
+        target: [-2.5, 0, 0, 1.0, 1.0]
+    simulation: {dt: 0.02, max_steps: 3000, record_stride: 50}
+    completion: {kind: goal_region}
+    """
+)
+
 
 def random_ellipses(rng: np.random.Generator, n: int) -> np.ndarray:
     """n random ellipses [x, y, theta, s, t] with moderate aspect ratios."""

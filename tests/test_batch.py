@@ -93,3 +93,17 @@ def test_pairwise_sum_is_numpys():
         assert pairwise_sum(a, 0, n) == a.sum(), n
     a = rng.random(500)
     assert pairwise_sum(a, 100, 371) == a[100:371].sum()
+
+
+def test_sweep_bench_line(tmp_path):
+    from _util import TINY, one_line_error, swarmnav
+    from swarmnav.experiments.bench import sweep_once
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY)
+    line = sweep_once(str(path), "4", 1, True, 1, False)
+    assert (line["runs"], line["failures"], line["batched"]) == (2, 0, True)
+    assert line["robot_steps"] == 4 * line["steps"] > 0  # counted from the stored rows
+    assert line["robot_steps_per_s"] == pytest.approx(line["robot_steps"] / line["wall_s"], 1e-3)
+    one_line_error(swarmnav("bench", "--sweep", "--scenario", "arc"), "--sweep")
+    one_line_error(swarmnav("bench", "--sweep", "--workers", "0"), "--workers")

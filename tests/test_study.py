@@ -1,12 +1,10 @@
 """Parameter studies (``swarmnav sweep --set``, ``plot-sweep --x/--y``): paths into the schema,
 value lists and ranges, the grid, the store's cells, and one-line errors before any work."""
 
-import textwrap
-
 import numpy as np
 import pytest
 
-from _util import one_line_error, swarmnav
+from _util import TINY, one_line_error, swarmnav
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.study import StudyError, apply_overrides, check_path, grid, parse_set
 from swarmnav.experiments.summary import study_points
@@ -20,23 +18,8 @@ from swarmnav.experiments.sweep import (
 )
 from swarmnav.scenario import load_scenario, resize_scenario
 
-SMALL = textwrap.dedent(
-    """\
-    name: small-swap
-    world: {xmin: -6, xmax: 6, ymin: -4, ymax: 4}
-    groups:
-      - name: east
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [-2.5, 0, 0, 1.0, 1.0]
-        target: [2.5, 0, 0, 1.0, 1.0]
-      - name: west
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [2.5, 0, 0, 1.0, 1.0]
-        target: [-2.5, 0, 0, 1.0, 1.0]
-    simulation: {dt: 0.02, max_steps: 4000, record_stride: 50}
-    completion: {kind: goal_region}
-    """
-)
+#: The sweeps' tiny scenario, with room to finish at the slower speeds studied here.
+SMALL = TINY.replace("max_steps: 3000", "max_steps: 4000").replace("tiny-swap", "small-swap")
 
 
 @pytest.fixture(scope="module")

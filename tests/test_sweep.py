@@ -17,13 +17,13 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import textwrap
 import time
 import traceback
 from pathlib import Path
 
 import pytest
 
+from _util import TINY
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.summary import linear_fit, summarise
 from swarmnav.experiments.sweep import parse_robots, run_sweep, sweep_hash
@@ -31,23 +31,6 @@ from swarmnav.scenario import load_scenario
 
 CLI = [sys.executable, "-m", "swarmnav.cli"]
 
-TINY = textwrap.dedent(
-    """\
-    name: tiny-swap
-    world: {xmin: -6, xmax: 6, ymin: -4, ymax: 4}
-    groups:
-      - name: east
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [-2.5, 0, 0, 1.0, 1.0]
-        target: [2.5, 0, 0, 1.0, 1.0]
-      - name: west
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [2.5, 0, 0, 1.0, 1.0]
-        target: [-2.5, 0, 0, 1.0, 1.0]
-    simulation: {dt: 0.02, max_steps: 3000, record_stride: 50}
-    completion: {kind: goal_region}
-    """
-)
 ROBOTS, SEEDS, METHODS = [4, 6], 3, ["coordinated", "uncoordinated"]
 SWEEP_ARGS = ["--robots", "4,6", "--seeds", "3", "--methods", "coordinated,uncoordinated"]
 EXPECTED_KEYS = {(n, s, m) for n in ROBOTS for s in range(SEEDS) for m in METHODS}

@@ -493,7 +493,8 @@ def run_sweep_bench(
     ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh process, the
     engine's threads),
     then the sweep with batched runs (``fraction_of_reference``: its robot-steps per second
-    over the reference's) and, with ``compare``, the same sweep one run at a time
+    over the reference's; ``fraction_of_reference_median``: over the reference's rate at its
+    median step) and, with ``compare``, the same sweep one run at a time
     (``batched_speedup`` on the batched line: the unbatched wall time over its own), quiet,
     then with ``busy`` both again beside a CPU-bound process. A small sweep first loads (or
     compiles) the workers' kernels, untimed."""
@@ -505,12 +506,17 @@ def run_sweep_bench(
     yield ref
     for loaded in [False, True] if busy else [False]:
         lines = {b: sweep_once(spec, robots, seeds, b, workers, loaded) for b in modes}
+        # The reference's rate over its median step too: on a busy machine a step on threads
+        # now and then waits for a thread that is not scheduled, which the mean carries.
+        median = ref["robots"] / (1e-3 * ref["step_ms_median"])
         for b in modes:
             line = lines[b]
             line["reference_robot_steps_per_s"] = ref["robot_steps_per_s"]
             line["fraction_of_reference"] = round(
                 line["robot_steps_per_s"] / ref["robot_steps_per_s"], 3
             )
+            line["reference_median_robot_steps_per_s"] = round(median, 1)
+            line["fraction_of_reference_median"] = round(line["robot_steps_per_s"] / median, 3)
         if compare:
             lines[True]["batched_speedup"] = round(lines[False]["wall_s"] / lines[True]["wall_s"],
                                                    2)  # fmt: skip

@@ -67,8 +67,13 @@ def plot_sweep(
         ax.set_xticks(sizes)
     else:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("number of robots")
-    ax.set_ylabel("iterations to completion")
+    return _finish(fig, ax, path, "number of robots", "iterations to completion", title)
+
+
+def _finish(fig: Figure, ax: Any, path: Path, x_label: str, y_label: str, title: str) -> Path:
+    # Labels, grid and legend; the figure written atomically as PNG.
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
     if title:
         ax.set_title(title)
     ax.grid(True, alpha=0.3)
@@ -107,12 +112,4 @@ def plot_study(
         ax.fill_between(x, y - e, y + e, color=line.get_color(), alpha=0.18, linewidth=0)
     if not numeric:
         ax.set_xticks([where[v] for v in xs], [str(v) for v in xs])
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    if title:
-        ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_save(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    return path
+    return _finish(fig, ax, path, x_label, y_label, title)
