@@ -454,10 +454,12 @@ def sweep_once(spec: str, robots: str, seeds: int, batched: bool, workers: int |
     with tempfile.TemporaryDirectory(prefix="swarmnav-bench-") as tmp:
         db = os.path.join(tmp, "sweep.sqlite")
         with busy_cpu(busy):
+            cpu0 = _cpu_s()
             t0 = time.perf_counter()
             out = run_sweep(scenario, counts, seeds, ["coordinated", "uncoordinated"], db,
                             workers=workers, batched=batched)  # fmt: skip
             wall = time.perf_counter() - t0
+            cpu = _cpu_s() - cpu0
         with ResultStore(db) as store:
             rows = store.rows()
     work = sum(r["robots"] * r["steps"] for r in rows)
@@ -475,9 +477,21 @@ def sweep_once(spec: str, robots: str, seeds: int, batched: bool, workers: int |
         "robot_steps": work,
         "steps": sum(r["steps"] for r in rows),
         "robot_steps_per_s": round(work / wall, 1),
+        "cpu_s": round(cpu, 3),
         "cpus": os.cpu_count(),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user and system) of this process and of its children that have ended
+    (a sweep's workers, once its pool is shut down): the CPU a sweep needs, less sensitive to
+    what else the machine runs than its wall time."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def run_sweep_bench(
@@ -492,7 +506,8 @@ def run_sweep_bench(
     """Yield the figures of whole sweeps, one JSON-able line each: first the throughput of
     ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh process, the
     engine's threads),
-    then the sweep with batched runs (``fraction_of_reference``: its robot-steps per second
+    then the sweep with batched runs (``cpu_s``: the CPU seconds of the sweep and its workers;
+    ``fraction_of_reference``: its robot-steps per second
     over the reference's; ``fraction_of_reference_median``: over the reference's rate at its
     median step) and, with ``compare``, the same sweep one run at a time
     (``batched_speedup`` on the batched line: the unbatched wall time over its own), quiet,
