@@ -238,10 +238,9 @@ def section_scalability(
             "travel at their fixed top speed (the same for every size), plus the detour of the "
             "deviation. More robots only make the ellipses larger (their area grows with the "
             "number of robots at a fixed density), so they meet a little earlier and detour a "
-            "little further: a linear but shallow trend. The paper's steeper trend probably "
-            "comes from start areas or spacing that grew with the number of robots (see "
-            "docs/method.md); its figure does not give them. The uncoordinated time grows much "
-            "faster "
+            "little further: a linear but shallow trend. The paper's steeper trend comes from "
+            "how its start layout grew with the number of robots, which its text does not give: "
+            "the next section tests three layouts. The uncoordinated time grows much faster "
             "because the crowds must push through each other, robot by robot."
         )
     return s
