@@ -71,7 +71,9 @@ def bench(
             fail("--sweep: give either --sweep or --scenario, not both")
         if workers is not None and workers < 1:
             fail(f"--workers: {workers}: must be >= 1")
-        for line in b.run_sweep_bench(busy=busy, compare=compare_unbatched, workers=workers):
+        lines = b.run_sweep_bench(busy=busy, compare=compare_unbatched, workers=workers,
+                                  repeat=repeat)  # fmt: skip
+        for line in lines:
             print(json.dumps(line), flush=True)
         return
     if scenario is not None:

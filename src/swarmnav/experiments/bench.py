@@ -502,40 +502,61 @@ def run_sweep_bench(
     compare: bool = True,
     workers: int | None = None,
     steps: int = REFERENCE_STEPS,
+    repeat: int = 1,
 ) -> Iterator[dict[str, Any]]:
-    """Yield the figures of whole sweeps, one JSON-able line each: first the throughput of
-    ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh process, the
-    engine's threads),
-    then the sweep with batched runs (``cpu_s``: the CPU seconds of the sweep and its workers;
-    ``fraction_of_reference``: its robot-steps per second
+    """Yield the figures of whole sweeps, one JSON-able line each. A round: first the
+    throughput of ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh
+    process, the engine's threads), then the sweep with batched runs (``cpu_s``: the CPU
+    seconds of the sweep and its workers; ``fraction_of_reference``: its robot-steps per second
     over the reference's; ``fraction_of_reference_median``: over the reference's rate at its
-    median step) and, with ``compare``, the same sweep one run at a time
-    (``batched_speedup`` on the batched line: the unbatched wall time over its own), quiet,
-    then with ``busy`` both again beside a CPU-bound process. A small sweep first loads (or
-    compiles) the workers' kernels, untimed."""
+    median step) and, with ``compare``, the same sweep one run at a time (``batched_speedup``
+    on the batched line: the unbatched wall time over its own), quiet, then with ``busy`` both
+    again beside a CPU-bound process. With ``repeat > 1``, that many rounds, then one median
+    line per kind of sweep (``"statistic": "median"``, every round's figures as ``*_runs``).
+    A small sweep first loads (or compiles) the workers' kernels, untimed."""
     modes = [True, False] if compare else [True]
     for batched in modes:  # warm-up: numba's cache, for both paths
         sweep_once(spec, "10", 1, batched, workers, False)
-    ref = _run_child(REFERENCE_ROBOTS, 1, steps, "numba")
-    ref["benchmark"] = "reference"
-    yield ref
-    for loaded in [False, True] if busy else [False]:
-        lines = {b: sweep_once(spec, robots, seeds, b, workers, loaded) for b in modes}
+    rounds: dict[tuple[bool, bool], list[dict[str, Any]]] = {}
+    for r in range(repeat):
+        ref = _run_child(REFERENCE_ROBOTS, 1, steps, "numba")
+        ref["benchmark"] = "reference"
+        if repeat > 1:
+            ref["run"] = r + 1
+        yield ref
         # The reference's rate over its median step too: on a busy machine a step on threads
         # now and then waits for a thread that is not scheduled, which the mean carries.
         median = ref["robots"] / (1e-3 * ref["step_ms_median"])
-        for b in modes:
-            line = lines[b]
-            line["reference_robot_steps_per_s"] = ref["robot_steps_per_s"]
-            line["fraction_of_reference"] = round(
-                line["robot_steps_per_s"] / ref["robot_steps_per_s"], 3
-            )
-            line["reference_median_robot_steps_per_s"] = round(median, 1)
-            line["fraction_of_reference_median"] = round(line["robot_steps_per_s"] / median, 3)
-        if compare:
-            lines[True]["batched_speedup"] = round(lines[False]["wall_s"] / lines[True]["wall_s"],
-                                                   2)  # fmt: skip
-        yield from lines.values()
+        for loaded in [False, True] if busy else [False]:
+            lines = {b: sweep_once(spec, robots, seeds, b, workers, loaded) for b in modes}
+            for b, line in lines.items():
+                line["reference_robot_steps_per_s"] = ref["robot_steps_per_s"]
+                line["fraction_of_reference"] = round(
+                    line["robot_steps_per_s"] / ref["robot_steps_per_s"], 3
+                )
+                line["reference_median_robot_steps_per_s"] = round(median, 1)
+                line["fraction_of_reference_median"] = round(line["robot_steps_per_s"] / median, 3)
+                if repeat > 1:
+                    line["run"] = r + 1
+                rounds.setdefault((b, loaded), []).append(line)
+            if compare:
+                lines[True]["batched_speedup"] = round(
+                    lines[False]["wall_s"] / lines[True]["wall_s"], 2
+                )
+            yield from lines.values()
+    if repeat == 1:
+        return
+    for lines in rounds.values():
+        out = {k: lines[-1][k] for k in ("benchmark", "scenario", "robots", "seeds", "runs",
+                                         "batched", "busy", "workers", "robot_steps")}  # fmt: skip
+        out.update({"statistic": "median", "rounds": len(lines)})
+        for key in ("wall_s", "cpu_s", "robot_steps_per_s", "fraction_of_reference",
+                    "fraction_of_reference_median", "batched_speedup"):  # fmt: skip
+            vals = [x[key] for x in lines if key in x]
+            if vals:
+                out[key] = round(statistics.median(vals), 3)
+                out[f"{key}_runs"] = vals
+        yield out
 
 
 if __name__ == "__main__":
