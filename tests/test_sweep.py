@@ -17,13 +17,13 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import textwrap
 import time
 import traceback
 from pathlib import Path
 
 import pytest
 
+from _util import TINY
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.summary import linear_fit, summarise
 from swarmnav.experiments.sweep import parse_robots, run_sweep, sweep_hash
@@ -31,23 +31,6 @@ from swarmnav.scenario import load_scenario
 
 CLI = [sys.executable, "-m", "swarmnav.cli"]
 
-TINY = textwrap.dedent(
-    """\
-    name: tiny-swap
-    world: {xmin: -6, xmax: 6, ymin: -4, ymax: 4}
-    groups:
-      - name: east
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [-2.5, 0, 0, 1.0, 1.0]
-        target: [2.5, 0, 0, 1.0, 1.0]
-      - name: west
-        robots: {count: 3, radius: 0.2, distribution: {kind: normal, std: [0.5, 0.5]}}
-        ellipse: [2.5, 0, 0, 1.0, 1.0]
-        target: [-2.5, 0, 0, 1.0, 1.0]
-    simulation: {dt: 0.02, max_steps: 3000, record_stride: 50}
-    completion: {kind: goal_region}
-    """
-)
 ROBOTS, SEEDS, METHODS = [4, 6], 3, ["coordinated", "uncoordinated"]
 SWEEP_ARGS = ["--robots", "4,6", "--seeds", "3", "--methods", "coordinated,uncoordinated"]
 EXPECTED_KEYS = {(n, s, m) for n in ROBOTS for s in range(SEEDS) for m in METHODS}
@@ -321,6 +304,30 @@ def test_dask_local_cluster_matches_process_pool(tiny, pool_db, tmp_path):
     assert set(rows) == EXPECTED_KEYS
     assert rows == keyed(pool_db)
     assert all(v[0] for v in rows.values())  # the tiny runs all complete: steps are compared
+
+
+def _stored(db: Path) -> dict[tuple, tuple]:
+    # Every stored column of every run but the wall times, the metrics JSON too.
+    with ResultStore(db) as store:
+        out = {}
+        for r in store.rows():
+            m = {k: v for k, v in r["metrics"].items()
+                 if k not in ("wall_time_s", "robot_steps_per_s")}  # fmt: skip
+            cols = tuple(v for k, v in r.items() if k not in ("wall_time_s", "metrics"))
+            out[(r["robots"], r["seed"], r["method"])] = (cols, m)
+        return out
+
+
+def test_batched_and_unbatched_sweeps_store_the_same_rows(tiny, pool_db, tmp_path):
+    # pool_db's workers ran their tasks in batches (the default); here one by one.
+    scenario, _ = load_scenario(tiny)
+    db = tmp_path / "alone.sqlite"
+    out = run_sweep(scenario, ROBOTS, SEEDS, METHODS, db, workers=2, batched=False)
+    assert (out.ran, out.failures) == (12, [])
+    alone, batched = _stored(db), _stored(pool_db)
+    assert set(alone) == EXPECTED_KEYS
+    assert alone == batched
+    assert all(m["completed"] for _, m in alone.values())
 
 
 def test_plot_sweep_writes_png_and_csv(pool_db, tmp_path):

@@ -426,6 +426,139 @@ def run_scenario_bench(
         yield out
 
 
+# -- whole sweeps --------------------------------------------------------------------------------
+
+#: The paper's Fig. 8 sweep: ``swarmnav sweep deviation-2groups`` with its defaults.
+FIG8 = {"scenario": "deviation-2groups", "robots": "10:110:10", "seeds": 10}
+#: The swarm whose throughput a sweep's is compared with (one group, on the engine's threads),
+#: and its timed steps: enough for the engine's choice of threads to probe one thread once
+#: (``engine.ThreadChooser``), as a run of a user's does on a busy machine.
+REFERENCE_ROBOTS = 10_000
+REFERENCE_STEPS = 400
+
+
+def sweep_once(spec: str, robots: str, seeds: int, batched: bool, workers: int | None,
+               busy: bool) -> dict[str, Any]:  # fmt: skip
+    """One whole sweep (``experiments.sweep.run_sweep``, both methods) into a new store, timed
+    end to end (workers started, runs made and stored); with ``busy``, beside a CPU-bound
+    process. Its robot-steps are counted from the stored rows."""
+    import tempfile
+
+    from swarmnav.experiments.store import ResultStore
+    from swarmnav.experiments.sweep import parse_robots, run_sweep
+    from swarmnav.planning.map_bench import busy_cpu
+    from swarmnav.scenario import load_scenario
+
+    scenario, _ = load_scenario(spec)
+    counts = parse_robots(robots)
+    with tempfile.TemporaryDirectory(prefix="swarmnav-bench-") as tmp:
+        db = os.path.join(tmp, "sweep.sqlite")
+        with busy_cpu(busy):
+            cpu0 = _cpu_s()
+            t0 = time.perf_counter()
+            out = run_sweep(scenario, counts, seeds, ["coordinated", "uncoordinated"], db,
+                            workers=workers, batched=batched)  # fmt: skip
+            wall = time.perf_counter() - t0
+            cpu = _cpu_s() - cpu0
+        with ResultStore(db) as store:
+            rows = store.rows()
+    work = sum(r["robots"] * r["steps"] for r in rows)
+    return {
+        "benchmark": "sweep",
+        "scenario": spec,
+        "robots": robots,
+        "seeds": seeds,
+        "runs": out.total,
+        "failures": len(out.failures),
+        "batched": batched,
+        "busy": busy,
+        "workers": workers or os.cpu_count(),
+        "wall_s": round(wall, 3),
+        "robot_steps": work,
+        "steps": sum(r["steps"] for r in rows),
+        "robot_steps_per_s": round(work / wall, 1),
+        "cpu_s": round(cpu, 3),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user and system) of this process and of its children that have ended
+    (a sweep's workers, once its pool is shut down): the CPU a sweep needs, less sensitive to
+    what else the machine runs than its wall time."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def run_sweep_bench(
+    spec: str = FIG8["scenario"],
+    robots: str = FIG8["robots"],
+    seeds: int = FIG8["seeds"],
+    busy: bool = False,
+    compare: bool = True,
+    workers: int | None = None,
+    steps: int = REFERENCE_STEPS,
+    repeat: int = 1,
+) -> Iterator[dict[str, Any]]:
+    """Yield the figures of whole sweeps, one JSON-able line each. A round: first the
+    throughput of ``REFERENCE_ROBOTS`` robots over ``steps`` steps (``bench_once`` in a fresh
+    process, the engine's threads), then the sweep with batched runs (``cpu_s``: the CPU
+    seconds of the sweep and its workers; ``fraction_of_reference``: its robot-steps per second
+    over the reference's; ``fraction_of_reference_median``: over the reference's rate at its
+    median step) and, with ``compare``, the same sweep one run at a time (``batched_speedup``
+    on the batched line: the unbatched wall time over its own), quiet, then with ``busy`` both
+    again beside a CPU-bound process. With ``repeat > 1``, that many rounds, then one median
+    line per kind of sweep (``"statistic": "median"``, every round's figures as ``*_runs``).
+    A small sweep first loads (or compiles) the workers' kernels, untimed."""
+    modes = [True, False] if compare else [True]
+    for batched in modes:  # warm-up: numba's cache, for both paths
+        sweep_once(spec, "10", 1, batched, workers, False)
+    rounds: dict[tuple[bool, bool], list[dict[str, Any]]] = {}
+    for r in range(repeat):
+        ref = _run_child(REFERENCE_ROBOTS, 1, steps, "numba")
+        ref["benchmark"] = "reference"
+        if repeat > 1:
+            ref["run"] = r + 1
+        yield ref
+        # The reference's rate over its median step too: on a busy machine a step on threads
+        # now and then waits for a thread that is not scheduled, which the mean carries.
+        median = ref["robots"] / (1e-3 * ref["step_ms_median"])
+        for loaded in [False, True] if busy else [False]:
+            lines = {b: sweep_once(spec, robots, seeds, b, workers, loaded) for b in modes}
+            for b, line in lines.items():
+                line["reference_robot_steps_per_s"] = ref["robot_steps_per_s"]
+                line["fraction_of_reference"] = round(
+                    line["robot_steps_per_s"] / ref["robot_steps_per_s"], 3
+                )
+                line["reference_median_robot_steps_per_s"] = round(median, 1)
+                line["fraction_of_reference_median"] = round(line["robot_steps_per_s"] / median, 3)
+                if repeat > 1:
+                    line["run"] = r + 1
+                rounds.setdefault((b, loaded), []).append(line)
+            if compare:
+                lines[True]["batched_speedup"] = round(
+                    lines[False]["wall_s"] / lines[True]["wall_s"], 2
+                )
+            yield from lines.values()
+    if repeat == 1:
+        return
+    for lines in rounds.values():
+        out = {k: lines[-1][k] for k in ("benchmark", "scenario", "robots", "seeds", "runs",
+                                         "batched", "busy", "workers", "robot_steps")}  # fmt: skip
+        out.update({"statistic": "median", "rounds": len(lines)})
+        for key in ("wall_s", "cpu_s", "robot_steps_per_s", "fraction_of_reference",
+                    "fraction_of_reference_median", "batched_speedup"):  # fmt: skip
+            vals = [x[key] for x in lines if key in x]
+            if vals:
+                out[key] = round(statistics.median(vals), 3)
+                out[f"{key}_runs"] = vals
+        yield out
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "--scenario":
         spec_, method_ = sys.argv[2], sys.argv[3]

@@ -59,6 +59,22 @@ CREATE TABLE IF NOT EXISTS scenarios (
     name TEXT NOT NULL,
     yaml TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS cells (
+    scenario_hash TEXT PRIMARY KEY,
+    study_hash TEXT NOT NULL,
+    overrides TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS stops (
+    scenario_hash TEXT NOT NULL,
+    robots INTEGER NOT NULL,
+    method TEXT NOT NULL,
+    target REAL NOT NULL,
+    seeds INTEGER NOT NULL,
+    mean REAL,
+    sem REAL,
+    reached INTEGER NOT NULL,
+    PRIMARY KEY (scenario_hash, robots, method, target)
+);
 CREATE TABLE IF NOT EXISTS claims (
     scenario_hash TEXT NOT NULL,
     robots INTEGER NOT NULL,
@@ -164,7 +180,7 @@ class ResultStore:
         expected = [*RUN_COLUMNS, "metrics", "created_at"]
         if (
             app not in (0, APPLICATION_ID)
-            or tables - {"runs", "scenarios", "claims"}
+            or tables - {"runs", "scenarios", "claims", "cells", "stops"}
             or ("runs" in tables and cols != expected)
         ):
             raise NotAStore("not a swarmnav result store (it holds other tables)")
@@ -206,6 +222,59 @@ class ResultStore:
                 "INSERT OR IGNORE INTO scenarios VALUES (?, ?, ?)",
                 (scenario_hash, scenario.name, scenario.to_yaml()),
             )
+
+    def add_cell(self, scenario_hash: str, study_hash: str, overrides: dict[str, Any]) -> None:
+        """Remember that the runs of ``scenario_hash`` are the cell ``overrides`` (``{path:
+        value}``, see ``experiments.study``) of the study of base ``study_hash``."""
+        row = (scenario_hash, study_hash, json.dumps(overrides, sort_keys=True))
+        with self.transaction() as c:
+            c.execute("INSERT OR IGNORE INTO cells VALUES (?, ?, ?)", row)
+
+    def cells(self, study_hash: str | None = None) -> dict[str, dict[str, Any]]:
+        """``{scenario_hash: overrides}`` of the cells of a study (of every study if None)."""
+        sql, args = "SELECT scenario_hash, overrides FROM cells", ()
+        if study_hash is not None:
+            sql, args = sql + " WHERE study_hash = ?", (study_hash,)
+        return {str(h): json.loads(o) for h, o in self.conn.execute(sql, args)}
+
+    def studies(self) -> list[tuple[str, str, int, int]]:
+        """``(study_hash, scenario name, cells, runs)`` of each study in the store; a sweep
+        stored before cells were kept counts as a study of one cell."""
+        out = {}
+        named = {str(h): str(n) for h, n in self.conn.execute(
+            "SELECT scenario_hash, name FROM scenarios")}  # fmt: skip
+        counts = {str(h): int(k) for h, k in self.conn.execute(
+            "SELECT scenario_hash, COUNT(*) FROM runs GROUP BY scenario_hash")}  # fmt: skip
+        of = {str(h): str(s) for h, s in self.conn.execute(
+            "SELECT scenario_hash, study_hash FROM cells")}  # fmt: skip
+        for h, k in counts.items():
+            study = of.get(h, h)
+            cells, runs = out.get(study, (0, 0))
+            out[study] = (cells + 1, runs + k)
+        return [(h, named.get(h, "?"), c, r) for h, (c, r) in sorted(out.items())]
+
+    def add_stop(
+        self, scenario_hash: str, robots: int, method: str, seeds: int, target: float,
+        estimate: tuple[float, float] | None, reached: bool,
+    ) -> None:  # fmt: skip
+        """Record where an adaptive sweep (``--until-sem target``) stopped a cell: after
+        ``seeds`` seeds, with ``estimate`` = ``(mean, standard error)`` of its iterations
+        (None if undefined), ``reached`` if the error fell below ``target`` x mean (else the
+        cap of seeds stopped it)."""
+        mean, sem = estimate if estimate is not None else (None, None)
+        row = (scenario_hash, int(robots), str(method), float(target), int(seeds), mean, sem,
+               int(reached))  # fmt: skip
+        with self.transaction() as c:
+            c.execute("INSERT OR REPLACE INTO stops VALUES (?, ?, ?, ?, ?, ?, ?, ?)", row)
+
+    def stops(self, scenario_hash: str) -> list[dict[str, Any]]:
+        """The stops of adaptive sweeps on ``scenario_hash`` (``add_stop``), by robots, method
+        and target."""
+        cols = ("robots", "method", "target", "seeds", "mean", "sem", "reached")
+        cur = self.conn.execute(
+            f"SELECT {', '.join(cols)} FROM stops WHERE scenario_hash = ? "
+            "ORDER BY robots, method, target", (scenario_hash,))  # fmt: skip
+        return [{**dict(zip(cols, r, strict=True)), "reached": bool(r[-1])} for r in cur]
 
     def insert(
         self, scenario_hash: str, robots: int, seed: int, method: str, metrics: dict[str, Any]

@@ -393,6 +393,39 @@ def _densest_rate(start, nx, ny, need, rate_rows):  # pragma: no cover - compile
     return total / max(robots, 1) * 1.5 + 0.5
 
 
+#: Rows of cells with fewer robots than this do not set a Verlet list's rate (too noisy).
+RATE_ROWS = 32
+
+
+@numba.njit(cache=True, error_model="numpy")
+def build_verlet(
+    positions, start, nx, ny, reach2, rate, offsets, partners, row_base, row_end, need, room
+):  # pragma: no cover - compiled
+    """``VerletList.build`` on one thread, compiled (for compiled callers too): the list of
+    the pairs closer than ``sqrt(reach2)``. The arrays are reused, or replaced when too small:
+    returns ``(partners, row_base, row_end, need, room, rate, scans)``. (A compiled function
+    calls no parallel kernel: numba's cache does not hold those; ``VerletList.build`` runs
+    the threaded scan from Python.)"""
+    if need.shape[0] != ny:
+        need = np.zeros(ny, dtype=np.int64)
+        row_end = np.zeros(ny, dtype=np.int64)
+        room = np.zeros(ny, dtype=np.int64)
+        row_base = np.zeros(ny + 1, dtype=np.int64)
+    total = _size_rows(start, nx, ny, 1.15 * rate, room, row_base)
+    scans = 0
+    while True:
+        if partners.shape[0] < total:
+            partners = np.empty(total + total // 8 + 16, dtype=np.int32)
+        fill_rows_serial(positions, start, nx, ny, reach2, row_base, offsets, partners, row_end,
+                         need)  # fmt: skip
+        scans += 1
+        total = _regrow_rows(need, room, row_base)
+        if total < 0:
+            break
+    rate = _densest_rate(start, nx, ny, need, RATE_ROWS)
+    return partners, row_base, row_end, need, room, rate, scans
+
+
 class VerletList:
     """A Verlet list, rebuilt in place: for robots stored sorted by cell (cells of side
     >= ``reach``, robots of cell ``c`` at slots ``start[c]:start[c + 1]``), each slot's later
@@ -411,7 +444,7 @@ class VerletList:
     """
 
     #: Rows with fewer robots than this do not set the rate (too noisy).
-    RATE_ROWS = 32
+    RATE_ROWS = RATE_ROWS
 
     def __init__(self, n: int) -> None:
         self.offsets = np.zeros(n + 1, dtype=np.int64)
@@ -440,18 +473,26 @@ class VerletList:
     ) -> None:
         """List the pairs of ``positions`` (sorted by cell, see the class) closer than ``reach``
         (rows of cells on threads if ``parallel``; the same list either way)."""
+        if not parallel:
+            out = build_verlet(positions, start, nx, ny, reach * reach, self.rate, self.offsets,
+                               self.partners, self.row_base, self.row_end, self.need,
+                               self.room)  # fmt: skip
+            self.partners, self.row_base, self.row_end, self.need, self.room = out[:5]
+            self.rate = out[5]
+            self.scans += out[6]
+            return
+        # build_verlet's steps, the scans on threads.
         if len(self.need) != ny:
             self.need = np.zeros(ny, dtype=np.int64)
             self.row_end = np.zeros(ny, dtype=np.int64)
             self.room = np.zeros(ny, dtype=np.int64)
             self.row_base = np.zeros(ny + 1, dtype=np.int64)
-        fill = fill_rows if parallel else fill_rows_serial
         total = _size_rows(start, nx, ny, 1.15 * self.rate, self.room, self.row_base)
         while True:
             if len(self.partners) < total:
                 self.partners = np.empty(total + total // 8 + 16, dtype=np.int32)
-            fill(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
-                 self.partners, self.row_end, self.need)  # fmt: skip
+            fill_rows(positions, start, nx, ny, reach * reach, self.row_base, self.offsets,
+                      self.partners, self.row_end, self.need)  # fmt: skip
             self.scans += 1
             total = _regrow_rows(self.need, self.room, self.row_base)
             if total < 0:
