@@ -150,6 +150,7 @@ def _run_one(
     rad_ = rad[a:b]
     robots = (pos, vel, grp, rad_, ids)
     table, params, rates, goals = g2[0][g0:g1_], g2[1][g0:g1_], g2[2][g0:g1_], g2[3][g0:g1_]
+    seek_goals = g2[4][g0:g1_]  # where the uncoordinated attraction stops
     v = [x[g0:g1_] for x in g1]
     n_wp, idx, group_done = gi[0][g0:g1_], gi[1][g0:g1_], gi[2][g0:g1_]
     ng = g1_ - g0
@@ -160,7 +161,7 @@ def _run_one(
         v[10], v[11], v[12], v[13], v[14], np.empty((ng, 5)), np.empty((ng, 5)),
     )  # fmt: skip
     seeking = rn[4, r] != 0
-    goal_terms = (seeking, goals, v[15])
+    goal_terms = (seeking, seek_goals, v[15])
     observer = (goals, rf[6, r], np.zeros(ng, dtype=np.int64), group_done, congestion[r : r + 1],
                 rn[5, r], rf[7, r], rf[8, r])  # fmt: skip
     stride = rn[1, r]
@@ -274,7 +275,8 @@ class Batch:
         status = np.zeros(nr, dtype=np.int64)
         args = (
             ro, go, so, (cat["pos"], cat["vel"]), cat["rad"], (cat["grp"], cat["ids"]),
-            (cat["table"], cat["params"], cat["rates"], cat["goals"]), wp,
+            (cat["table"], cat["params"], cat["rates"], cat["goals"], cat["seek_goals"]),
+            wp,
             tuple(cat[k] for k in _GROUP_VECTORS), (cat["n_wp"], cat["idx"], cat["group_done"]),
             cat["arrived"], cat["run_floats"].reshape(nr, -1).T.copy(),
             cat["run_ints"].reshape(nr, -1).T.copy(), fstate, istate, cat["congestion"],
@@ -295,8 +297,9 @@ class Batch:
         out = {
             "pos": robots[0], "vel": robots[1], "grp": robots[2], "rad": robots[3],
             "ids": robots[4], "table": ctl.table, "params": groups[1], "rates": groups[2],
-            "goals": goals, "wp": ctl.waypoints, "n_wp": ctl.n_waypoints,
-            "idx": ctl.waypoint_index, "group_done": group_done, "arrived": ctl.arrived,
+            "goals": goals, "seek_goals": goal_terms[1], "wp": ctl.waypoints,
+            "n_wp": ctl.n_waypoints, "idx": ctl.waypoint_index, "group_done": group_done,
+            "arrived": ctl.arrived,
             "congestion": congestion, "samples": np.zeros((max_steps // stride,
                                                            len(SAMPLE_COLUMNS))),
         }  # fmt: skip
