@@ -355,6 +355,26 @@ class Completion(Strict):
     congestion_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.03
 
 
+class Traffic(Strict):
+    """Several groups among obstacles (README, "Many groups among obstacles").
+
+    ``keep_free``: a step that would bring a group's ellipse within its planning margin of an
+    obstacle keeps only the part of its motion that stays clear (None: on when the scenario
+    has a map and more than one group). A group that has not gained ``progress`` metres along
+    its path for ``deadlock_time`` seconds is in a deadlock; with ``resolve`` the
+    lowest-priority group of the jam (the last in the file) backs off into free space clear of
+    the others' paths, waits there until they have passed (at most ``wait_timeout`` seconds),
+    then replans to its goal; at most ``max_resolutions`` times a run."""
+
+    keep_free: bool | None = None
+    deadlock_time: Annotated[float, Field(gt=0, le=LARGE)] = 8.0
+    progress: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    resolve: bool = True
+    wait_timeout: Annotated[float, Field(gt=0, le=LARGE)] = 120.0
+    max_resolutions: Annotated[int, Field(ge=0, le=10_000, strict=True)] = 50
+    neighbour_gap: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # jam: ellipses this close
+
+
 #: How groups are steered (see README, "Methods").
 Method = Literal["coordinated", "uncoordinated", "abstraction-only"]
 METHODS: tuple[str, ...] = ("coordinated", "uncoordinated", "abstraction-only")
@@ -372,6 +392,7 @@ class Scenario(Strict):
     completion: Completion = Completion()
     noise: Noise = Noise()
     sensing: Sensing = Sensing()
+    traffic: Traffic = Traffic()
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:
@@ -413,7 +434,8 @@ _LATER_ROBOT_FIELDS = {k: Robots.model_fields[k].default for k in
                        ("model", "wheel_distance", "max_wheel_speed", "max_wheel_accel",
                         "offset")}  # fmt: skip
 _LATER_SECTIONS = {"noise": Noise().model_dump(mode="json"),
-                   "sensing": Sensing().model_dump(mode="json")}  # fmt: skip
+                   "sensing": Sensing().model_dump(mode="json"),
+                   "traffic": Traffic().model_dump(mode="json")}  # fmt: skip
 
 
 def _without_later_defaults(data: dict[str, Any]) -> dict[str, Any]:

@@ -34,6 +34,7 @@ from swarmnav.control.controller import Controller
 from swarmnav.control.obstacles import ObstacleField, obstacle_repulsion, resolve_obstacle_contacts
 from swarmnav.geometry.ellipse import contains
 from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
+from swarmnav.planning.traffic import Traffic
 from swarmnav.scenario import (
     OverrideError,
     Scenario,
@@ -154,6 +155,10 @@ class World:
                           np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
                           float(c.speed), float(c.cohesion))  # fmt: skip
         self.obstacle_contacts = 0
+        #: Several groups on a map: free space and deadlocks (planning.traffic).
+        self.traffic: Traffic | None = None
+        if self.map is not None and self.path_found:
+            self.traffic = Traffic(scenario, self.map, self.controller)
         self.wall_time_s = 0.0
         #: Run whole stretches of steps in compiled code where the engine allows it (the
         #: same results as stepping one by one; off: every step from Python).
@@ -245,7 +250,11 @@ class World:
 
     def _step_once(self) -> None:
         eng = self.engine
+        if self.traffic is not None:
+            self.traffic.before_step()
         eng.step()
+        if self.traffic is not None:
+            self.traffic.after_step(eng.step_count)
         if self.obstacles is not None and self._own_robots:
             st = eng.state
             self.obstacle_contacts += resolve_obstacle_contacts(
@@ -383,6 +392,7 @@ class World:
             "congestion": self.congestion,
             "min_intergroup_gap": None if math.isinf(gap) else gap,
             "robot_obstacle_contacts": self.obstacle_contacts,
+            **(self.traffic.metrics() if self.traffic is not None else {}),
             "plans": self.plans,
             "robots_outside_initial_ellipses": self.robots_outside,
             "wall_time_s": wall,

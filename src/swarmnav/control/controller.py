@@ -179,6 +179,23 @@ class Controller:
         # type is a compilation of its own, and numba's cache is shared between processes).
         self._k3 = np.array(np.broadcast_to(k3, self.n_groups), dtype=np.float64)
 
+    def set_path(self, group: int, waypoints: ArrayLike) -> None:
+        """Give ``group`` new waypoints ``(W, 5)`` to follow from the first (a replanned path);
+        its goal region, rates and gains stay. The padded waypoint table grows if needed."""
+        wps = np.asarray(waypoints, dtype=float).reshape(-1, 5)
+        if not len(wps) or not np.all(np.isfinite(wps)):
+            raise ValueError("a path needs at least one finite waypoint")
+        if len(wps) > self.waypoints.shape[1]:
+            grown = np.zeros((self.n_groups, len(wps), 5))
+            grown[:, : self.waypoints.shape[1]] = self.waypoints
+            self.waypoints = grown
+        self.waypoints[group] = 0.0
+        self.waypoints[group, : len(wps)] = wps
+        self.n_waypoints[group] = len(wps)
+        self.waypoint_index[group] = 0
+        self.hold_left[group] = self.hold[group]
+        self.arrived[group] = False
+
     def current_targets(self) -> FloatArray:
         """Each group's current waypoint, ``(G, 5)``."""
         rows = np.arange(self.n_groups)

@@ -17,10 +17,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from swarmnav.planning.maps import Map, MapError, PolygonMap, load_occupancy_grid
-from swarmnav.planning.planner import make_planner
+from swarmnav.planning.planner import Planner, make_planner
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace
-from swarmnav.planning.validity import make_checker
+from swarmnav.planning.validity import ValidityChecker, make_checker
 from swarmnav.scenario import Group, Planning, Scenario, ScenarioError
 
 #: Tracking allowance added to the robots' radius in the default planning margin.
@@ -100,6 +100,17 @@ def plan_margin(scenario: Scenario, group: Group) -> float:
     return margin_for(scenario.planning, group.robots.radius)
 
 
+def scenario_planner(
+    planning: Planning, space: EllipseStateSpace, checker: ValidityChecker, world: Map, seed: int
+) -> Planner:
+    """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``."""
+    p = planning
+    return make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
+                        resolution=p.resolution, time_limit=p.time_limit, seed=seed,
+                        world=world, simplify=p.simplify,
+                        prefer_clearance=p.prefer_clearance)  # fmt: skip
+
+
 def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanResult:
     """Plan ``group``'s path from its initial ellipse to its target."""
     p = scenario.planning
@@ -107,11 +118,7 @@ def plan_group(scenario: Scenario, group: Group, world: Map, seed: int) -> PlanR
     checker = make_checker(space, world, plan_margin(scenario, group))
     problem = PlanningProblem(group.ellipse, group.target)
     t0 = time.perf_counter()
-    planner = make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
-                           resolution=p.resolution, time_limit=p.time_limit, seed=seed,
-                           world=world, simplify=p.simplify,
-                           prefer_clearance=p.prefer_clearance)  # fmt: skip
-    result = planner.plan(problem)
+    result = scenario_planner(p, space, checker, world, seed).plan(problem)
     result.extra.setdefault("wall_time_s", time.perf_counter() - t0)
     return result
 

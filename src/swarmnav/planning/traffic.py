@@ -1,0 +1,447 @@
+"""Several groups among obstacles: congestion control kept in free space, and deadlocks.
+
+Each group follows its own planned path; eqs. 5-7 deviate the groups from each other. The paper
+plans one group alone, and its congestion control knows nothing of the map: a deviation can
+push an ellipse into a wall, and two groups meeting head on in a corridor one ellipse wide have
+no way out. ``Traffic`` adds two things around the controller's step, both outside eqs. 5-7:
+
+* **Free space** (``keep_free``). After each step, a group whose ellipse has come within its
+  planning margin of an obstacle (the exact test of ``validity``, against the map alone, any
+  shape) keeps only the part of its motion that stays clear: the centre's displacement turned
+  towards the obstacle's tangent (by 30 and 60 degrees either way, scaled by the cosine, then
+  along x or y alone), the rotation and shape change dropped if needed, at worst the whole step
+  undone. The rates of what was dropped are zeroed. Since the step before was clear, no
+  ellipse ever comes closer to an obstacle than its margin (to the map's cell).
+* **Deadlocks.** A group that has not gained ``progress`` metres along its path (the centre's
+  remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected. The jam
+  is the stuck group and the groups whose bounding circles come within ``neighbour_gap`` of
+  its own. The lowest-priority group of the jam (the last in the scenario file) that can,
+  backs off: a refuge is drawn (seeded) in free space clear of the other groups' remaining
+  paths, the nearest first, and a path to it planned with the others' ellipses as obstacles.
+  At the refuge it waits until every group it yielded to has arrived or no longer has a
+  remaining path meeting its own (or ``wait_timeout``), then replans to its goal. A stuck group
+  with no neighbour (held by the walls alone) replans from where it is. A deadlock is resolved
+  when its group, on a path to its goal, gains ``progress`` again or arrives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from swarmnav.control.controller import Controller
+from swarmnav.geometry.ellipse import contains
+from swarmnav.planning.group_paths import (
+    densify,
+    margin_for,
+    obstacle_polygons,
+    scenario_planner,
+    shape_limits,
+)
+from swarmnav.planning.maps import Map, OccupancyGrid, PolygonMap
+from swarmnav.planning.problem import PlanningProblem
+from swarmnav.planning.space import EllipseStateSpace
+from swarmnav.planning.validity import make_checker
+from swarmnav.scenario import MAX_EXTENT, Scenario
+
+FloatArray = NDArray[np.float64]
+
+#: How the free-space filter turns a blocked displacement: angles (radians) tried in order.
+SLIDE_ANGLES = (math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3)
+#: Vertices of the polygon circumscribing an ellipse when its clearance is measured.
+CLEARANCE_VERTICES = 64
+#: Refuge candidates drawn per search, and how many of them (the nearest, spread apart) are
+#: planned to.
+REFUGE_SAMPLES = 4000
+REFUGE_TRIES = 3
+#: Robots stick out of their ellipse by up to their radius: other groups' ellipses grown by
+#: this much are obstacles when a group backs off.
+BLOCKER_GROWTH = 0.2
+
+GO, TO_REFUGE, WAITING = 0, 1, 2
+
+
+def circumscribed(configs: FloatArray, n: int = CLEARANCE_VERTICES) -> Any:
+    """Shapely n-gons circumscribing the ellipses ``(G, 5)`` (each contains its ellipse)."""
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    k = 1.0 / math.cos(math.pi / n)
+    c = np.asarray(configs, dtype=float).reshape(-1, 5)
+    x, y, th, s, t = (c[:, i : i + 1] for i in range(5))
+    lx, ly = s * np.cos(a) * k, t * np.sin(a) * k
+    co, sn = np.cos(th), np.sin(th)
+    return shapely.polygons(np.stack((x + co * lx - sn * ly, y + sn * lx + co * ly), axis=-1))
+
+
+class Clearance:
+    """Lower bounds on the distance from ellipses to a map's obstacles and its edge."""
+
+    def __init__(self, world: Map) -> None:
+        self.bounds = world.bounds
+        self.tree = shapely.STRtree(obstacle_polygons(world))
+
+    def of(self, configs: FloatArray) -> FloatArray:
+        """Per ellipse ``(G, 5)``: the distance from its circumscribed polygon to the nearest
+        obstacle or the map's edge (0 when they meet)."""
+        polys = circumscribed(configs)
+        out = np.full(len(polys), np.inf)
+        if len(self.tree.geometries):
+            idx, dist = self.tree.query_nearest(polys, return_distance=True, all_matches=False)
+            np.minimum.at(out, idx[0], dist)
+        xmin, ymin, xmax, ymax = self.bounds
+        b = shapely.bounds(polys)
+        edge = np.min([b[:, 0] - xmin, b[:, 1] - ymin, xmax - b[:, 2], ymax - b[:, 3]], axis=0)
+        return np.maximum(np.minimum(out, edge), 0.0)
+
+
+def map_with_blockers(world: Map, blockers: FloatArray, keep_free: FloatArray | None) -> Map:
+    """``world`` with the ellipses ``blockers (K, 5)`` added as obstacles, except where they
+    meet the ellipse ``keep_free`` (the group that plans starts there)."""
+    blockers = np.asarray(blockers, dtype=float).reshape(-1, 5)
+    if isinstance(world, OccupancyGrid):
+        h, w = world.shape
+        r = world.resolution
+        ox, oy = world.origin
+        xs = ox + (np.arange(w) + 0.5) * r
+        ys = oy + (np.arange(h) + 0.5) * r
+        pts = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+        extra = np.zeros(len(pts), dtype=bool)
+        grow = r * math.sqrt(0.5)  # a cell whose centre is this close may meet the ellipse
+        for e in blockers:
+            extra |= contains(pts, e[0], e[1], e[2], e[3] + grow, e[4] + grow)
+        if keep_free is not None:
+            k = keep_free
+            extra &= ~contains(pts, k[0], k[1], k[2], k[3], k[4])
+        occ = world.occupied | extra.reshape(h, w)
+        return OccupancyGrid(occ, r, world.origin)
+    assert isinstance(world, PolygonMap)
+    shapes = shapely.union_all(circumscribed(blockers)) if len(blockers) else None
+    if shapes is not None and keep_free is not None:
+        shapes = shapes.difference(circumscribed(keep_free)[0])
+    polys = [np.asarray(o) for o in world.obstacles]
+    if shapes is not None and not shapes.is_empty:
+        parts = getattr(shapes, "geoms", [shapes])
+        polys += [np.asarray(p.exterior.coords)[:-1] for p in parts if p.area > 0]
+    return PolygonMap(world.bounds, polys)
+
+
+@dataclass
+class TrafficStats:
+    """What ``Traffic`` counted: the keys it adds to ``metrics.json``."""
+
+    free_space_corrections: int = 0
+    deadlocks_detected: int = 0
+    deadlocks_resolved: int = 0
+    yields: int = 0
+    replans: int = 0
+    failed_replans: int = 0
+    min_clearance: list[float] = field(default_factory=list)
+
+    def to_dict(self, margins: FloatArray) -> dict[str, Any]:
+        """The counters, each group's least measured clearance and by how much it fell short
+        of the group's margin at worst (0: never)."""
+        slack = [c - m for c, m in zip(self.min_clearance, margins, strict=True)]
+        return {
+            "free_space_corrections": self.free_space_corrections,
+            "deadlocks_detected": self.deadlocks_detected,
+            "deadlocks_resolved": self.deadlocks_resolved,
+            "yields": self.yields,
+            "replans": self.replans,
+            "failed_replans": self.failed_replans,
+            "min_ellipse_clearance": [None if math.isinf(c) else c for c in self.min_clearance],
+            "ellipse_margins": [float(m) for m in margins],
+            "max_margin_shortfall": float(max(0.0, -min(slack, default=0.0))),
+        }
+
+
+class Traffic:
+    """Free space and deadlocks for ``controller``'s groups on ``world`` (module docstring).
+
+    Call ``before_step()`` before each step and ``after_step(step)`` after it.
+    """
+
+    def __init__(self, scenario: Scenario, world: Map, controller: Controller) -> None:
+        self.scenario = scenario
+        self.world = world
+        self.controller = controller
+        self.config = scenario.traffic
+        tr = scenario.traffic
+        groups = scenario.groups
+        self.dt = scenario.simulation.dt
+        self.keep_free = tr.keep_free if tr.keep_free is not None else len(groups) > 1
+        self.margins = np.array([margin_for(scenario.planning, g.robots.radius) for g in groups])
+        # The map alone, any shape: what a step must keep clear of.
+        free = EllipseStateSpace(world.bounds, (1e-9, MAX_EXTENT), (1e-9, MAX_EXTENT))
+        by_margin = {m: make_checker(free, world, m) for m in set(self.margins.tolist())}
+        self.checkers = [by_margin[m] for m in self.margins.tolist()]
+        self.clearance = Clearance(world)
+        self.stats = TrafficStats(min_clearance=[math.inf] * len(groups))
+        self.rng = np.random.default_rng([scenario.simulation.seed, 16])
+        self._plans = 0
+        self._step = 0
+        g = len(groups)
+        c = controller
+        self.goal_configs = c.waypoints[np.arange(g), c.n_waypoints - 1].copy()
+        self.spaces = []  # each group's planning space (group_paths.group_space)
+        for k, grp in enumerate(groups):
+            semi = (*grp.ellipse[3:], *self.goal_configs[k, 3:])
+            lo, hi, area = shape_limits(scenario.planning, grp.robots.count, grp.robots.radius,
+                                        semi)  # fmt: skip
+            self.spaces.append(EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), area))
+        self.mode = np.full(g, GO, dtype=np.int64)
+        self.yield_to: list[list[int]] = [[] for _ in range(g)]
+        self.saved: list[FloatArray] = [np.zeros((0, 3)) for _ in range(g)]
+        self.wait_since = np.zeros(g, dtype=np.int64)
+        self.stuck = np.zeros(g, dtype=bool)
+        self._tails = [self._tail(k) for k in range(g)]
+        self.best = self.remaining()
+        self.since = np.zeros(g, dtype=np.int64)
+        self._prev = c.params.copy()
+        self.measure(c.params)
+
+    # -- paths ---------------------------------------------------------------------------------
+    def _tail(self, g: int) -> FloatArray:
+        """Centre path length from each waypoint of ``g`` to its last."""
+        c = self.controller
+        w = c.waypoints[g, : c.n_waypoints[g], :2]
+        seg = np.hypot(*np.diff(w, axis=0).T) if len(w) > 1 else np.zeros(0)
+        return np.concatenate((np.cumsum(seg[::-1])[::-1], [0.0]))
+
+    def remaining(self) -> FloatArray:
+        """Each group's remaining centre path length, ``(G,)``."""
+        c = self.controller
+        idx = np.minimum(c.waypoint_index, c.n_waypoints - 1)
+        target = c.current_targets()[:, :2]
+        d = np.hypot(*(c.params[:, :2] - target).T)
+        return d + np.array([t[i] for t, i in zip(self._tails, idx, strict=True)])
+
+    def path_discs(self, g: int) -> FloatArray:
+        """``(K, 3)``: centre and bounding radius (plus margin) of ``g``'s ellipse now and at
+        every waypoint still ahead of it."""
+        c = self.controller
+        i = min(int(c.waypoint_index[g]), int(c.n_waypoints[g]) - 1)
+        w = np.vstack((c.params[g : g + 1], c.waypoints[g, i : c.n_waypoints[g]]))
+        return np.column_stack((w[:, :2], np.maximum(w[:, 3], w[:, 4]) + self.margins[g]))
+
+    def set_path(self, g: int, configs: FloatArray) -> None:
+        """Follow a new path (densified), with the progress measure restarted."""
+        wps = densify(np.asarray(configs, dtype=float), self.scenario.planning.waypoint_spacing)
+        self.controller.set_path(g, wps)
+        self._tails[g] = self._tail(g)
+        self.best[g] = self.remaining()[g]
+        self.since[g] = self._step
+
+    # -- a step --------------------------------------------------------------------------------
+    def before_step(self) -> None:
+        """Keep the ellipses as they are before the step."""
+        self._prev = self.controller.params.copy()
+
+    def after_step(self, step: int) -> None:
+        """The free-space filter, the clearance measure and the deadlock rules, after ``step``."""
+        c = self.controller
+        self._step = step
+        if self.keep_free:
+            self.keep_clear()
+        if step % self.scenario.simulation.record_stride == 0:
+            self.measure(c.params)
+        self.watch(step)
+
+    def keep_clear(self) -> None:
+        """The free-space filter on every group (module docstring)."""
+        c = self.controller
+        p0, p1 = self._prev, c.params
+        for g in range(c.n_groups):
+            ok = self.checkers[g].is_valid_one
+            if ok(*p1[g]) or not ok(*p0[g]):
+                continue
+            self.stats.free_space_corrections += 1
+            best = p0[g].copy()
+            d = p1[g, :2] - p0[g, :2]
+            moves = [d * math.cos(a) @ np.array([[math.cos(a), math.sin(a)],
+                                                 [-math.sin(a), math.cos(a)]])
+                     for a in SLIDE_ANGLES]  # fmt: skip
+            moves += [np.array([d[0], 0.0]), np.array([0.0, d[1]]), np.zeros(2)]
+            found = turned = False
+            for rest in (p1[g, 2:], p0[g, 2:]):
+                for mv in moves:
+                    cand = np.concatenate((p0[g, :2] + mv, rest))
+                    if ok(*cand):
+                        best, found = cand, True
+                        break
+                if found:
+                    break
+                turned = True  # the rotation and shape change are dropped from here on
+            r = c.rates[g]
+            r[:2] = (best[:2] - p0[g, :2]) / self.dt if found else 0.0
+            if turned:
+                r[2:] = 0.0
+            p1[g] = best
+
+    def measure(self, params: FloatArray) -> None:
+        """Record each ellipse's clearance (lower bound) from the obstacles."""
+        clear = self.clearance.of(params)
+        mc = self.stats.min_clearance
+        for g, v in enumerate(clear.tolist()):
+            mc[g] = min(mc[g], v)
+
+    # -- deadlocks -----------------------------------------------------------------------------
+    def watch(self, step: int) -> None:
+        """Progress, detection, waiting and resumption (module docstring)."""
+        c, tr, st = self.controller, self.config, self.stats
+        rem = self.remaining()
+        gained = rem <= self.best - tr.progress
+        self.best = np.where(gained, rem, self.best)
+        self.since[gained] = step
+        going = self.mode == GO
+        done = (self.stuck & going & (gained | c.arrived)).nonzero()[0]
+        st.deadlocks_resolved += len(done)
+        self.stuck[done] = False
+        window = round(tr.deadlock_time / self.dt)
+        for g in range(c.n_groups):
+            if self.mode[g] == TO_REFUGE and c.arrived[g]:
+                self.mode[g], self.wait_since[g] = WAITING, step
+            if self.mode[g] == WAITING:
+                self._maybe_resume(g, step)
+                continue
+            if c.arrived[g] or step - self.since[g] < window:
+                continue
+            self.since[g] = step
+            if self.mode[g] == TO_REFUGE:  # backed off as far as it could
+                self.mode[g], self.wait_since[g] = WAITING, step
+                continue
+            st.deadlocks_detected += 1
+            self.stuck[g] = True
+            if tr.resolve and st.yields + st.replans + st.failed_replans < tr.max_resolutions:
+                self.resolve(g)
+
+    def neighbours(self, g: int) -> list[int]:
+        """Groups whose bounding circles come within ``neighbour_gap`` of ``g``'s."""
+        p = self.controller.params
+        r = np.maximum(p[:, 3], p[:, 4])
+        d = np.hypot(*(p[:, :2] - p[g, :2]).T)
+        near = d < r + r[g] + self.config.neighbour_gap
+        near[g] = False
+        return near.nonzero()[0].tolist()
+
+    def resolve(self, g: int) -> None:
+        """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan."""
+        jam = [g, *self.neighbours(g)]
+        if any(self.mode[k] != GO and set(self.yield_to[k]) & set(jam) for k in jam):
+            return  # a group of this jam is already backing off
+        for y in sorted(jam, reverse=True):
+            others = [k for k in jam if k != y]
+            if others and self.mode[y] == GO and self.back_off(y, others):
+                return
+        others = [k for k in range(self.controller.n_groups) if k != g]
+        self.replan(g, others)
+
+    def _plan(self, g: int, start: FloatArray, goal: FloatArray, blockers: list[int]) -> Any:
+        """A path for ``g`` from ``start`` to ``goal`` on the map, with ``blockers``' ellipses
+        (grown by ``BLOCKER_GROWTH``) as obstacles; None if none is found."""
+        sc, p = self.scenario, self.scenario.planning
+        c = self.controller
+        world = self.world
+        if blockers:
+            b = c.params[blockers].copy()
+            b[:, 3:] += BLOCKER_GROWTH
+            own = start.copy()
+            own[3:] += self.margins[g] + BLOCKER_GROWTH
+            world = map_with_blockers(self.world, b, own)
+        space = self.spaces[g]
+        checker = make_checker(space, world, float(self.margins[g]))
+        self._plans += 1
+        planner = scenario_planner(
+            p, space, checker, world, sc.simulation.seed + 1000 * self._plans
+        )
+        try:
+            res = planner.plan(PlanningProblem(start, goal))
+        except ValueError:
+            return None
+        return np.asarray(res.configurations, dtype=float) if res.found else None
+
+    def replan(self, g: int, blockers: list[int]) -> bool:
+        """Replan ``g`` from where it is to its goal (with ``blockers`` as obstacles, then
+        without); False if no path is found."""
+        start = self.controller.params[g].copy()
+        for b in (blockers, []):
+            path = self._plan(g, start, self.goal_configs[g], b)
+            if path is not None:
+                self.set_path(g, path)
+                self.mode[g] = GO
+                self.stats.replans += 1
+                return True
+        self.stats.failed_replans += 1
+        return False
+
+    def refuges(self, g: int, others: list[int]) -> FloatArray:
+        """Candidate refuges for ``g``: valid configurations of its current shape clear of the
+        others' remaining paths, the nearest first, at least two bounding radii apart."""
+        c = self.controller
+        e = c.params[g]
+        xmin, ymin, xmax, ymax = self.world.bounds
+        n = REFUGE_SAMPLES
+        pts = self.rng.uniform((xmin, ymin), (xmax, ymax), size=(n, 2))
+        th = e[2] + self.rng.integers(0, 2, size=n) * (math.pi / 2)
+        cand = np.column_stack((pts, th, np.full(n, e[3]), np.full(n, e[4])))
+        checker = make_checker(self.spaces[g], self.world, float(self.margins[g]))
+        cand = cand[checker.is_valid(cand)]
+        r = max(e[3], e[4]) + self.margins[g] + self.config.neighbour_gap
+        discs = np.vstack([self.path_discs(k) for k in others])
+        d = np.hypot(cand[:, None, 0] - discs[None, :, 0], cand[:, None, 1] - discs[None, :, 1])
+        cand = cand[(d > discs[None, :, 2] + r).all(axis=1)]
+        cand = cand[np.argsort(np.hypot(*(cand[:, :2] - e[:2]).T), kind="stable")]
+        picked: list[FloatArray] = []
+        for q in cand:
+            if all(math.hypot(*(q[:2] - p[:2])) > 2 * r for p in picked):
+                picked.append(q)
+            if len(picked) == REFUGE_TRIES:
+                break
+        return np.asarray(picked).reshape(-1, 5)
+
+    def back_off(self, y: int, others: list[int]) -> bool:
+        """``y`` yields to ``others``: a path to a refuge off their paths; False if none."""
+        c = self.controller
+        start = c.params[y].copy()
+        saved = self.path_discs(y)
+        if c.arrived[y]:
+            saved = saved[-1:]
+        for q in self.refuges(y, others):
+            path = self._plan(y, start, q, others)
+            if path is None:
+                continue
+            self.set_path(y, path)
+            self.mode[y] = TO_REFUGE
+            self.yield_to[y] = list(others)
+            self.saved[y] = saved
+            self.stats.yields += 1
+            return True
+        return False
+
+    def _maybe_resume(self, y: int, step: int) -> None:
+        c = self.controller
+        timeout = (step - self.wait_since[y]) * self.dt >= self.config.wait_timeout
+        mine = self.saved[y]
+        clear = True
+        for h in self.yield_to[y]:
+            if c.arrived[h] and self.mode[h] == GO:
+                continue
+            d = self.path_discs(h)
+            gap = np.hypot(d[:, None, 0] - mine[None, :, 0], d[:, None, 1] - mine[None, :, 1])
+            if (gap < d[:, None, 2] + mine[None, :, 2]).any():
+                clear = False
+                break
+        if not (clear or timeout):
+            return
+        if self.replan(y, []):
+            self.yield_to[y] = []
+            self.since[y] = step
+        else:
+            self.wait_since[y] = step  # try again later
+
+    def metrics(self) -> dict[str, Any]:
+        """What ``swarmnav run`` adds to ``metrics.json`` (``TrafficStats.to_dict``)."""
+        return self.stats.to_dict(self.margins)
