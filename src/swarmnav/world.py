@@ -392,7 +392,11 @@ class World:
             "congestion": self.congestion,
             "min_intergroup_gap": None if math.isinf(gap) else gap,
             "robot_obstacle_contacts": self.obstacle_contacts,
-            **(self.traffic.metrics() if self.traffic is not None else {}),
+            **(
+                {}
+                if self.traffic is None
+                else self.traffic.metrics([k is not None for k in self.group_done])
+            ),
             "plans": self.plans,
             "robots_outside_initial_ellipses": self.robots_outside,
             "wall_time_s": wall,

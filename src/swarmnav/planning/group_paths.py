@@ -101,12 +101,19 @@ def plan_margin(scenario: Scenario, group: Group) -> float:
 
 
 def scenario_planner(
-    planning: Planning, space: EllipseStateSpace, checker: ValidityChecker, world: Map, seed: int
+    planning: Planning,
+    space: EllipseStateSpace,
+    checker: ValidityChecker,
+    world: Map,
+    seed: int,
+    time_limit: float | None = None,
 ) -> Planner:
-    """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``."""
+    """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``, given
+    ``time_limit`` seconds (None: ``planning.time_limit``)."""
     p = planning
+    limit = p.time_limit if time_limit is None else time_limit
     return make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
-                        resolution=p.resolution, time_limit=p.time_limit, seed=seed,
+                        resolution=p.resolution, time_limit=limit, seed=seed,
                         world=world, simplify=p.simplify,
                         prefer_clearance=p.prefer_clearance)  # fmt: skip
 

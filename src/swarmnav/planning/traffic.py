@@ -62,6 +62,12 @@ REFUGE_TRIES = 3
 #: Robots stick out of their ellipse by up to their radius: other groups' ellipses grown by
 #: this much are obstacles when a group backs off.
 BLOCKER_GROWTH = 0.2
+#: With no refuge off the others' paths, a group backs off this many of its bounding
+#: diameters along the way it came.
+RETREAT = 1.5
+#: The longest a search for a path to a refuge may take, in seconds (at most the
+#: scenario's ``planning.time_limit``).
+REFUGE_TIME = 3.0
 
 GO, TO_REFUGE, WAITING = 0, 1, 2
 
@@ -328,18 +334,26 @@ class Traffic:
         return near.nonzero()[0].tolist()
 
     def resolve(self, g: int) -> None:
-        """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan."""
-        jam = [g, *self.neighbours(g)]
-        if any(self.mode[k] != GO and set(self.yield_to[k]) & set(jam) for k in jam):
-            return  # a group of this jam is already backing off
+        """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan.
+
+        Groups already backing off or waiting are not part of a new jam: each detection makes
+        the next group of lowest priority give way."""
+        jam = [g, *(k for k in self.neighbours(g) if self.mode[k] == GO)]
         for y in sorted(jam, reverse=True):
             others = [k for k in jam if k != y]
-            if others and self.mode[y] == GO and self.back_off(y, others):
+            if others and self.back_off(y, others):
                 return
         others = [k for k in range(self.controller.n_groups) if k != g]
         self.replan(g, others)
 
-    def _plan(self, g: int, start: FloatArray, goal: FloatArray, blockers: list[int]) -> Any:
+    def _plan(
+        self,
+        g: int,
+        start: FloatArray,
+        goal: FloatArray,
+        blockers: list[int],
+        time_limit: float | None = None,
+    ) -> Any:
         """A path for ``g`` from ``start`` to ``goal`` on the map, with ``blockers``' ellipses
         (grown by ``BLOCKER_GROWTH``) as obstacles; None if none is found."""
         sc, p = self.scenario, self.scenario.planning
@@ -389,7 +403,7 @@ class Traffic:
         cand = np.column_stack((pts, th, np.full(n, e[3]), np.full(n, e[4])))
         checker = make_checker(self.spaces[g], self.world, float(self.margins[g]))
         cand = cand[checker.is_valid(cand)]
-        r = max(e[3], e[4]) + self.margins[g] + self.config.neighbour_gap
+        r = max(e[3], e[4]) + self.margins[g] + BLOCKER_GROWTH
         discs = np.vstack([self.path_discs(k) for k in others])
         d = np.hypot(cand[:, None, 0] - discs[None, :, 0], cand[:, None, 1] - discs[None, :, 1])
         cand = cand[(d > discs[None, :, 2] + r).all(axis=1)]
@@ -403,23 +417,43 @@ class Traffic:
         return np.asarray(picked).reshape(-1, 5)
 
     def back_off(self, y: int, others: list[int]) -> bool:
-        """``y`` yields to ``others``: a path to a refuge off their paths; False if none."""
+        """``y`` yields to ``others``: a path to a refuge off their paths, or else back along
+        the way it came by ``RETREAT`` bounding diameters; False if it can do neither."""
         c = self.controller
         start = c.params[y].copy()
         saved = self.path_discs(y)
         if c.arrived[y]:
             saved = saved[-1:]
+        path = None
         for q in self.refuges(y, others):
-            path = self._plan(y, start, q, others)
-            if path is None:
-                continue
-            self.set_path(y, path)
-            self.mode[y] = TO_REFUGE
-            self.yield_to[y] = list(others)
-            self.saved[y] = saved
-            self.stats.yields += 1
-            return True
-        return False
+            limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
+            path = self._plan(y, start, q, others, limit)
+            if path is not None:
+                break
+        if path is None:
+            path = self.retreat(y)
+        if path is None:
+            return False
+        self.set_path(y, path)
+        self.mode[y] = TO_REFUGE
+        self.yield_to[y] = list(others)
+        self.saved[y] = saved
+        self.stats.yields += 1
+        return True
+
+    def retreat(self, y: int) -> FloatArray | None:
+        """The way ``y`` came, back ``RETREAT`` bounding diameters from where it is (its
+        waypoints already passed, in reverse); None if it has not come that far."""
+        c = self.controller
+        i = min(int(c.waypoint_index[y]), int(c.n_waypoints[y]) - 1)
+        back = c.waypoints[y, : i + 1][::-1]
+        if len(back) < 2:
+            return None
+        e = c.params[y]
+        reach = RETREAT * 2 * max(e[3], e[4])
+        run = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(back[:, :2], axis=0).T))))
+        k = int(np.searchsorted(run, reach))
+        return np.vstack((e[None], back[1 : k + 1]))
 
     def _maybe_resume(self, y: int, step: int) -> None:
         c = self.controller
@@ -442,6 +476,11 @@ class Traffic:
         else:
             self.wait_since[y] = step  # try again later
 
-    def metrics(self) -> dict[str, Any]:
-        """What ``swarmnav run`` adds to ``metrics.json`` (``TrafficStats.to_dict``)."""
-        return self.stats.to_dict(self.margins)
+    def metrics(self, done: list[bool] | None = None) -> dict[str, Any]:
+        """What ``swarmnav run`` adds to ``metrics.json`` (``TrafficStats.to_dict``). ``done``:
+        which groups have all their robots in their goal region (a deadlock of such a group is
+        resolved, even if the run ended before its ellipse settled)."""
+        out = self.stats.to_dict(self.margins)
+        if done is not None:
+            out["deadlocks_resolved"] += int((self.stuck & np.asarray(done, dtype=bool)).sum())
+        return out
