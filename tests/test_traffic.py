@@ -1,0 +1,205 @@
+"""Several groups among obstacles: the free-space filter, refuges, blockers and deadlocks."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from _util import ellipse_polygons, one_line_error, swarmnav
+
+import swarmnav as sn
+from swarmnav.control.controller import Controller
+from swarmnav.planning.group_paths import scenario_map
+from swarmnav.planning.maps import OccupancyGrid, PolygonMap
+from swarmnav.planning.traffic import Clearance, Traffic, circumscribed, map_with_blockers
+from swarmnav.scenario import Scenario
+
+
+def _scenario(**traffic) -> Scenario:
+    """Two groups in a room with a wall along y = 5 (polygon map), planned by hand."""
+    g = {"robots": {"count": 4, "radius": 0.2}, "gains": {"gamma": 9.0}}
+    return Scenario.model_validate({
+        "name": "wall", "world": {"xmin": 0, "xmax": 20, "ymin": 0, "ymax": 10},
+        "map": {"obstacles": [[[0, 5], [20, 5], [20, 6], [0, 6]]]},
+        "planning": {"margin": 0.3},
+        "groups": [
+            {**g, "name": "a", "ellipse": [5, 3, 0, 1.4, 0.85], "target": [15, 3, 0, 1.4, 0.85]},
+            {**g, "name": "b", "ellipse": [15, 8, 0, 1.4, 0.85], "target": [5, 8, 0, 1.4, 0.85]},
+        ],
+        "traffic": traffic,
+    })  # fmt: skip
+
+
+def _traffic(**kw) -> tuple[Traffic, Controller]:
+    sc = _scenario(**kw)
+    c = Controller.from_scenario(sc)
+    return Traffic(sc, scenario_map(sc), c), c
+
+
+def test_the_filter_slides_a_step_into_a_wall_along_it():
+    tr, c = _traffic()
+    # Group a's top is at 3 + 0.85 = 3.85: 1.15 m below the wall, 0.85 more than its margin.
+    c.params[0] = [5, 3.8, 0, 1.4, 0.85]
+    tr.before_step()
+    c.params = c.params.copy()
+    c.params[0, :2] += [0.3, 0.3]  # up and to the right: 0.2 m past the margin
+    c.rates[0, :2] = [15.0, 15.0]
+    tr.keep_clear()
+    x, y = c.params[0, :2]
+    assert tr.checkers[0].is_valid_one(*c.params[0])
+    assert x > 5.1  # it kept going along the wall
+    assert y < 3.8 + 0.3  # but not all the way up
+    assert tr.stats.free_space_corrections == 1
+    assert np.allclose(c.rates[0, :2], (c.params[0, :2] - [5, 3.8]) / tr.dt)
+    assert np.array_equal(c.params[1], tr._prev[1])  # the other group was left alone
+
+
+def test_the_filter_leaves_free_steps_and_never_ends_inside_the_margin():
+    tr, c = _traffic()
+    rng = np.random.default_rng(3)
+    ok = tr.checkers[0].is_valid_one
+    for _ in range(300):
+        p0 = np.array([rng.uniform(2, 18), rng.uniform(1, 4), rng.uniform(0, 3), 1.4, 0.85])
+        if not ok(*p0):
+            continue
+        c.params = np.vstack((p0, c.params[1]))
+        tr.before_step()
+        p1 = p0 + np.concatenate((rng.normal(0, 0.5, 2), rng.normal(0, 0.3, 1), [0, 0]))
+        c.params = np.vstack((p1, c.params[1]))
+        tr.keep_clear()
+        assert ok(*c.params[0])
+        if ok(*p1):  # a step that stays clear is not touched
+            assert np.array_equal(c.params[0], p1)
+
+
+def test_clearance_is_a_lower_bound_within_two_millimetres_of_the_exact_one():
+    world = PolygonMap((0, 0, 20, 10), [[[0, 5], [20, 5], [20, 6], [0, 6]]])
+    cl = Clearance(world)
+    rng = np.random.default_rng(0)
+    configs = np.column_stack((rng.uniform(3, 17, 50), rng.uniform(1.5, 3.5, 50),
+                               rng.uniform(0, math.pi, 50), np.full(50, 1.4),
+                               np.full(50, 0.85)))  # fmt: skip
+    got = cl.of(configs)
+    wall = shapely.box(0, 5, 20, 6)
+    edge = shapely.box(0, 0, 20, 10).exterior
+    fine = ellipse_polygons(configs, 4096)
+    exact = np.minimum(shapely.distance(fine, wall), shapely.distance(fine, edge))
+    exact[shapely.intersects(fine, edge)] = 0.0
+    assert np.all(got <= exact + 1e-9)
+    assert np.all(got >= exact - 2e-3)
+
+
+def test_blockers_on_a_grid_are_the_cells_that_meet_them_less_the_planning_group():
+    occ = np.zeros((40, 60), dtype=bool)
+    occ[:, 0] = True
+    grid = OccupancyGrid(occ, 0.1, (0.0, 0.0))
+    blocker = np.array([[3.0, 2.0, 0.4, 1.0, 0.5]])
+    own = np.array([3.9, 2.0, 0.0, 0.5, 0.5])
+    out = map_with_blockers(grid, blocker, own)
+    assert isinstance(out, OccupancyGrid)
+    assert np.all(out.occupied[occ])  # the map's own obstacles stay
+    # Brute force with shapely: an added cell's centre is within half a cell's diagonal of the
+    # blocker (it may meet it) and outside the planning group's own ellipse.
+    ii, jj = np.nonzero(out.occupied & ~occ)
+    near = circumscribed(blocker)[0].buffer(0.1 * math.sqrt(0.5) + 1e-9)
+    centres = np.column_stack(((jj + 0.5) * 0.1, (ii + 0.5) * 0.1))
+    assert np.all(shapely.contains_xy(near, centres[:, 0], centres[:, 1]))
+    centres = np.column_stack(((jj + 0.5) * 0.1, (ii + 0.5) * 0.1))
+    own_poly = ellipse_polygons(own[None], 256)[0]
+    assert not np.any(shapely.contains_xy(own_poly, centres[:, 0], centres[:, 1]))
+    # Every cell whose centre is inside the blocker and outside the own ellipse was added.
+    cy, cx = np.mgrid[0:40, 0:60]
+    pts = np.column_stack(((cx.ravel() + 0.5) * 0.1, (cy.ravel() + 0.5) * 0.1))
+    inside = shapely.contains_xy(ellipse_polygons(blocker, 256)[0], pts[:, 0], pts[:, 1])
+    mine = shapely.contains_xy(ellipse_polygons(own[None], 256, outer=True)[0], pts[:, 0],
+                               pts[:, 1])  # fmt: skip
+    assert np.all(out.occupied.ravel()[inside & ~mine])
+
+
+def test_blockers_on_a_polygon_map_are_obstacles_but_not_where_the_group_is():
+    world = PolygonMap((0, 0, 20, 10), [[[0, 5], [20, 5], [20, 6], [0, 6]]])
+    out = map_with_blockers(world, np.array([[10.0, 2.0, 0.0, 1.0, 1.0]]),
+                            np.array([11.5, 2.0, 0.0, 1.0, 1.0]))  # fmt: skip
+    geoms = shapely.union_all(out.shapely_obstacles())
+    assert geoms.contains(shapely.Point(9.5, 2.0))  # inside the blocker
+    assert not geoms.contains(shapely.Point(10.9, 2.0))  # the blocker, but inside the group
+    assert geoms.contains(shapely.Point(5.0, 5.5))  # the wall stays
+
+
+def test_a_new_path_grows_the_waypoint_table_and_starts_from_its_first():
+    c = Controller.from_scenario(_scenario())
+    c.waypoint_index[1] = 0
+    c.arrived[1] = True
+    path = np.tile([15.0, 8.0, 0.0, 1.4, 0.85], (7, 1))
+    path[:, 0] -= np.arange(7)
+    c.set_path(1, path)
+    assert c.waypoints.shape == (2, 7, 5)
+    assert np.array_equal(c.current_targets()[1], path[0])
+    assert c.n_waypoints.tolist() == [1, 7] and not c.arrived[1]
+    assert np.array_equal(c.waypoints[0, 0], [15, 3, 0, 1.4, 0.85])
+
+
+def test_a_retreat_goes_back_the_way_the_group_came():
+    tr, c = _traffic()
+    path = np.tile([5.0, 3.0, 0.0, 1.4, 0.85], (41, 1))
+    path[:, 0] += np.arange(41) * 0.25  # 5 .. 15 m
+    c.set_path(0, path)
+    c.waypoint_index[0] = 30  # at x = 12.5
+    c.params[0] = path[30]
+    back = tr.retreat(0)
+    assert np.all(np.diff(back[:, 0]) < 0)  # backwards all the way
+    assert 12.5 - back[-1, 0] >= 1.5 * 2 * 1.4 - 1e-9  # at least RETREAT bounding diameters
+    assert 12.5 - back[-1, 0] < 1.5 * 2 * 1.4 + 0.25
+
+
+def test_the_corridor_swap_deadlock_is_detected_and_resolved():
+    m = sn.make("corridor-swap").run().metrics
+    assert m["completed"]
+    assert m["deadlocks_detected"] >= 1
+    assert m["deadlocks_resolved"] == m["deadlocks_detected"]
+    assert m["yields"] >= 1
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
+    # No ellipse came closer to a wall than its margin, to within the measure's 2 mm.
+    assert m["max_margin_shortfall"] < 2e-3
+
+
+def test_without_resolution_the_corridor_swap_stays_deadlocked():
+    sc = sn.make("corridor-swap").scenario
+    data = sc.model_dump(mode="json")
+    data["traffic"]["resolve"] = False
+    data["simulation"]["max_steps"] = 8000
+    m = sn.make(Scenario.model_validate(data)).run().metrics
+    assert not m["completed"]
+    assert m["deadlocks_detected"] >= 1
+    assert m["deadlocks_resolved"] == 0 and m["yields"] == 0
+    assert m["max_margin_shortfall"] < 2e-3
+
+
+@pytest.mark.parametrize(
+    ("line", "field"),
+    [("traffic: {deadlock_time: -1}", "traffic.deadlock_time"),
+     ("traffic: {max_resolutions: 1.5}", "traffic.max_resolutions"),
+     ("traffic: {jam: 1}", "traffic.jam")],
+)  # fmt: skip
+def test_bad_traffic_fields_give_one_line(tmp_path, line, field):
+    text = sn.scenario.bundled_path("corridor-swap").read_text() + line + "\n"
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    one_line_error(swarmnav("run", str(f), "--out", str(tmp_path / "o"), "--no-render"),
+                   f"{f}: {field}:")  # fmt: skip
+
+
+ACCEPTANCE = [(name, seed) for name in ("crossroads", "corridor-swap", "warehouse")
+              for seed in range(5)]  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "seed"), ACCEPTANCE)
+def test_the_multi_group_scenarios_complete_without_contacts(name, seed):
+    world = sn.make(name, seed=seed)
+    m = world.run().metrics
+    assert m["completed"], m
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
+    res = getattr(world.map, "resolution", 2e-3)  # a polygon map: the measure's 2 mm
+    assert m["max_margin_shortfall"] <= res
+    assert m["deadlocks_resolved"] == m["deadlocks_detected"]
