@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 import shapely
-from _util import ellipse_polygons, one_line_error, swarmnav
 
 import swarmnav as sn
+from _util import ellipse_polygons, one_line_error, swarmnav
 from swarmnav.control.controller import Controller
 from swarmnav.planning.group_paths import scenario_map
 from swarmnav.planning.maps import OccupancyGrid, PolygonMap
