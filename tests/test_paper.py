@@ -17,7 +17,8 @@ def test_quick_paper_report(tmp_path):
     assert len(images) >= 9
     for img in images:
         assert (tmp_path / img).read_bytes()[:4] == b"\x89PNG", img
-    for fig in ("Fig. 4", "Fig. 5", "Figs. 6 and 7", "Fig. 8", "Fig. 9", "Fig. 12"):
+    for fig in ("Fig. 4", "Fig. 5", "Figs. 6 and 7", "Fig. 8", "Fig. 9", "Fig. 12",
+                "many groups among obstacles"):  # fmt: skip
         assert fig in text
     # The real-robot figures, as simulated e-pucks beside the double integrators.
     for title in ("E-pucks: aggregation", "E-pucks: two groups deviating",
@@ -25,6 +26,12 @@ def test_quick_paper_report(tmp_path):
         assert title in text
     claims = {c["claim"]: c for s in json.loads((tmp_path / "report.json").read_text())
               for c in s["claims"]}  # fmt: skip
+    # Many groups among obstacles, with and without congestion control, both deadlock-free.
+    for method in ("with", "without"):
+        c = next(v for k, v in claims.items() if k.startswith(f"corridor-swap: {method} "))
+        assert re.match(
+            r"\d+ steps; robot-robot contacts 0, robot-obstacle contacts 0", c["measured"]
+        )
     gain = next(c for k, c in claims.items() if k.startswith("gain at 100 robots"))
     assert gain["paper"].startswith("67%")
     assert re.fullmatch(r"\d+(\.\d)?%", gain["measured"])

@@ -305,6 +305,43 @@ def section_corridor(out: Path) -> Section:
     return s
 
 
+#: The multi-group scenarios among obstacles, and those of the quick report.
+MANY_GROUPS = ("crossroads", "corridor-swap", "warehouse")
+QUICK_MANY_GROUPS = ("corridor-swap",)
+
+
+def _traffic_line(m: dict[str, Any]) -> str:
+    return (
+        f"{_iters(m)} steps; robot-robot contacts {m['contacts']}, robot-obstacle contacts "
+        f"{m['robot_obstacle_contacts']}; deadlocks detected {m['deadlocks_detected']}, "
+        f"resolved {m['deadlocks_resolved']} ({m['yields']} yields, {m['replans']} replans); "
+        f"closest ellipse to an obstacle {m['max_margin_shortfall']:.3f} m inside its margin"
+    )
+
+
+def section_many_groups(out: Path, quick: bool = False) -> Section:
+    """Several planned groups among obstacles, with congestion control (eqs. 5-7, the
+    ``coordinated`` method) and without (``abstraction-only``): both keep the ellipses in free
+    space and resolve deadlocks."""
+    s = Section("Beyond the paper: many groups among obstacles", "future work (§5)")
+    for name in QUICK_MANY_GROUPS if quick else MANY_GROUPS:
+        with_cc = _run(name, out / name, render=True).metrics
+        without = _run(name, out / f"{name}-abstraction-only", "abstraction-only").metrics
+        caption = (f"{name}: {with_cc['n_groups']} groups, each on its own planned path, "
+                   "with congestion control.")  # fmt: skip
+        s.figures.append((f"{name}/snapshots.png", caption))
+        s.claims += [
+            (f"{name}: with congestion control (eqs. 5-7)", "—", _traffic_line(with_cc)),
+            (f"{name}: without congestion control", "—", _traffic_line(without)),
+        ]
+    s.notes.append(
+        "Both keep every ellipse out of its margin of the obstacles (a step keeps only its free "
+        "part) and resolve deadlocks (the lowest-priority group of a jam backs off, waits, "
+        'replans); see the README, "Many groups among obstacles".'
+    )
+    return s
+
+
 def render_html(sections: list[Section], quick: bool, wall: float) -> str:
     e = html.escape
     parts = [
@@ -361,6 +398,7 @@ def run_paper(
         ("scalability sweep (Fig. 8)", lambda: section_scalability(out, quick, workers, progress)),
         ("obstacles (Fig. 9)", lambda: section_obstacles(out)),
         ("corridor", lambda: section_corridor(out)),
+        ("many groups among obstacles", lambda: section_many_groups(out, quick)),
         # The real-robot experiments, as simulated e-pucks: differential drive, wheel and
         # localisation noise, limited sensing (the scenarios' comments give the figures).
         (

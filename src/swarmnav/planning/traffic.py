@@ -13,7 +13,8 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
   undone. The rates of what was dropped are zeroed. Since the step before was clear, no
   ellipse ever comes closer to an obstacle than its margin (to the map's cell).
 * **Deadlocks.** A group that has not gained ``progress`` metres along its path (the centre's
-  remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected. The jam
+  remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected (once,
+  however many times it is tried again before it is resolved). The jam
   is the stuck group and the groups whose bounding circles come within ``neighbour_gap`` of
   its own. The lowest-priority group of the jam (the last in the scenario file) that can,
   backs off: a refuge is drawn (seeded) in free space clear of the other groups' remaining
@@ -319,7 +320,8 @@ class Traffic:
             if self.mode[g] == TO_REFUGE:  # backed off as far as it could
                 self.mode[g], self.wait_since[g] = WAITING, step
                 continue
-            st.deadlocks_detected += 1
+            # One deadlock until it is resolved, however many attempts it takes.
+            st.deadlocks_detected += int(not self.stuck[g])
             self.stuck[g] = True
             if tr.resolve and st.yields + st.replans + st.failed_replans < tr.max_resolutions:
                 self.resolve(g)
