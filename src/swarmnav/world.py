@@ -114,7 +114,8 @@ class World:
         self.obstacles: ObstacleField | None = None
         if self.map is not None:
             scenario, self.plans = plan_scenario(scenario, source, self.map)
-            found = ObstacleField(obstacle_polygons(self.map))
+            polygons = obstacle_polygons(self.map)
+            found = ObstacleField(polygons)
             self.obstacles = None if found.empty else found
         self.path_found = all(p["found"] for p in self.plans.values())
         if not self.path_found:
@@ -158,7 +159,7 @@ class World:
         #: Several groups on a map: free space and deadlocks (planning.traffic).
         self.traffic: Traffic | None = None
         if self.map is not None and self.path_found:
-            self.traffic = Traffic(scenario, self.map, self.controller)
+            self.traffic = Traffic(scenario, self.map, self.controller, polygons)
         self.wall_time_s = 0.0
         #: Run whole stretches of steps in compiled code where the engine allows it (the
         #: same results as stepping one by one; off: every step from Python).

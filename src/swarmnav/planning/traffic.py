@@ -87,9 +87,9 @@ def circumscribed(configs: FloatArray, n: int = CLEARANCE_VERTICES) -> Any:
 class Clearance:
     """Lower bounds on the distance from ellipses to a map's obstacles and its edge."""
 
-    def __init__(self, world: Map) -> None:
+    def __init__(self, world: Map, polygons: list | None = None) -> None:
         self.bounds = world.bounds
-        self.tree = shapely.STRtree(obstacle_polygons(world))
+        self.tree = shapely.STRtree(obstacle_polygons(world) if polygons is None else polygons)
 
     def of(self, configs: FloatArray) -> FloatArray:
         """Per ellipse ``(G, 5)``: the distance from its circumscribed polygon to the nearest
@@ -168,10 +168,13 @@ class TrafficStats:
 class Traffic:
     """Free space and deadlocks for ``controller``'s groups on ``world`` (module docstring).
 
-    Call ``before_step()`` before each step and ``after_step(step)`` after it.
+    Call ``before_step()`` before each step and ``after_step(step)`` after it. ``polygons``:
+    the map's obstacles as shapely polygons, if already made (``obstacle_polygons``).
     """
 
-    def __init__(self, scenario: Scenario, world: Map, controller: Controller) -> None:
+    def __init__(
+        self, scenario: Scenario, world: Map, controller: Controller, polygons: list | None = None
+    ) -> None:
         self.scenario = scenario
         self.world = world
         self.controller = controller
@@ -185,7 +188,7 @@ class Traffic:
         free = EllipseStateSpace(world.bounds, (1e-9, MAX_EXTENT), (1e-9, MAX_EXTENT))
         by_margin = {m: make_checker(free, world, m) for m in set(self.margins.tolist())}
         self.checkers = [by_margin[m] for m in self.margins.tolist()]
-        self.clearance = Clearance(world)
+        self.clearance = Clearance(world, polygons)
         self.stats = TrafficStats(min_clearance=[math.inf] * len(groups))
         self.rng = np.random.default_rng([scenario.simulation.seed, 16])
         self._plans = 0
