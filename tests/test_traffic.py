@@ -1,5 +1,6 @@
 """Several groups among obstacles: the free-space filter, refuges, blockers and deadlocks."""
 
+import json
 import math
 
 import numpy as np
@@ -202,4 +203,29 @@ def test_the_multi_group_scenarios_complete_without_contacts(name, seed):
     assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
     res = getattr(world.map, "resolution", 2e-3)  # a polygon map: the measure's 2 mm
     assert m["max_margin_shortfall"] <= res
+    assert m["deadlocks_resolved"] == m["deadlocks_detected"]
+
+
+def test_four_groups_on_a_map_server_map_run_as_they_are(tmp_path):
+    # A user's file: four groups swapping corners of the bundled map_server map (YAML + PGM
+    # copied beside it), nothing but the groups and their targets given.
+    for ext in ("yaml", "pgm"):
+        (tmp_path / f"rooms.{ext}").write_bytes(
+            (sn.scenario.DATA_DIR / "maps" / f"rooms.{ext}").read_bytes()
+        )
+    corners = [(3, 3), (16, 9), (7.5, 9), (16, 3)]
+    groups = "".join(
+        f"  - {{name: g{k}, robots: {{count: 6}}, ellipse: [{a[0]}, {a[1]}, 0, 1, 1], "
+        f"target: [{b[0]}, {b[1]}, 0, 1, 1], plan: true, gains: {{gamma: 9.0}}}}\n"
+        for k, (a, b) in enumerate(zip(corners, [corners[i] for i in (1, 0, 3, 2)], strict=True))
+    )
+    f = tmp_path / "four.yaml"
+    f.write_text("name: four\nmap: {grid: rooms.yaml}\nplanning: {margin: 0.3}\n"
+                 f"completion: {{kind: goal_region}}\ngroups:\n{groups}")  # fmt: skip
+    r = swarmnav("run", str(f), "--out", str(tmp_path / "out"), "--no-render", timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["completed"] and m["n_groups"] == 4
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
+    assert m["max_margin_shortfall"] <= 0.1  # the map's resolution
     assert m["deadlocks_resolved"] == m["deadlocks_detected"]
