@@ -17,8 +17,10 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
   however many times it is tried again before it is resolved). The jam
   is the stuck group and the groups whose bounding circles come within ``neighbour_gap`` of
   its own. The lowest-priority group of the jam (the last in the scenario file) that can,
-  backs off: a refuge is drawn (seeded) in free space clear of the other groups' remaining
-  paths, the nearest first, and a path to it planned with the others' ellipses as obstacles.
+  backs off: back the way it came to the first place clear of the other groups' remaining
+  paths; else to a refuge drawn (seeded) in free space clear of them, the nearest first, along
+  a path planned with the others' ellipses as obstacles; else back the way it came by
+  ``RETREAT`` bounding diameters.
   At the refuge it waits until every group it yielded to has arrived or no longer has a
   remaining path meeting its own (or ``wait_timeout``), then replans to its goal. A stuck group
   with no neighbour (held by the walls alone) replans from where it is. A deadlock is resolved
@@ -408,10 +410,8 @@ class Traffic:
         cand = np.column_stack((pts, th, np.full(n, e[3]), np.full(n, e[4])))
         checker = make_checker(self.spaces[g], self.world, float(self.margins[g]))
         cand = cand[checker.is_valid(cand)]
+        cand = cand[self.off_paths(g, cand, others)]
         r = max(e[3], e[4]) + self.margins[g] + BLOCKER_GROWTH
-        discs = np.vstack([self.path_discs(k) for k in others])
-        d = np.hypot(cand[:, None, 0] - discs[None, :, 0], cand[:, None, 1] - discs[None, :, 1])
-        cand = cand[(d > discs[None, :, 2] + r).all(axis=1)]
         cand = cand[np.argsort(np.hypot(*(cand[:, :2] - e[:2]).T), kind="stable")]
         picked: list[FloatArray] = []
         for q in cand:
@@ -421,6 +421,15 @@ class Traffic:
                 break
         return np.asarray(picked).reshape(-1, 5)
 
+    def off_paths(self, g: int, configs: FloatArray, others: list[int]) -> NDArray[np.bool_]:
+        """Which configurations of ``g`` (``(M, 5)``, any shape) keep their bounding circle
+        (plus margin and ``BLOCKER_GROWTH``) clear of the others' ``path_discs``."""
+        discs = np.vstack([self.path_discs(k) for k in others])
+        r = np.maximum(configs[:, 3], configs[:, 4]) + self.margins[g] + BLOCKER_GROWTH
+        d = np.hypot(configs[:, None, 0] - discs[None, :, 0],
+                     configs[:, None, 1] - discs[None, :, 1])  # fmt: skip
+        return (d > discs[None, :, 2] + r[:, None]).all(axis=1)
+
     def back_off(self, y: int, others: list[int]) -> bool:
         """``y`` yields to ``others``: a path to a refuge off their paths, or else back along
         the way it came by ``RETREAT`` bounding diameters; False if it can do neither."""
@@ -429,12 +438,13 @@ class Traffic:
         saved = self.path_discs(y)
         if c.arrived[y]:
             saved = saved[-1:]
-        path = None
-        for q in self.refuges(y, others):
-            limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
-            path = self._plan(y, start, q, others, limit)
-            if path is not None:
-                break
+        path = self.retreat(y, others)
+        if path is None:
+            for q in self.refuges(y, others):
+                limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
+                path = self._plan(y, start, q, others, limit)
+                if path is not None:
+                    break
         if path is None:
             path = self.retreat(y)
         if path is None:
@@ -446,15 +456,20 @@ class Traffic:
         self.stats.yields += 1
         return True
 
-    def retreat(self, y: int) -> FloatArray | None:
-        """The way ``y`` came, back ``RETREAT`` bounding diameters from where it is (its
-        waypoints already passed, in reverse); None if it has not come that far."""
+    def retreat(self, y: int, others: list[int] | None = None) -> FloatArray | None:
+        """The way ``y`` came (its waypoints already passed, in reverse): with ``others``, back
+        to the first of them clear of the others' remaining paths (None if there is none);
+        without, back ``RETREAT`` bounding diameters (None if it has not come that far)."""
         c = self.controller
         i = min(int(c.waypoint_index[y]), int(c.n_waypoints[y]) - 1)
         back = c.waypoints[y, : i + 1][::-1]
         if len(back) < 2:
             return None
         e = c.params[y]
+        if others:
+            clear = self.off_paths(y, back, others).nonzero()[0]
+            clear = clear[clear > 0]
+            return np.vstack((e[None], back[1 : clear[0] + 1])) if len(clear) else None
         reach = RETREAT * 2 * max(e[3], e[4])
         run = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(back[:, :2], axis=0).T))))
         k = int(np.searchsorted(run, reach))

@@ -17,8 +17,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [5, 7, 0, 1.4, 0.85]
-    target: [29, 7, 0, 1.4, 0.85]
+    ellipse: [5, 7, 0, 1.6, 0.85]
+    target: [29, 7, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -27,8 +27,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [29, 7, 0, 1.4, 0.85]
-    target: [5, 7, 0, 1.4, 0.85]
+    ellipse: [29, 7, 0, 1.6, 0.85]
+    target: [5, 7, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}

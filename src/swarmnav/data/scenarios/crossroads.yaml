@@ -18,8 +18,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [15, 26, 1.5708, 1.4, 0.85]
-    target: [15, 4, 1.5708, 1.4, 0.85]
+    ellipse: [15, 26, 1.5708, 1.6, 0.85]
+    target: [15, 4, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -28,8 +28,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [15, 4, 1.5708, 1.4, 0.85]
-    target: [15, 26, 1.5708, 1.4, 0.85]
+    ellipse: [15, 4, 1.5708, 1.6, 0.85]
+    target: [15, 26, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -38,8 +38,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [26, 15, 0, 1.4, 0.85]
-    target: [4, 15, 0, 1.4, 0.85]
+    ellipse: [26, 15, 0, 1.6, 0.85]
+    target: [4, 15, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -48,8 +48,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [4, 15, 0, 1.4, 0.85]
-    target: [26, 15, 0, 1.4, 0.85]
+    ellipse: [4, 15, 0, 1.6, 0.85]
+    target: [26, 15, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}

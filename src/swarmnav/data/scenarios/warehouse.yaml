@@ -14,8 +14,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [4.5, 1.35, 0, 1.4, 0.85]
-    target: [35.5, 3.0, 1.5708, 1.4, 0.85]
+    ellipse: [4.5, 1.35, 0, 1.6, 0.85]
+    target: [35.5, 3.0, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -24,8 +24,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [4.5, 8.8, 0, 1.4, 0.85]
-    target: [35.5, 7.0, 1.5708, 1.4, 0.85]
+    ellipse: [4.5, 8.8, 0, 1.6, 0.85]
+    target: [35.5, 7.0, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -34,8 +34,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [4.5, 12.5, 0, 1.4, 0.85]
-    target: [35.5, 14.0, 1.5708, 1.4, 0.85]
+    ellipse: [4.5, 12.5, 0, 1.6, 0.85]
+    target: [35.5, 14.0, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -44,8 +44,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [4.5, 21.85, 0, 1.4, 0.85]
-    target: [35.5, 19.5, 1.5708, 1.4, 0.85]
+    ellipse: [4.5, 21.85, 0, 1.6, 0.85]
+    target: [35.5, 19.5, 1.5708, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -54,8 +54,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [35.5, 3.0, 1.5708, 1.4, 0.85]
-    target: [4.5, 1.35, 0, 1.4, 0.85]
+    ellipse: [35.5, 3.0, 1.5708, 1.6, 0.85]
+    target: [4.5, 1.35, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -64,8 +64,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [35.5, 7.0, 1.5708, 1.4, 0.85]
-    target: [4.5, 8.8, 0, 1.4, 0.85]
+    ellipse: [35.5, 7.0, 1.5708, 1.6, 0.85]
+    target: [4.5, 8.8, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -74,8 +74,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [35.5, 14.0, 1.5708, 1.4, 0.85]
-    target: [4.5, 12.5, 0, 1.4, 0.85]
+    ellipse: [35.5, 14.0, 1.5708, 1.6, 0.85]
+    target: [4.5, 12.5, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
@@ -84,8 +84,8 @@ groups:
       count: 8
       radius: 0.2
       distribution: {kind: normal, std: [0.5, 0.5]}
-    ellipse: [35.5, 19.5, 1.5708, 1.4, 0.85]
-    target: [4.5, 21.85, 0, 1.4, 0.85]
+    ellipse: [35.5, 19.5, 1.5708, 1.6, 0.85]
+    target: [4.5, 21.85, 0, 1.6, 0.85]
     plan: true
     gains: {gamma: 9.0}
     controller: {position_tol: 0.1, pass_factor: 3.0}
