@@ -153,6 +153,31 @@ def test_a_retreat_goes_back_the_way_the_group_came():
     assert 12.5 - back[-1, 0] < 1.5 * 2 * 1.4 + 0.25
 
 
+def test_a_retreat_out_of_the_way_stops_at_the_first_place_clear_of_the_others_paths():
+    tr, c = _traffic()
+    path = np.tile([5.0, 3.0, 0.0, 1.4, 0.85], (41, 1))
+    path[:, 0] += np.arange(41) * 0.25  # 5 .. 15 m
+    c.set_path(0, path)
+    c.waypoint_index[0] = 30  # at x = 12.5
+    c.params[0] = path[30]
+    other = np.tile([15.0, 3.0, 0.0, 1.4, 0.85], (25, 1))
+    other[:, 0] -= np.arange(25) * 0.25  # group 1 heads the other way, to x = 9
+    c.set_path(1, other)
+    c.params[1] = other[0]
+    back = tr.retreat(0, [1])
+    # Clear: the bounding circles (1.4 + margin 0.3, and BLOCKER_GROWTH 0.2 for the one that
+    # gives way) do not meet, 3.6 m from x = 9; brute force over the way back.
+    xs = path[:31, 0][::-1]
+    first = xs[np.argmax(9.0 - xs > 1.7 + 1.9)]
+    assert back[-1, 0] == first == 5.25
+    assert np.all(np.diff(back[:, 0]) < 0)
+    assert tr.retreat(0, [1]) is not None
+    longer = np.tile([15.0, 3.0, 0.0, 1.4, 0.85], (49, 1))
+    longer[:, 0] -= np.arange(49) * 0.25  # to x = 3: over all of group 0's way back
+    c.set_path(1, longer)
+    assert tr.retreat(0, [1]) is None
+
+
 def test_the_corridor_swap_deadlock_is_detected_and_resolved():
     m = sn.make("corridor-swap").run().metrics
     assert m["completed"]
