@@ -11,7 +11,10 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
   towards the obstacle's tangent (by 30 and 60 degrees either way, scaled by the cosine, then
   along x or y alone), the rotation and shape change dropped if needed, at worst the whole step
   undone. The rates of what was dropped are zeroed. Since the step before was clear, no
-  ellipse ever comes closer to an obstacle than its margin (to the map's cell).
+  ellipse ever comes closer to an obstacle than its margin (to the map's cell). The same cut
+  applies to a step that would overlap another group's ellipse deeper than ``OVERLAP_CAP`` of
+  the smaller one's extent along their centres' line (and deeper than before): eqs. 5-7 need
+  an overlap, but between walls a deep one squeezes robots out of their own ellipse.
 * **Deadlocks.** A group that has not gained ``progress`` metres along its path (the centre's
   remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected (once,
   however many times it is tried again before it is resolved). The jam
@@ -30,6 +33,7 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,6 +60,10 @@ FloatArray = NDArray[np.float64]
 
 #: How the free-space filter turns a blocked displacement: angles (radians) tried in order.
 SLIDE_ANGLES = (math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3)
+#: How deep two groups' ellipses may overlap along the line of their centres, as a share of
+#: the smaller one's extent along it: eq. 5 needs an overlap, but a deeper one squeezes the
+#: robots between the walls of two ellipses out of their own.
+OVERLAP_CAP = 0.5
 #: Vertices of the polygon circumscribing an ellipse when its clearance is measured.
 CLEARANCE_VERTICES = 64
 #: Refuge candidates drawn per search, and how many of them (the nearest, spread apart) are
@@ -73,6 +81,23 @@ RETREAT = 1.5
 REFUGE_TIME = 3.0
 
 GO, TO_REFUGE, WAITING = 0, 1, 2
+
+
+def support(e: FloatArray, ux: float, uy: float) -> float:
+    """How far the ellipse ``e`` reaches from its centre along the unit vector ``(ux, uy)``
+    (its support function)."""
+    c, sn = math.cos(e[2]), math.sin(e[2])
+    return math.hypot(e[3] * (ux * c + uy * sn), e[4] * (uy * c - ux * sn))
+
+
+def overlap_depth(a: FloatArray, b: FloatArray) -> tuple[float, float]:
+    """``(depth, cap)`` of two ellipses along the line of their centres: how far their extents
+    along it overlap (negative: apart), and ``OVERLAP_CAP`` times the smaller extent."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    d = math.hypot(dx, dy)
+    ux, uy = (dx / d, dy / d) if d > 0 else (1.0, 0.0)
+    ha, hb = support(a, ux, uy), support(b, ux, uy)
+    return ha + hb - d, OVERLAP_CAP * min(ha, hb)
 
 
 def circumscribed(configs: FloatArray, n: int = CLEARANCE_VERTICES) -> Any:
@@ -267,8 +292,12 @@ class Traffic:
         c = self.controller
         p0, p1 = self._prev, c.params
         for g in range(c.n_groups):
-            ok = self.checkers[g].is_valid_one
-            if ok(*p1[g]) or not ok(*p0[g]):
+            free = self.checkers[g].is_valid_one
+
+            def ok(q: FloatArray, g: int = g, free: Any = free) -> bool:
+                return free(*q) and not self.squeezes(g, q, p0[g], p1)
+
+            if ok(p1[g]) or not free(*p0[g]):
                 continue
             self.stats.free_space_corrections += 1
             best = p0[g].copy()
@@ -281,7 +310,7 @@ class Traffic:
             for rest in (p1[g, 2:], p0[g, 2:]):
                 for mv in moves:
                     cand = np.concatenate((p0[g, :2] + mv, rest))
-                    if ok(*cand):
+                    if ok(cand):
                         best, found = cand, True
                         break
                 if found:
@@ -292,6 +321,19 @@ class Traffic:
             if turned:
                 r[2:] = 0.0
             p1[g] = best
+
+    def squeezes(self, g: int, q: FloatArray, q0: FloatArray, params: FloatArray) -> bool:
+        """Whether ``g`` at ``q`` (from ``q0``) overlaps another group's ellipse deeper than
+        ``OVERLAP_CAP`` allows and deeper than it did from ``q0`` (``overlap_depth``)."""
+        r = max(q[3], q[4])
+        for h in range(len(params)):
+            e = params[h]
+            if h == g or math.hypot(q[0] - e[0], q[1] - e[1]) >= r + max(e[3], e[4]):
+                continue
+            depth, cap = overlap_depth(q, e)
+            if depth > cap and depth > overlap_depth(q0, e)[0] + 1e-12:
+                return True
+        return False
 
     def measure(self, params: FloatArray) -> None:
         """Record each ellipse's clearance (lower bound) from the obstacles."""
@@ -398,9 +440,10 @@ class Traffic:
         self.stats.failed_replans += 1
         return False
 
-    def refuges(self, g: int, others: list[int]) -> FloatArray:
+    def refuges(self, g: int, others: list[int], rest: Sequence[int] = ()) -> FloatArray:
         """Candidate refuges for ``g``: valid configurations of its current shape clear of the
-        others' remaining paths, the nearest first, at least two bounding radii apart."""
+        others' remaining paths and of the ``rest`` of the groups where they are now, the
+        nearest first, at least two bounding radii apart."""
         c = self.controller
         e = c.params[g]
         xmin, ymin, xmax, ymax = self.world.bounds
@@ -410,7 +453,7 @@ class Traffic:
         cand = np.column_stack((pts, th, np.full(n, e[3]), np.full(n, e[4])))
         checker = make_checker(self.spaces[g], self.world, float(self.margins[g]))
         cand = cand[checker.is_valid(cand)]
-        cand = cand[self.off_paths(g, cand, others)]
+        cand = cand[self.off_paths(g, cand, others, rest)]
         r = max(e[3], e[4]) + self.margins[g] + BLOCKER_GROWTH
         cand = cand[np.argsort(np.hypot(*(cand[:, :2] - e[:2]).T), kind="stable")]
         picked: list[FloatArray] = []
@@ -421,10 +464,15 @@ class Traffic:
                 break
         return np.asarray(picked).reshape(-1, 5)
 
-    def off_paths(self, g: int, configs: FloatArray, others: list[int]) -> NDArray[np.bool_]:
+    def off_paths(
+        self, g: int, configs: FloatArray, others: list[int], current: Sequence[int] = ()
+    ) -> NDArray[np.bool_]:
         """Which configurations of ``g`` (``(M, 5)``, any shape) keep their bounding circle
-        (plus margin and ``BLOCKER_GROWTH``) clear of the others' ``path_discs``."""
-        discs = np.vstack([self.path_discs(k) for k in others])
+        (plus margin and ``BLOCKER_GROWTH``) clear of the others' ``path_discs`` and of the
+        ``current`` groups' ellipses where they are now."""
+        p = self.controller.params
+        now = [np.array([[*p[k, :2], max(p[k, 3], p[k, 4]) + self.margins[k]]]) for k in current]
+        discs = np.vstack([self.path_discs(k) for k in others] + now)
         r = np.maximum(configs[:, 3], configs[:, 4]) + self.margins[g] + BLOCKER_GROWTH
         d = np.hypot(configs[:, None, 0] - discs[None, :, 0],
                      configs[:, None, 1] - discs[None, :, 1])  # fmt: skip
@@ -438,11 +486,12 @@ class Traffic:
         saved = self.path_discs(y)
         if c.arrived[y]:
             saved = saved[-1:]
-        path = self.retreat(y, others)
+        rest = [k for k in range(c.n_groups) if k != y and k not in others]
+        path = self.retreat(y, others, rest)
         if path is None:
-            for q in self.refuges(y, others):
+            for q in self.refuges(y, others, rest):
                 limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
-                path = self._plan(y, start, q, others, limit)
+                path = self._plan(y, start, q, [*others, *rest], limit)
                 if path is not None:
                     break
         if path is None:
@@ -456,10 +505,13 @@ class Traffic:
         self.stats.yields += 1
         return True
 
-    def retreat(self, y: int, others: list[int] | None = None) -> FloatArray | None:
+    def retreat(
+        self, y: int, others: list[int] | None = None, rest: Sequence[int] = ()
+    ) -> FloatArray | None:
         """The way ``y`` came (its waypoints already passed, in reverse): with ``others``, back
-        to the first of them clear of the others' remaining paths (None if there is none);
-        without, back ``RETREAT`` bounding diameters (None if it has not come that far)."""
+        to the first of them clear of the others' remaining paths, all the way clear of the
+        ``rest`` of the groups where they are now (None if there is no such way); without,
+        back ``RETREAT`` bounding diameters (None if it has not come that far)."""
         c = self.controller
         i = min(int(c.waypoint_index[y]), int(c.n_waypoints[y]) - 1)
         back = c.waypoints[y, : i + 1][::-1]
@@ -469,7 +521,12 @@ class Traffic:
         if others:
             clear = self.off_paths(y, back, others).nonzero()[0]
             clear = clear[clear > 0]
-            return np.vstack((e[None], back[1 : clear[0] + 1])) if len(clear) else None
+            if not len(clear):
+                return None
+            way = back[1 : clear[0] + 1]
+            if rest and not self.off_paths(y, way, [], rest).all():
+                return None
+            return np.vstack((e[None], way))
         reach = RETREAT * 2 * max(e[3], e[4])
         run = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(back[:, :2], axis=0).T))))
         k = int(np.searchsorted(run, reach))

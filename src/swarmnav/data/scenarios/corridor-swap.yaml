@@ -20,7 +20,7 @@ groups:
     ellipse: [5, 7, 0, 1.6, 0.85]
     target: [29, 7, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: east
     robots:
@@ -30,7 +30,7 @@ groups:
     ellipse: [29, 7, 0, 1.6, 0.85]
     target: [5, 7, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
 simulation: {dt: 0.02, max_steps: 30000, record_stride: 25, seed: 0}
 completion: {kind: goal_region}

@@ -21,7 +21,7 @@ groups:
     ellipse: [15, 26, 1.5708, 1.6, 0.85]
     target: [15, 4, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: south
     robots:
@@ -31,7 +31,7 @@ groups:
     ellipse: [15, 4, 1.5708, 1.6, 0.85]
     target: [15, 26, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: east
     robots:
@@ -41,7 +41,7 @@ groups:
     ellipse: [26, 15, 0, 1.6, 0.85]
     target: [4, 15, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: west
     robots:
@@ -51,7 +51,7 @@ groups:
     ellipse: [4, 15, 0, 1.6, 0.85]
     target: [26, 15, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0}
+    gains: {gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
 simulation: {dt: 0.02, max_steps: 30000, record_stride: 25, seed: 0}
 completion: {kind: goal_region}
