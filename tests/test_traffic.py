@@ -10,9 +10,17 @@ import shapely
 import swarmnav as sn
 from _util import ellipse_polygons, one_line_error, swarmnav
 from swarmnav.control.controller import Controller
+from swarmnav.geometry.ellipse import Ellipse
 from swarmnav.planning.group_paths import scenario_map
 from swarmnav.planning.maps import OccupancyGrid, PolygonMap
-from swarmnav.planning.traffic import Clearance, Traffic, circumscribed, map_with_blockers
+from swarmnav.planning.traffic import (
+    OVERLAP_CAP,
+    Clearance,
+    Traffic,
+    circumscribed,
+    map_with_blockers,
+    overlap_depth,
+)
 from swarmnav.scenario import Scenario
 
 
@@ -71,6 +79,36 @@ def test_the_filter_leaves_free_steps_and_never_ends_inside_the_margin():
         assert ok(*c.params[0])
         if ok(*p1):  # a step that stays clear is not touched
             assert np.array_equal(c.params[0], p1)
+
+
+def test_overlap_depth_is_the_extents_overlap_along_the_centres_line():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        a = np.array([*rng.uniform(-2, 2, 2), rng.uniform(0, 3), *rng.uniform(0.3, 2, 2)])
+        b = np.array([*rng.uniform(-2, 2, 2), rng.uniform(0, 3), *rng.uniform(0.3, 2, 2)])
+        u = (b[:2] - a[:2]) / np.hypot(*(b[:2] - a[:2]))
+        # Brute force: the farthest boundary points along the line, from dense boundaries.
+        ha = (Ellipse.from_array(a).boundary(20000) - a[:2]) @ u
+        hb = (Ellipse.from_array(b).boundary(20000) - b[:2]) @ -u
+        depth, cap = overlap_depth(a, b)
+        assert depth == pytest.approx(ha.max() + hb.max() - np.hypot(*(b[:2] - a[:2])), abs=1e-6)
+        assert cap == pytest.approx(OVERLAP_CAP * min(ha.max(), hb.max()), abs=1e-6)
+
+
+def test_the_filter_stops_an_ellipse_ploughing_into_another():
+    tr, c = _traffic()
+    c.params[0] = [8.0, 3.0, 0, 1.4, 0.85]
+    c.params[1] = [9.6, 3.0, 0, 1.4, 0.85]  # overlapping along x by 1.2 m, the cap is 0.7
+    tr.before_step()
+    c.params = c.params.copy()
+    c.params[0, 0] += 0.05  # deeper still
+    tr.keep_clear()
+    assert c.params[0, 0] == 8.0  # cut (no part of a move along x keeps it shallower)
+    tr.before_step()
+    c.params = c.params.copy()
+    c.params[0, 0] -= 0.05  # backing out is left alone
+    tr.keep_clear()
+    assert c.params[0, 0] == 7.95
 
 
 def test_clearance_is_a_lower_bound_within_two_millimetres_of_the_exact_one():
