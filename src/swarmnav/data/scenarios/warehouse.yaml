@@ -7,7 +7,7 @@ description: >
   from the loading area come last and so give way (README, "Many groups among obstacles").
 world: {xmin: -2.9, xmax: 38.2, ymin: -3.1, ymax: 25.7}
 map: {grid: warehouse}
-planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3}
+planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3, packing_density: 0.25}
 groups:
   - name: aisle-1
     robots:
