@@ -371,7 +371,7 @@ class Traffic(Strict):
     progress: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
     resolve: bool = True
     wait_timeout: Annotated[float, Field(gt=0, le=LARGE)] = 120.0
-    max_resolutions: Annotated[int, Field(ge=0, le=10_000, strict=True)] = 50
+    max_resolutions: Annotated[int, Field(ge=0, le=10_000, strict=True)] = 200
     neighbour_gap: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # jam: ellipses this close
 
 
