@@ -385,10 +385,9 @@ class Traffic:
     def resolve(self, g: int) -> None:
         """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan.
 
-        Groups on their way to a refuge are not part of a new jam: each detection makes the
-        next group of lowest priority give way. A group waiting at its refuge is: a group it
-        gave way to may have replanned through it."""
-        jam = [g, *(k for k in self.neighbours(g) if self.mode[k] != TO_REFUGE)]
+        Groups already backing off or waiting are not part of a new jam: each detection makes
+        the next group of lowest priority give way."""
+        jam = [g, *(k for k in self.neighbours(g) if self.mode[k] == GO)]
         for y in sorted(jam, reverse=True):
             others = [k for k in jam if k != y]
             if others and self.back_off(y, others):
@@ -484,27 +483,24 @@ class Traffic:
         the way it came by ``RETREAT`` bounding diameters; False if it can do neither."""
         c = self.controller
         start = c.params[y].copy()
-        # A group already waiting at a refuge keeps the path it gave up, and does not retrace
-        # the way to its refuge (back into the jam).
-        waiting = self.mode[y] == WAITING
-        saved = self.saved[y] if waiting else self.path_discs(y)
-        if c.arrived[y] and not waiting:
+        saved = self.path_discs(y)
+        if c.arrived[y]:
             saved = saved[-1:]
         rest = [k for k in range(c.n_groups) if k != y and k not in others]
-        path = None if waiting else self.retreat(y, others, rest)
+        path = self.retreat(y, others, rest)
         if path is None:
             for q in self.refuges(y, others, rest):
                 limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
                 path = self._plan(y, start, q, [*others, *rest], limit)
                 if path is not None:
                     break
-        if path is None and not waiting:
+        if path is None:
             path = self.retreat(y)
         if path is None:
             return False
         self.set_path(y, path)
         self.mode[y] = TO_REFUGE
-        self.yield_to[y] = sorted(set(others) | (set(self.yield_to[y]) if waiting else set()))
+        self.yield_to[y] = list(others)
         self.saved[y] = saved
         self.stats.yields += 1
         return True
