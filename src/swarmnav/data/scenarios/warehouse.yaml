@@ -7,7 +7,7 @@ description: >
   from the loading area come last and so give way (README, "Many groups among obstacles").
 world: {xmin: -2.9, xmax: 38.2, ymin: -3.1, ymax: 25.7}
 map: {grid: warehouse}
-planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3, packing_density: 0.25}
+planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3}
 groups:
   - name: aisle-1
     robots:
@@ -17,7 +17,7 @@ groups:
     ellipse: [4.5, 1.35, 0, 1.6, 0.85]
     target: [35.5, 3.0, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: aisle-2
     robots:
@@ -27,7 +27,7 @@ groups:
     ellipse: [4.5, 8.8, 0, 1.6, 0.85]
     target: [35.5, 7.0, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: aisle-3
     robots:
@@ -37,7 +37,7 @@ groups:
     ellipse: [4.5, 12.5, 0, 1.6, 0.85]
     target: [35.5, 14.0, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: aisle-4
     robots:
@@ -47,7 +47,7 @@ groups:
     ellipse: [4.5, 21.85, 0, 1.6, 0.85]
     target: [35.5, 19.5, 1.5708, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: dock-1
     robots:
@@ -57,7 +57,7 @@ groups:
     ellipse: [35.5, 3.0, 1.5708, 1.6, 0.85]
     target: [4.5, 1.35, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: dock-2
     robots:
@@ -67,7 +67,7 @@ groups:
     ellipse: [35.5, 7.0, 1.5708, 1.6, 0.85]
     target: [4.5, 8.8, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: dock-3
     robots:
@@ -77,7 +77,7 @@ groups:
     ellipse: [35.5, 14.0, 1.5708, 1.6, 0.85]
     target: [4.5, 12.5, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
   - name: dock-4
     robots:
@@ -87,7 +87,7 @@ groups:
     ellipse: [35.5, 19.5, 1.5708, 1.6, 0.85]
     target: [4.5, 21.85, 0, 1.6, 0.85]
     plan: true
-    gains: {gamma: 9.0, k_rep: 0.02}
+    gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
 simulation: {dt: 0.02, max_steps: 60000, record_stride: 25, seed: 0}
 completion: {kind: goal_region}
