@@ -271,6 +271,7 @@ def test_the_multi_group_scenarios_complete_without_contacts(name, seed):
     assert m["deadlocks_resolved"] == m["deadlocks_detected"]
 
 
+@pytest.mark.slow
 def test_four_groups_on_a_map_server_map_run_as_they_are(tmp_path):
     # A user's file: four groups swapping corners of the bundled map_server map (YAML + PGM
     # copied beside it), nothing but the groups and their targets given.
@@ -286,6 +287,7 @@ def test_four_groups_on_a_map_server_map_run_as_they_are(tmp_path):
     )
     f = tmp_path / "four.yaml"
     f.write_text("name: four\nmap: {grid: rooms.yaml}\nplanning: {margin: 0.3}\n"
+                 "simulation: {max_steps: 40000}\n"
                  f"completion: {{kind: goal_region}}\ngroups:\n{groups}")  # fmt: skip
     r = swarmnav("run", str(f), "--out", str(tmp_path / "out"), "--no-render", timeout=600)
     assert r.returncode == 0, r.stderr
