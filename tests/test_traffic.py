@@ -178,13 +178,19 @@ def test_a_new_path_grows_the_waypoint_table_and_starts_from_its_first():
     assert np.array_equal(c.waypoints[0, 0], [15, 3, 0, 1.4, 0.85])
 
 
-def test_a_retreat_goes_back_the_way_the_group_came():
+def _halfway() -> tuple[Traffic, Controller, np.ndarray]:
+    """Group 0 on a straight path from x = 5 to 15 m, at x = 12.5 m."""
     tr, c = _traffic()
     path = np.tile([5.0, 3.0, 0.0, 1.4, 0.85], (41, 1))
-    path[:, 0] += np.arange(41) * 0.25  # 5 .. 15 m
+    path[:, 0] += np.arange(41) * 0.25
     c.set_path(0, path)
-    c.waypoint_index[0] = 30  # at x = 12.5
+    c.waypoint_index[0] = 30
     c.params[0] = path[30]
+    return tr, c, path
+
+
+def test_a_retreat_goes_back_the_way_the_group_came():
+    tr, _, _ = _halfway()
     back = tr.retreat(0)
     assert np.all(np.diff(back[:, 0]) < 0)  # backwards all the way
     assert 12.5 - back[-1, 0] >= 1.5 * 2 * 1.4 - 1e-9  # at least RETREAT bounding diameters
@@ -192,12 +198,7 @@ def test_a_retreat_goes_back_the_way_the_group_came():
 
 
 def test_a_retreat_out_of_the_way_stops_at_the_first_place_clear_of_the_others_paths():
-    tr, c = _traffic()
-    path = np.tile([5.0, 3.0, 0.0, 1.4, 0.85], (41, 1))
-    path[:, 0] += np.arange(41) * 0.25  # 5 .. 15 m
-    c.set_path(0, path)
-    c.waypoint_index[0] = 30  # at x = 12.5
-    c.params[0] = path[30]
+    tr, c, path = _halfway()
     other = np.tile([15.0, 3.0, 0.0, 1.4, 0.85], (25, 1))
     other[:, 0] -= np.arange(25) * 0.25  # group 1 heads the other way, to x = 9
     c.set_path(1, other)
