@@ -89,5 +89,5 @@ groups:
     plan: true
     gains: {k1: 5.0, gamma: 9.0, k_rep: 0.02}
     controller: {position_tol: 0.1, pass_factor: 3.0}
-simulation: {dt: 0.02, max_steps: 60000, record_stride: 25, seed: 0}
+simulation: {dt: 0.02, max_steps: 100000, record_stride: 25, seed: 0}
 completion: {kind: goal_region}
