@@ -34,6 +34,7 @@ from swarmnav.control.controller import Controller
 from swarmnav.control.obstacles import ObstacleField, obstacle_repulsion, resolve_obstacle_contacts
 from swarmnav.geometry.ellipse import contains
 from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
+from swarmnav.planning.traffic import Traffic
 from swarmnav.scenario import (
     OverrideError,
     Scenario,
@@ -114,7 +115,8 @@ class World:
         self.obstacles: ObstacleField | None = None
         if self.map is not None:
             scenario, self.plans = plan_scenario(scenario, source, self.map)
-            found = ObstacleField(obstacle_polygons(self.map))
+            polygons = obstacle_polygons(self.map)
+            found = ObstacleField(polygons)
             self.obstacles = None if found.empty else found
         self.path_found = all(p["found"] for p in self.plans.values())
         if not self.path_found:
@@ -155,6 +157,10 @@ class World:
                           np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
                           float(c.speed), float(c.cohesion))  # fmt: skip
         self.obstacle_contacts = 0
+        #: Several groups on a map: free space and deadlocks (planning.traffic).
+        self.traffic: Traffic | None = None
+        if self.map is not None and self.path_found:
+            self.traffic = Traffic(scenario, self.map, self.controller, polygons)
         self.wall_time_s = 0.0
         #: Run whole stretches of steps in compiled code where the engine allows it (the
         #: same results as stepping one by one; off: every step from Python).
@@ -246,7 +252,11 @@ class World:
 
     def _step_once(self) -> None:
         eng = self.engine
+        if self.traffic is not None:
+            self.traffic.before_step()
         eng.step()
+        if self.traffic is not None:
+            self.traffic.after_step(eng.step_count)
         if self.obstacles is not None and self._own_robots:
             st = eng.state
             self.obstacle_contacts += resolve_obstacle_contacts(
@@ -412,6 +422,11 @@ class World:
             "congestion": self.congestion,
             "min_intergroup_gap": None if math.isinf(gap) else gap,
             "robot_obstacle_contacts": self.obstacle_contacts,
+            **(
+                {}
+                if self.traffic is None
+                else self.traffic.metrics([k is not None for k in self.group_done])
+            ),
             "plans": self.plans,
             "robots_outside_initial_ellipses": self.robots_outside,
             **self.metrics_of_time(),
