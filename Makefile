@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= results
 
-.PHONY: install demo test lint format bench clean
+.PHONY: install demo test acceptance lint format bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ test: install
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
 	$(BIN)/python -m pytest -q
+
+# The acceptance runs of the multi-group scenarios (minutes each; not part of `make test`).
+acceptance: install
+	$(BIN)/python -m pytest -q -m acceptance
 
 lint: install
 	$(BIN)/ruff check src tests examples

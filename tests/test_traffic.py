@@ -259,7 +259,7 @@ ACCEPTANCE = [(name, seed) for name in ("crossroads", "corridor-swap", "warehous
               for seed in range(5)]  # fmt: skip
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 @pytest.mark.parametrize(("name", "seed"), ACCEPTANCE)
 def test_the_multi_group_scenarios_complete_without_contacts(name, seed):
     world = sn.make(name, seed=seed)

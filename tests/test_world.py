@@ -25,12 +25,14 @@ def _untimed(metrics: dict) -> dict:
     return json.loads(json.dumps(out))  # as metrics.json has them
 
 
-#: Bundled runs too long for the quick suite (several planned groups on a map, each a minute).
+#: Bundled runs too long for `make test` (several planned groups on a map, minutes each): the
+#: acceptance runs (`make acceptance`) take them.
 HEAVY = ("crossroads", "warehouse")
 
 
 @pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=pytest.mark.slow) if n in HEAVY else n for n in bundled_names()]
+    "name",
+    [pytest.param(n, marks=pytest.mark.acceptance) if n in HEAVY else n for n in bundled_names()],
 )
 def test_the_five_line_world_loop_gives_the_metrics_of_swarmnav_run(name, tmp_path):
     world = swarmnav.make(name)
