@@ -13,14 +13,20 @@ from swarmnav.control.controller import Controller
 from swarmnav.geometry.ellipse import Ellipse
 from swarmnav.planning.group_paths import scenario_map
 from swarmnav.planning.maps import OccupancyGrid, PolygonMap
+from swarmnav.planning.prm import PRMPlanner
+from swarmnav.planning.problem import PlanningProblem
+from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.traffic import (
     OVERLAP_CAP,
     Clearance,
     Traffic,
+    centres_connected,
     circumscribed,
+    inscribed_radius,
     map_with_blockers,
     overlap_depth,
 )
+from swarmnav.planning.validity import make_checker
 from swarmnav.scenario import Scenario
 
 
@@ -297,3 +303,73 @@ def test_four_groups_on_a_map_server_map_run_as_they_are(tmp_path):
     assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
     assert m["max_margin_shortfall"] <= 0.1  # the map's resolution
     assert m["deadlocks_resolved"] == m["deadlocks_detected"]
+
+
+def _wall_with_gap(width: float) -> tuple[OccupancyGrid, PolygonMap]:
+    """A 10 x 4 m room (0.1 m cells) cut by a wall at x = 5..5.2 with a gap from y = 1.5."""
+    occ = np.zeros((40, 100), dtype=bool)
+    occ[:, 50:52] = True
+    occ[15 : 15 + round(width / 0.1), 50:52] = False
+    wall = [[[5, 0], [5.2, 0], [5.2, 1.5], [5, 1.5]],
+            [[5, 1.5 + width], [5.2, 1.5 + width], [5.2, 4], [5, 4]]]  # fmt: skip
+    return OccupancyGrid(occ, 0.1), PolygonMap((0, 0, 10, 4), wall)
+
+
+@pytest.mark.parametrize(("width", "fits"), [(1.0, True), (0.5, False)])
+def test_centres_connected_sees_whether_a_disc_fits_through_a_gap(width, fits):
+    # A disc of radius 0.4 needs 0.8 m; the grid's test is lenient by half a cell's diagonal.
+    grid, polygons = _wall_with_gap(width)
+    a, b = np.array([2.0, 2.0]), np.array([8.0, 2.0])
+    assert centres_connected(grid, a, b, 0.4) is fits
+    assert centres_connected(polygons, a, b, 0.4) is fits
+    assert centres_connected(grid, a, np.array([2.0, 3.0]), 0.4)  # same side: always
+
+
+def test_centres_connected_never_rules_out_a_path_the_prm_finds():
+    # Soundness against an independent search: rooms cut by a wall with a gap of random width
+    # and a pillar; whenever the PRM finds a path for the ellipse from one side to the other,
+    # the disc of its least semi-minor axis plus margin gets through too.
+    rng = np.random.default_rng(5)
+    found = ruled_out = 0
+    for _ in range(10):
+        occ = np.zeros((40, 60), dtype=bool)
+        j, gap, at = int(rng.integers(25, 35)), int(rng.integers(3, 16)), int(rng.integers(3, 20))
+        occ[:, j : j + 2] = True
+        occ[at : at + gap, j : j + 2] = False
+        i, k = rng.integers(5, 35), rng.integers(5, 55)
+        occ[i - 3 : i + 3, k - 1 : k + 1] = True
+        grid = OccupancyGrid(occ, 0.1)
+        space = EllipseStateSpace(grid.bounds, (0.3, 0.8), (0.3, 0.8), min_area=0.3)
+        checker = make_checker(space, grid, 0.1)
+        cand = space.sample(rng, 2000)
+        cand = cand[checker.is_valid(cand)]
+        left = cand[cand[:, 0] < j * 0.1 - 1.0]
+        right = cand[cand[:, 0] > j * 0.1 + 1.2]
+        res = PRMPlanner(space, checker, n_vertices=2000, seed=1, world=grid,
+                         time_limit=None, simplify=False)  # fmt: skip
+        res = res.plan(PlanningProblem(left[0], right[0]))
+        through = centres_connected(grid, left[0], right[0], inscribed_radius(space) + 0.1)
+        found += res.found
+        ruled_out += not through
+        assert through or not res.found
+    assert found >= 3 and ruled_out >= 3  # both cases were met
+
+
+def test_replanning_does_not_read_the_clock(monkeypatch):
+    # The same replan with a clock that jumps 1000 s at every reading: a time limit would
+    # stop it at once; bounded by vertices alone, it finds the same path.
+    import swarmnav.planning.prm as prm
+    import swarmnav.planning.simplify as simplify
+
+    tr, c = _traffic()
+    c.params[1] = [10, 3, 0, 1.4, 0.85]  # group b stands in a's way: a plans round it
+    start = c.params[0].copy()
+    first = tr._plan(0, start, tr.goal_configs[0], [1])
+    assert first is not None and len(first) > 2
+    ticks = iter(np.arange(1e6) * 1000.0)
+    fake = type("Clock", (), {"perf_counter": staticmethod(lambda: float(next(ticks)))})
+    monkeypatch.setattr(prm, "time", fake)
+    monkeypatch.setattr(simplify, "time", fake)
+    tr._plans = 0
+    again = tr._plan(0, start, tr.goal_configs[0], [1])
+    assert np.array_equal(first, again)

@@ -364,7 +364,9 @@ class Traffic(Strict):
     its path for ``deadlock_time`` seconds is in a deadlock; with ``resolve`` the
     lowest-priority group of the jam (the last in the file) backs off into free space clear of
     the others' paths, waits there until they have passed (at most ``wait_timeout`` seconds),
-    then replans to its goal; at most ``max_resolutions`` times a run."""
+    then replans to its goal; at most ``max_resolutions`` times a run. Those replans grow a
+    PRM of at most ``replan_vertices`` vertices, with no time limit, so that a run repeats
+    bit for bit on a busy machine."""
 
     keep_free: bool | None = None
     deadlock_time: Annotated[float, Field(gt=0, le=LARGE)] = 8.0
@@ -373,6 +375,7 @@ class Traffic(Strict):
     wait_timeout: Annotated[float, Field(gt=0, le=LARGE)] = 120.0
     max_resolutions: Annotated[int, Field(ge=0, le=10_000, strict=True)] = 200
     neighbour_gap: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # jam: ellipses this close
+    replan_vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES, strict=True)] = 8000
 
 
 #: How groups are steered (see README, "Methods").

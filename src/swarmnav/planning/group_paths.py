@@ -106,13 +106,17 @@ def scenario_planner(
     checker: ValidityChecker,
     world: Map,
     seed: int,
-    time_limit: float | None = None,
+    time_limit: float | str | None = "planning",
+    vertices: int | None = None,
 ) -> Planner:
     """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``, given
-    ``time_limit`` seconds (None: ``planning.time_limit``)."""
+    ``time_limit`` seconds (``"planning"``: ``planning.time_limit``; None: no clock, for the
+    PRM only, bounded by its vertices) and at most ``vertices`` roadmap vertices (None:
+    ``planning.vertices``)."""
     p = planning
-    limit = p.time_limit if time_limit is None else time_limit
-    return make_planner(p.planner, space, checker, vertices=p.vertices, k=p.k,
+    limit = p.time_limit if time_limit == "planning" else time_limit
+    n = p.vertices if vertices is None else vertices
+    return make_planner(p.planner, space, checker, vertices=n, k=p.k,
                         resolution=p.resolution, time_limit=limit, seed=seed,
                         world=world, simplify=p.simplify,
                         prefer_clearance=p.prefer_clearance)  # fmt: skip

@@ -36,13 +36,14 @@ def make_planner(
     vertices: int = 100_000,
     k: int = 10,
     resolution: float = 0.05,
-    time_limit: float = 10.0,
+    time_limit: float | None = 10.0,
     seed: int | None = 0,
     world: Map | None = None,
     simplify: bool = True,
     prefer_clearance: float | None = None,
 ) -> Planner:
-    """The planner ``name`` for ``space`` and ``checker``, given ``time_limit`` seconds.
+    """The planner ``name`` for ``space`` and ``checker``, given ``time_limit`` seconds (None:
+    no clock; the PRM only, bounded by ``vertices``).
 
     ``prm``: ``PRMPlanner`` growing a roadmap of at most ``vertices`` vertices, each joined to
     its ``k`` nearest neighbours, motions checked every ``resolution``, passages sampled on
@@ -59,6 +60,9 @@ def make_planner(
                           seed=seed, world=world, time_limit=time_limit, simplify=simplify,
                           prefer_clearance=prefer_clearance)  # fmt: skip
     from swarmnav.planning.ompl_backend import OmplPlanner
+
+    if time_limit is None:
+        raise ValueError("an OMPL planner needs a time limit")
 
     return OmplPlanner(name.split(":", 1)[1], space, checker, time_limit=time_limit, seed=seed,
                        resolution=resolution, simplify="swarmnav" if simplify else None,

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from swarmnav.control.controller import Controller
 from swarmnav.geometry.ellipse import contains
@@ -76,9 +77,6 @@ BLOCKER_GROWTH = 0.2
 #: With no refuge off the others' paths, a group backs off this many of its bounding
 #: diameters along the way it came.
 RETREAT = 1.5
-#: The longest a search for a path to a refuge may take, in seconds (at most the
-#: scenario's ``planning.time_limit``).
-REFUGE_TIME = 3.0
 
 GO, TO_REFUGE, WAITING = 0, 1, 2
 
@@ -163,6 +161,48 @@ def map_with_blockers(world: Map, blockers: FloatArray, keep_free: FloatArray | 
     return PolygonMap(world.bounds, polys)
 
 
+def centres_connected(world: Map, start: FloatArray, goal: FloatArray, radius: float) -> bool:
+    """Whether a disc of ``radius`` can go from ``start`` to ``goal`` (points) in ``world``.
+
+    Necessary for any path of an ellipse whose semi-axes are at least ``radius`` less its
+    margin: such an ellipse, grown by the margin, holds that disc about its centre. Lenient by
+    a grid cell's half-diagonal (a point's cell is kept if its centre might be the point), so
+    it never rules out a path that exists; it lets a replan that cannot succeed (a corridor
+    closed by another group) fail at once rather than grow a roadmap to its limit."""
+    if isinstance(world, OccupancyGrid):
+        r = world.resolution
+        room = ndimage.distance_transform_edt(~world.occupied) * r
+        ok = room >= radius - r * math.sqrt(0.5)
+        labels, _ = ndimage.label(ok, structure=np.ones((3, 3), dtype=bool))
+        h, w = world.shape
+        ox, oy = world.origin
+        cells = [
+            (min(max(int((p[1] - oy) // r), 0), h - 1), min(max(int((p[0] - ox) // r), 0), w - 1))
+            for p in (start, goal)
+        ]
+        a, b = (int(labels[c]) for c in cells)
+        return a != 0 and a == b
+    assert isinstance(world, PolygonMap)
+    obstacles = world.shapely_obstacles()
+    if not obstacles:
+        return True
+    blocked = shapely.union_all(obstacles).buffer(radius * (1.0 - 1e-9))
+    free = shapely.box(*world.bounds).difference(blocked)
+    pa, pb = shapely.points(start[:2]), shapely.points(goal[:2])
+    for part in getattr(free, "geoms", [free]):
+        if part.covers(pa):
+            return bool(part.covers(pb))
+    return False
+
+
+def inscribed_radius(space: EllipseStateSpace) -> float:
+    """The least semi-minor axis an ellipse of ``space`` can have: its shape bounds' lower
+    end, or what the least area allows within their upper end."""
+    lo = min(space.s_bounds[0], space.t_bounds[0])
+    hi = max(space.s_bounds[1], space.t_bounds[1])
+    return max(lo, space.min_area / (math.pi * hi))
+
+
 @dataclass
 class TrafficStats:
     """What ``Traffic`` counted: the keys it adds to ``metrics.json``."""
@@ -173,6 +213,7 @@ class TrafficStats:
     yields: int = 0
     replans: int = 0
     failed_replans: int = 0
+    plans_ruled_out: int = 0
     min_clearance: list[float] = field(default_factory=list)
 
     def to_dict(self, margins: FloatArray) -> dict[str, Any]:
@@ -186,6 +227,7 @@ class TrafficStats:
             "yields": self.yields,
             "replans": self.replans,
             "failed_replans": self.failed_replans,
+            "plans_ruled_out": self.plans_ruled_out,
             "min_ellipse_clearance": [None if math.isinf(c) else c for c in self.min_clearance],
             "ellipse_margins": [float(m) for m in margins],
             "max_margin_shortfall": float(max(0.0, -min(slack, default=0.0))),
@@ -401,10 +443,14 @@ class Traffic:
         start: FloatArray,
         goal: FloatArray,
         blockers: list[int],
-        time_limit: float | None = None,
     ) -> Any:
         """A path for ``g`` from ``start`` to ``goal`` on the map, with ``blockers``' ellipses
-        (grown by ``BLOCKER_GROWTH``) as obstacles; None if none is found."""
+        (grown by ``BLOCKER_GROWTH``) as obstacles; None if none is found.
+
+        The PRM is bounded by ``traffic.replan_vertices`` roadmap vertices and not by the
+        clock, so that a run repeats bit for bit however busy the machine (an OMPL planner
+        keeps ``planning.time_limit``). With blockers, a replan whose start and goal the
+        blockers part (``centres_connected``) fails at once."""
         sc, p = self.scenario, self.scenario.planning
         c = self.controller
         world = self.world
@@ -415,11 +461,19 @@ class Traffic:
             own[3:] += self.margins[g] + BLOCKER_GROWTH
             world = map_with_blockers(self.world, b, own)
         space = self.spaces[g]
-        checker = make_checker(space, world, float(self.margins[g]))
         self._plans += 1
+        if blockers:
+            r = inscribed_radius(space) + float(self.margins[g])
+            if not centres_connected(world, start, goal, r):
+                self.stats.plans_ruled_out += 1
+                return None
+        checker = make_checker(space, world, float(self.margins[g]))
+        prm = p.planner == "prm"
         planner = scenario_planner(
-            p, space, checker, world, sc.simulation.seed + 1000 * self._plans
-        )
+            p, space, checker, world, sc.simulation.seed + 1000 * self._plans,
+            time_limit=None if prm else p.time_limit,
+            vertices=min(p.vertices, self.config.replan_vertices),
+        )  # fmt: skip
         try:
             res = planner.plan(PlanningProblem(start, goal))
         except ValueError:
@@ -490,8 +544,7 @@ class Traffic:
         path = self.retreat(y, others, rest)
         if path is None:
             for q in self.refuges(y, others, rest):
-                limit = min(REFUGE_TIME, self.scenario.planning.time_limit)
-                path = self._plan(y, start, q, [*others, *rest], limit)
+                path = self._plan(y, start, q, [*others, *rest])
                 if path is not None:
                     break
         if path is None:
