@@ -17,7 +17,9 @@ from swarmnav.planning.prm import PRMPlanner
 from swarmnav.planning.problem import PlanningProblem
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.traffic import (
+    GO,
     OVERLAP_CAP,
+    TO_REFUGE,
     Clearance,
     Traffic,
     centres_connected,
@@ -373,3 +375,33 @@ def test_replanning_does_not_read_the_clock(monkeypatch):
     tr._plans = 0
     again = tr._plan(0, start, tr.goal_configs[0], [1])
     assert np.array_equal(first, again)
+
+
+def _arrived_in_the_way() -> tuple[Traffic, Controller]:
+    """Group a has arrived at x = 9 (y = 3), having come from x = 2; group b, at x = 12.5,
+    heads left through it to x = 6."""
+    tr, c = _traffic()
+    way = np.tile([2.0, 3.0, 0.0, 1.4, 0.85], (29, 1))
+    way[:, 0] += np.arange(29) * 0.25
+    tr.set_path(0, way)
+    c.waypoint_index[0] = c.n_waypoints[0] - 1
+    c.params[0] = way[-1]
+    c.arrived[0] = True
+    path = np.tile([12.5, 3.0, 0.0, 1.4, 0.85], (27, 1))
+    path[:, 0] -= np.arange(27) * 0.25
+    tr.set_path(1, path)
+    c.params[1] = path[0]
+    return tr, c
+
+
+def test_an_arrived_group_in_the_way_steps_aside_whatever_its_priority():
+    tr, c = _arrived_in_the_way()
+    tr.resolve(1)
+    # Group a, first in the file, would not give way to b in a jam; arrived, it does.
+    assert tr.mode[0] == TO_REFUGE and tr.yield_to[0] == [1]
+    assert tr.mode[1] == GO and tr.stats.yields == 1
+    end = c.waypoints[0, c.n_waypoints[0] - 1]
+    assert end[0] < 9.0  # back the way it came
+    assert tr.off_paths(0, end[None], [1])[0]  # to where it is out of b's way
+    # It returns to its goal once b's remaining path no longer meets it.
+    assert np.allclose(tr.saved[0][:, :2], [[9.0, 3.0]])

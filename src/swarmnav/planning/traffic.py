@@ -17,17 +17,23 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
   an overlap, but between walls a deep one squeezes robots out of their own ellipse.
 * **Deadlocks.** A group that has not gained ``progress`` metres along its path (the centre's
   remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected (once,
-  however many times it is tried again before it is resolved). The jam
-  is the stuck group and the groups whose bounding circles come within ``neighbour_gap`` of
-  its own. The lowest-priority group of the jam (the last in the scenario file) that can,
-  backs off: back the way it came to the first place clear of the other groups' remaining
-  paths; else to a refuge drawn (seeded) in free space clear of them, the nearest first, along
-  a path planned with the others' ellipses as obstacles; else back the way it came by
-  ``RETREAT`` bounding diameters.
+  however many times it is tried again before it is resolved). A group that has arrived and
+  stands in its way steps aside first, if it can get off its path. Else
+  the jam is the stuck group and the groups whose bounding circles come within
+  ``neighbour_gap`` of its own, and the lowest-priority group of the jam (the last in the
+  scenario file) that can, backs off: back the way it came to the first place clear of the
+  other groups' remaining paths; else to a refuge drawn (seeded) in free space clear of them,
+  the nearest first, along a path planned with the others' ellipses as obstacles; else back
+  the way it came by ``RETREAT`` bounding diameters.
   At the refuge it waits until every group it yielded to has arrived or no longer has a
   remaining path meeting its own (or ``wait_timeout``), then replans to its goal. A stuck group
-  with no neighbour (held by the walls alone) replans from where it is. A deadlock is resolved
-  when its group, on a path to its goal, gains ``progress`` again or arrives.
+  that no neighbour gives way to replans from where it is (round the other groups, else round
+  those standing still, else through them). A deadlock is resolved when its group, on a path
+  to its goal, gains ``progress`` again or arrives.
+
+Replans grow a PRM of at most ``replan_vertices`` vertices with no time limit, so a run repeats
+bit for bit on a busy machine; one round other groups that part its start from its goal (for a
+disc of the group's least semi-minor axis plus margin, ``centres_connected``) fails at once.
 """
 
 from __future__ import annotations
@@ -428,14 +434,26 @@ class Traffic:
         """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan.
 
         Groups already backing off or waiting are not part of a new jam: each detection makes
-        the next group of lowest priority give way."""
-        jam = [g, *(k for k in self.neighbours(g) if self.mode[k] == GO)]
+        the next group of lowest priority give way. But a group that has arrived and stands
+        in ``g``'s way steps aside first, whatever its priority, if it can get off ``g``'s
+        path: otherwise it would hold ``g`` for good (it returns once ``g`` has passed).
+        A replan goes round the other groups, else round those that stand still (waiting, or
+        arrived), else through them all."""
+        c = self.controller
+        near = self.neighbours(g)
+        for k in near:
+            done = self.mode[k] == GO and c.arrived[k]
+            if done and not self.off_paths(k, c.params[k : k + 1], [g])[0]:
+                if self.back_off(k, [g], retreat=False):
+                    return
+        jam = [g, *(k for k in near if self.mode[k] == GO)]
         for y in sorted(jam, reverse=True):
             others = [k for k in jam if k != y]
             if others and self.back_off(y, others):
                 return
-        others = [k for k in range(self.controller.n_groups) if k != g]
-        self.replan(g, others)
+        others = [k for k in range(c.n_groups) if k != g]
+        still = [k for k in others if self.mode[k] != GO or c.arrived[k]]
+        self.replan(g, others, still)
 
     def _plan(
         self,
@@ -480,11 +498,12 @@ class Traffic:
             return None
         return np.asarray(res.configurations, dtype=float) if res.found else None
 
-    def replan(self, g: int, blockers: list[int]) -> bool:
-        """Replan ``g`` from where it is to its goal (with ``blockers`` as obstacles, then
-        without); False if no path is found."""
+    def replan(self, g: int, blockers: list[int], fewer: list[int] | None = None) -> bool:
+        """Replan ``g`` from where it is to its goal (with ``blockers`` as obstacles, then with
+        ``fewer`` of them if given, then without); False if no path is found."""
         start = self.controller.params[g].copy()
-        for b in (blockers, []):
+        tries = [blockers] + ([fewer] if fewer and fewer != blockers else []) + [[]]
+        for b in tries:
             path = self._plan(g, start, self.goal_configs[g], b)
             if path is not None:
                 self.set_path(g, path)
@@ -532,9 +551,10 @@ class Traffic:
                      configs[:, None, 1] - discs[None, :, 1])  # fmt: skip
         return (d > discs[None, :, 2] + r[:, None]).all(axis=1)
 
-    def back_off(self, y: int, others: list[int]) -> bool:
-        """``y`` yields to ``others``: a path to a refuge off their paths, or else back along
-        the way it came by ``RETREAT`` bounding diameters; False if it can do neither."""
+    def back_off(self, y: int, others: list[int], retreat: bool = True) -> bool:
+        """``y`` yields to ``others``: a path to a refuge off their paths, or else (with
+        ``retreat``) back along the way it came by ``RETREAT`` bounding diameters; False if it
+        can do neither."""
         c = self.controller
         start = c.params[y].copy()
         saved = self.path_discs(y)
@@ -547,7 +567,7 @@ class Traffic:
                 path = self._plan(y, start, q, [*others, *rest])
                 if path is not None:
                     break
-        if path is None:
+        if path is None and retreat:
             path = self.retreat(y)
         if path is None:
             return False
