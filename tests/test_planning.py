@@ -420,3 +420,47 @@ def test_ompl_seed_repeats_rrtconnect():
     assert all(r.found for r in runs)
     assert np.array_equal(runs[0].configurations, runs[1].configurations)
     assert not np.array_equal(runs[0].configurations, runs[2].configurations)
+
+
+class _Clock:
+    """A stand-in for ``time``: ``perf_counter`` reads 0 for its first ``stop`` readings, then
+    ``1e6`` (counting them all)."""
+
+    def __init__(self, stop: float = math.inf) -> None:
+        self.stop, self.readings = stop, 0
+
+    def perf_counter(self) -> float:
+        self.readings += 1
+        return 0.0 if self.readings <= self.stop else 1e6
+
+
+def test_a_path_found_in_time_is_the_same_however_late_the_rest_runs(monkeypatch):
+    # The limit bounds the search for a first path; the batch more and the simplification
+    # after it run to their own bounds, so a busy machine cannot change the path found.
+    import swarmnav.planning.motion as motion
+    import swarmnav.planning.prm as prm
+    import swarmnav.planning.simplify as simplify
+
+    setup = corridor_problem()
+    connected: list[int] = []  # the clock readings made when A* first returned
+    real_astar = prm.astar
+
+    def astar(*args, **kwargs):
+        connected.append(clock.readings)
+        return real_astar(*args, **kwargs)
+
+    def plan(c: _Clock):
+        for module in (prm, motion, simplify):
+            monkeypatch.setattr(module, "time", c)
+        planner = PRMPlanner(setup.space, setup.checker, seed=3, time_limit=5.0)
+        return planner.plan(setup.problem)
+
+    monkeypatch.setattr(prm, "astar", astar)
+    clock = _Clock()
+    ref = plan(clock)
+    assert ref.found and ref.extra["improve_batches"] == 1
+    # Again, with the clock past the limit from the reading that times the first path on.
+    clock = _Clock(stop=connected[0])
+    out = plan(clock)
+    assert clock.readings > clock.stop  # the rest of the search did read the late clock
+    assert out.found and np.array_equal(out.configurations, ref.configurations)

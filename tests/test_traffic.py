@@ -20,6 +20,7 @@ from swarmnav.planning.traffic import (
     GO,
     OVERLAP_CAP,
     TO_REFUGE,
+    WAITING,
     Clearance,
     Traffic,
     centres_connected,
@@ -405,3 +406,40 @@ def test_an_arrived_group_in_the_way_steps_aside_whatever_its_priority():
     assert tr.off_paths(0, end[None], [1])[0]  # to where it is out of b's way
     # It returns to its goal once b's remaining path no longer meets it.
     assert np.allclose(tr.saved[0][:, :2], [[9.0, 3.0]])
+
+
+def _waiting_in_the_way(waits_for: list[int]) -> tuple[Traffic, Controller]:
+    """Group a heads right along y = 3 from x = 6 to 10; group b waits at x = 9, in its way,
+    having come from x = 17, for the groups ``waits_for``."""
+    tr, c = _traffic()
+    path = np.tile([6.0, 3.0, 0.0, 1.4, 0.85], (17, 1))
+    path[:, 0] += np.arange(17) * 0.25
+    tr.set_path(0, path)
+    c.params[0] = path[0]
+    way = np.tile([17.0, 3.0, 0.0, 1.4, 0.85], (33, 1))
+    way[:, 0] -= np.arange(33) * 0.25
+    tr.set_path(1, way)
+    c.waypoint_index[1] = c.n_waypoints[1] - 1
+    c.params[1] = way[-1]
+    tr.mode[1], tr.yield_to[1] = WAITING, list(waits_for)
+    tr.saved[1] = np.array([[5.0, 3.0, 1.7]])  # where it means to go once a has passed
+    return tr, c
+
+
+def test_a_group_waiting_for_the_stuck_one_in_its_way_gives_way_again():
+    # b gave way to a, but a's path now runs through where b waits: waiting there would
+    # hold a until b's wait timed out.
+    tr, c = _waiting_in_the_way([0])
+    tr.resolve(0)
+    assert tr.mode[1] == TO_REFUGE and tr.yield_to[1] == [0]
+    end = c.waypoints[1, c.n_waypoints[1] - 1]
+    assert end[0] > 9.0 and tr.off_paths(1, end[None], [0])[0]
+    assert np.array_equal(tr.saved[1], [[5.0, 3.0, 1.7]])  # it still means to go there
+
+
+def test_a_group_waiting_for_another_is_not_moved_on():
+    tr, c = _waiting_in_the_way([])
+    before = c.waypoints[1, : c.n_waypoints[1]].copy()
+    tr.resolve(0)
+    assert tr.mode[1] == WAITING and tr.stats.yields == 0
+    assert np.array_equal(c.waypoints[1, : c.n_waypoints[1]], before)

@@ -386,9 +386,11 @@ class PRMPlanner:
 
         A roadmap already held (from ``build`` or loaded) is queried first and grown further if
         that fails; the start and goal join the roadmap as vertices. Batches are sized
-        independently of the clock, so a path found within the limit is the same on every run
-        for a seed. ``first_solution_s`` is the time to the first path (before simplification);
-        ``message`` says why when none is found.
+        independently of the clock, and ``time_limit`` bounds only the search for a first path
+        (the batches more and the simplification after it are bounded by size, and may end a
+        little past the limit), so a path found is the same on every run for a seed, however
+        busy the machine. ``first_solution_s`` is the time to the first path (before
+        simplification); ``message`` says why when none is found.
         """
         t0 = time.perf_counter()
         deadline = None if self.time_limit is None else t0 + self.time_limit
@@ -402,7 +404,7 @@ class PRMPlanner:
                 first = time.perf_counter() - t0
             length = math.inf
             if found:
-                configs, length = self._simplified(configs, deadline, extra)
+                configs, length = self._simplified(configs, extra)
             return PlanResult(
                 found=found, configurations=configs, length=length,
                 planning_time_s=time.perf_counter() - t0, roadmap_vertices=n_v,
@@ -437,8 +439,11 @@ class PRMPlanner:
         best: FloatArray | None = None
         best_length, first, improve = math.inf, None, self.improve_batches
         while True:
+            # The clock bounds the search for a first path only: what follows it (the batches
+            # more, the simplification) is bounded by size, so the path is the same on a busy
+            # machine as on an idle one.
             try:
-                e, lengths, c = self._connect_new(verts, new, deadline)
+                e, lengths, c = self._connect_new(verts, new, deadline if best is None else None)
             except OutOfTime:
                 reason = "" if best is not None else "time"
                 break
@@ -467,7 +472,7 @@ class PRMPlanner:
                 reason = "vertices"
                 break
             try:
-                got, d = self.sample_valid(min(batch, room), deadline)
+                got, d = self.sample_valid(min(batch, room), deadline if best is None else None)
             except OutOfTime:
                 reason = "" if best is not None else "time"
                 break
@@ -515,9 +520,7 @@ class PRMPlanner:
             tail = "start and goal are in different components (a passage may be too narrow)"
         return f"{head}: {n} vertices sampled; {tail}"
 
-    def _simplified(
-        self, configs: FloatArray, deadline: float | None, extra: dict[str, Any]
-    ) -> tuple[FloatArray, float]:
+    def _simplified(self, configs: FloatArray, extra: dict[str, Any]) -> tuple[FloatArray, float]:
         """The path shortcut and smoothed (when ``simplify``), its length; stats in ``extra``."""
         raw = float(self.space.distance(configs[:-1], configs[1:]).sum())
         centre = float(np.hypot(*np.diff(configs[:, :2], axis=0).T).sum())
@@ -525,10 +528,10 @@ class PRMPlanner:
         if self.simplify and len(configs) > 2:
             from swarmnav.planning.simplify import simplify_path
 
-            left = None if deadline is None else max(deadline - time.perf_counter(), 0.5)
+            # Not cut by the clock (see ``plan``): bounded by its rounds and the path's size.
             out = simplify_path(
                 self.space, self.checker, configs, self.resolution, seed=self.seed or 0,
-                time_limit=left, prefer=self._prefer(),
+                prefer=self._prefer(),
             )  # fmt: skip
             configs = out.configurations
             extra["simplify_time_s"] = out.time_s

@@ -17,8 +17,8 @@ no way out. ``Traffic`` adds two things around the controller's step, both outsi
   an overlap, but between walls a deep one squeezes robots out of their own ellipse.
 * **Deadlocks.** A group that has not gained ``progress`` metres along its path (the centre's
   remaining path length) for ``deadlock_time`` seconds is stuck: a deadlock detected (once,
-  however many times it is tried again before it is resolved). A group that has arrived and
-  stands in its way steps aside first, if it can get off its path. Else
+  however many times it is tried again before it is resolved). A group standing idle in its
+  way (arrived, or waiting for it to pass) steps aside first, if it can get off its path. Else
   the jam is the stuck group and the groups whose bounding circles come within
   ``neighbour_gap`` of its own, and the lowest-priority group of the jam (the last in the
   scenario file) that can, backs off: back the way it came to the first place clear of the
@@ -434,16 +434,19 @@ class Traffic:
         """Resolve ``g``'s deadlock: a yield by the jam's lowest-priority group, or a replan.
 
         Groups already backing off or waiting are not part of a new jam: each detection makes
-        the next group of lowest priority give way. But a group that has arrived and stands
-        in ``g``'s way steps aside first, whatever its priority, if it can get off ``g``'s
-        path: otherwise it would hold ``g`` for good (it returns once ``g`` has passed).
+        the next group of lowest priority give way. But a group standing idle in ``g``'s way
+        steps aside first, whatever its priority, if it can get off ``g``'s path: one that has
+        arrived would hold ``g`` for good (it returns once ``g`` has passed), and one waiting
+        for ``g`` to pass (``g`` replanned since it gave way, or it could not back off far
+        enough) would hold it until its wait timed out.
         A replan goes round the other groups, else round those that stand still (waiting, or
         arrived), else through them all."""
         c = self.controller
         near = self.neighbours(g)
         for k in near:
             done = self.mode[k] == GO and c.arrived[k]
-            if done and not self.off_paths(k, c.params[k : k + 1], [g])[0]:
+            waits_for_g = self.mode[k] == WAITING and g in self.yield_to[k]
+            if (done or waits_for_g) and not self.off_paths(k, c.params[k : k + 1], [g])[0]:
                 if self.back_off(k, [g], retreat=False):
                     return
         jam = [g, *(k for k in near if self.mode[k] == GO)]
@@ -557,9 +560,12 @@ class Traffic:
         can do neither."""
         c = self.controller
         start = c.params[y].copy()
-        saved = self.path_discs(y)
-        if c.arrived[y]:
-            saved = saved[-1:]
+        if self.mode[y] == WAITING:  # gives way again: it still means to take its saved path
+            saved = self.saved[y]
+        else:
+            saved = self.path_discs(y)
+            if c.arrived[y]:
+                saved = saved[-1:]
         rest = [k for k in range(c.n_groups) if k != y and k not in others]
         path = self.retreat(y, others, rest)
         if path is None:
@@ -573,7 +579,7 @@ class Traffic:
             return False
         self.set_path(y, path)
         self.mode[y] = TO_REFUGE
-        self.yield_to[y] = list(others)
+        self.yield_to[y] = list(dict.fromkeys([*self.yield_to[y], *others]))
         self.saved[y] = saved
         self.stats.yields += 1
         return True
