@@ -7,15 +7,97 @@ source: ``parallel_kernel`` (``numba.prange`` runs on the thread pool) and ``ser
 (``numba.prange`` is a plain ``range``). The two run the same arithmetic in the same order
 (no kernel reduces floats across a ``prange``), so they give the same bits; the engine picks one
 by the number of robots.
+
+numba's on-disk cache keys a function by its own file only: a cached function whose callee in
+another file changed is loaded as it was compiled, with the old callee inlined or linked in
+(after a checkout this has crashed). So every swarmnav kernel is cached under a key of all the
+package's kernel sources (``kernel_sources_key``): ``KernelSourcesLocator`` puts its cache in
+a directory named by that key, inside the one numba would have chosen, and stamps its index
+with it, so a change to any kernel file recompiles every kernel once, and another checkout's
+kernels never load. Every module that compiles kernels imports this one first (tested).
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import os
+import re
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numba
+from numba.core import caching
+
+#: The package's root: its kernels are cached by ``KernelSourcesLocator``.
+PACKAGE = Path(__file__).resolve().parent
+#: What makes a source file a kernel source: it compiles functions, or it is this module.
+_KERNEL_SOURCE = re.compile(rb"njit|swarmnav\._jit|from swarmnav import _jit")
+
+
+def kernel_sources_key(root: Path = PACKAGE) -> str:
+    """A hash of every kernel source under ``root`` (its path and contents): the ``.py`` files
+    that compile functions with numba, and this one."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        data = path.read_bytes()
+        if _KERNEL_SOURCE.search(data):
+            h.update(path.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(data).digest())
+    return h.hexdigest()[:20]
+
+
+@functools.cache
+def _key() -> str:
+    return kernel_sources_key()
+
+
+#: numba's own locators, in its order: where a kernel's keyed directory goes.
+_NUMBA_LOCATORS = list(caching.CacheImpl._locator_classes)
+
+
+class KernelSourcesLocator(caching._CacheLocator):
+    """numba's cache locator for swarmnav's kernels (see the module): the directory numba's
+    own locator would choose, then ``swarmnav-kernels-KEY``; the index stamped with KEY."""
+
+    def __init__(self, inner: caching._CacheLocator, key: str) -> None:
+        self._inner = inner
+        self.key = key
+
+    def get_cache_path(self) -> str:
+        return os.path.join(self._inner.get_cache_path(), f"swarmnav-kernels-{self.key}")
+
+    def get_source_stamp(self) -> Any:
+        return self.key
+
+    def get_disambiguator(self) -> str:
+        return self._inner.get_disambiguator()
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> KernelSourcesLocator | None:
+        try:
+            path = Path(py_file).resolve()
+        except OSError:
+            return None
+        if PACKAGE not in path.parents:
+            return None
+        for base in _NUMBA_LOCATORS:
+            inner = base.from_function(py_func, py_file)
+            if inner is None:
+                continue
+            self = cls(inner, _key())
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                continue
+            return self
+        return None
+
+
+if KernelSourcesLocator not in caching.CacheImpl._locator_classes:
+    caching.CacheImpl._locator_classes.insert(0, KernelSourcesLocator)
 
 #: Options of every kernel: cached on disk, and NumPy's error model (a division by zero gives
 #: inf or nan, as in NumPy, and the division carries no exception branch).

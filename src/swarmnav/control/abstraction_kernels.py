@@ -12,6 +12,7 @@ import math
 
 import numba
 
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.control.abstraction import MIN_SEMI_AXIS
 from swarmnav.control.group_kernels import deviation_forces_into
 

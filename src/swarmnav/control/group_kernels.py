@@ -14,6 +14,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.control.group import CENTRE_TOL
 from swarmnav.geometry.cells import overlapping_circle_pairs
 from swarmnav.geometry.ellipse_kernels import contains_one, to_local_one

@@ -49,6 +49,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
+
 BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
 

@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import ValidityChecker
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.geometry.cells import CHUNK
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import (

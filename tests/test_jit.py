@@ -1,0 +1,75 @@
+"""numba's on-disk cache of swarmnav's kernels is keyed by all the package's kernel sources
+(``swarmnav._jit.KernelSourcesLocator``): a kernel whose callee changed in another file is
+compiled again, never loaded as it was."""
+
+import importlib
+import shutil
+
+from numba.core.caching import NullCache
+from numba.core.registry import CPUDispatcher
+
+from swarmnav import _jit
+from swarmnav._jit import PACKAGE, KernelSourcesLocator, kernel_sources_key
+
+
+def test_the_key_follows_every_kernel_source(tmp_path):
+    root = tmp_path / "swarmnav"
+    shutil.copytree(PACKAGE, root, ignore=shutil.ignore_patterns("__pycache__"))
+    key = kernel_sources_key(root)
+    assert key == kernel_sources_key(PACKAGE)
+    # A callee and its callers in different files (observe_step, called by sim.kernels and
+    # sim.batch), the kernels' options, a file of kernels that imports no other.
+    for rel in ["sim/observers.py", "_jit.py", "geometry/ellipse_kernels.py", "sim/batch.py"]:
+        f = root / rel
+        old = f.read_bytes()
+        f.write_bytes(old + b"\n# changed\n")
+        assert kernel_sources_key(root) != key, rel
+        f.write_bytes(old)
+        assert kernel_sources_key(root) == key
+    # A file moved is another source.
+    (root / "sim" / "observers.py").rename(root / "sim" / "observed.py")
+    assert kernel_sources_key(root) != key
+    (root / "sim" / "observed.py").rename(root / "sim" / "observers.py")
+    # A new file of kernels counts; a file without kernels does not (no recompilation).
+    (root / "sim" / "extra.py").write_text(
+        "import numba\n\n\n@numba.njit\ndef f(x):\n    return x\n"
+    )
+    with_extra = kernel_sources_key(root)
+    assert with_extra != key
+    app = root / "cli" / "app.py"
+    app.write_bytes(app.read_bytes() + b"\n# a comment\n")
+    assert kernel_sources_key(root) == with_extra
+
+
+def _kernel_modules():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if _jit._KERNEL_SOURCE.search(path.read_bytes()) and path.name != "_jit.py":
+            rel = path.relative_to(PACKAGE.parent).with_suffix("")
+            yield importlib.import_module(".".join(rel.parts))
+
+
+def test_every_cached_kernel_uses_the_key():
+    key = kernel_sources_key()
+    seen = 0
+    for module in _kernel_modules():
+        for obj in vars(module).values():
+            if not isinstance(obj, CPUDispatcher) or obj.py_func.__module__ != module.__name__:
+                continue
+            cache = obj._cache
+            if isinstance(cache, NullCache):  # (not cached: nothing to key)
+                continue
+            locator = cache._impl.locator
+            assert isinstance(locator, KernelSourcesLocator), (module.__name__, obj)
+            assert locator.key == key and locator.get_source_stamp() == key
+            assert locator.get_cache_path().endswith(f"swarmnav-kernels-{key}")
+            seen += 1
+    assert seen > 50  # every kernel module was looked at
+
+
+def test_functions_of_other_packages_keep_numbas_locators(tmp_path):
+    src = tmp_path / "elsewhere.py"
+    src.write_text("def f(x):\n    return x\n")
+    spec = importlib.util.spec_from_file_location("elsewhere", src)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert KernelSourcesLocator.from_function(mod.f, str(src)) is None
