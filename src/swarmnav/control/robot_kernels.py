@@ -21,7 +21,7 @@ from swarmnav._jit import parallel_kernel, serial_kernel
 from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
 from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF
-from swarmnav.geometry.ellipse_kernels import contains_one
+from swarmnav.geometry.ellipse_kernels import goal_frames, in_frame
 
 FloatArray = NDArray[np.float64]
 
@@ -191,52 +191,14 @@ def _repulsion_weight(d, gap, delta, ri, rj, k_rep, floor):  # pragma: no cover 
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _one_side(k, d2, dx, dy, d, gap, ri, rj, g, table, acc, best2, sign):  # pragma: no cover
-    # F_r on the robot of slot k (group g, radius ri) from a robot at (dx, dy) = its offset
-    # from the other, with its own group's delta and k_rep; True if within its delta.
-    delta = table[g, 9]
+def _one_side_weight(d2, d, gap, ri, rj, delta, k_rep, sign):  # pragma: no cover - compiled
+    # F_r / d on a robot (radius ri, its group's delta and k_rep) from a robot at distance d
+    # (d2 its square): (within its delta, the weight, 0.0 at d == 0).
     if d2 >= delta * delta:
-        return False
-    best2[k] = min(best2[k], d2)
+        return False, 0.0
     if d > 0.0:
-        w = sign * _repulsion_weight(d, gap, delta, ri, rj, table[g, 10], GAP_FLOOR * ri)
-        acc[k, 0] += dx * w
-        acc[k, 1] += dy * w
-    return True
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _pair_terms(
-    k, kk, j, dx, dy, d2, gi, ri, delta, k_rep, grp, rad, table, acc, best2, gap_other
-):  # pragma: no cover - compiled
-    # One pair closer than the largest delta: slot k (group gi, radius ri, delta, k_rep) and
-    # slot kk (robot j), (dx, dy) from j to k. F_r is added to both robots (Newton's third
-    # law: each pair once) and their nearest squared distances updated; returns the smallest
-    # gap seen between robots of different groups.
-    gj = grp[j]
-    rj = rad[j]
-    d = math.sqrt(d2)
-    gap = d - ri - rj
-    if gj == gi and rj == ri:
-        # The common case: the same gains and radii, so the same force both ways.
-        if d2 < delta * delta:
-            best2[k] = min(best2[k], d2)
-            best2[kk] = min(best2[kk], d2)
-            if d > 0.0:
-                w = _repulsion_weight(d, gap, delta, ri, rj, k_rep, GAP_FLOOR * ri)
-                fx = dx * w
-                fy = dy * w
-                acc[k, 0] += fx
-                acc[k, 1] += fy
-                acc[kk, 0] -= fx
-                acc[kk, 1] -= fy
-    else:
-        # Each robot feels the other within its own delta, with its own gains.
-        near_i = _one_side(k, d2, dx, dy, d, gap, ri, rj, gi, table, acc, best2, 1.0)
-        near_j = _one_side(kk, d2, dx, dy, d, gap, rj, ri, gj, table, acc, best2, -1.0)
-        if (near_i or near_j) and gj != gi:
-            gap_other = min(gap_other, gap)
-    return gap_other
+        return True, sign * _repulsion_weight(d, gap, delta, ri, rj, k_rep, GAP_FLOOR * ri)
+    return True, 0.0
 
 
 def pair_forces(
@@ -291,6 +253,9 @@ def listed_pair_forces(
     order: every slot's sum is built in the same order whatever the number of threads.
     ``row_gap[row]`` gets the row's smallest gap between robots of different groups.
     """
+    # The gathered pairs of every row, each row in its own range of partners' indices (from
+    # q0, the row's first; the rows' ranges do not overlap): one allocation serves them all.
+    near = np.empty((2, partners.shape[0]), dtype=np.int32)
     for r in numba.prange((ny - parity + 1) // 2):
         cy = 2 * r + parity
         gap_other = np.inf
@@ -300,10 +265,7 @@ def listed_pair_forces(
         # is unpredictable, and most listed pairs are not), then their forces: the same pairs
         # in the same order as one loop with a branch, so the same sums.
         q0 = offsets[k0] if k0 < k_end else 0
-        q1 = row_end[cy] if k0 < k_end else 0
-        near_k = np.empty(q1 - q0 + 1, dtype=np.int32)
-        near_j = np.empty(q1 - q0 + 1, dtype=np.int32)
-        m = 0
+        m = q0
         for k in range(k0, k_end):
             q_end = offsets[k + 1] if k + 1 < k_end else row_end[cy]
             px = pos[k, 0]
@@ -312,19 +274,54 @@ def listed_pair_forces(
                 kk = partners[q]
                 dx = px - pos[kk, 0]
                 dy = py - pos[kk, 1]
-                near_k[m] = k
-                near_j[m] = kk
+                near[0, m] = k
+                near[1, m] = kk
                 m += dx * dx + dy * dy < cut2
-        for t in range(m):
-            k = near_k[t]
-            kk = near_j[t]
+        # The helpers called here take and return scalars only: an array handed to an inlined
+        # function costs an atomic reference count both ways, per pair.
+        for t in range(q0, m):
+            k = near[0, t]
+            kk = near[1, t]
             dx = pos[k, 0] - pos[kk, 0]
             dy = pos[k, 1] - pos[kk, 1]
+            d2 = dx * dx + dy * dy
             gi = grp[k]
-            gap_other = _pair_terms(
-                k, kk, kk, dx, dy, dx * dx + dy * dy, gi, rad[k], table[gi, 9], table[gi, 10],
-                grp, rad, table, acc, best2, gap_other,
-            )  # fmt: skip
+            gj = grp[kk]
+            ri = rad[k]
+            rj = rad[kk]
+            d = math.sqrt(d2)
+            gap = d - ri - rj
+            if gj == gi and rj == ri:
+                # The common case: the same gains and radii, so the same force both ways
+                # (Newton's third law: each pair once).
+                delta = table[gi, 9]
+                if d2 < delta * delta:
+                    best2[k] = min(best2[k], d2)
+                    best2[kk] = min(best2[kk], d2)
+                    if d > 0.0:
+                        w = _repulsion_weight(d, gap, delta, ri, rj, table[gi, 10], GAP_FLOOR * ri)
+                        fx = dx * w
+                        fy = dy * w
+                        acc[k, 0] += fx
+                        acc[k, 1] += fy
+                        acc[kk, 0] -= fx
+                        acc[kk, 1] -= fy
+            else:
+                # Each robot feels the other within its own delta, with its own gains.
+                in_i, wi = _one_side_weight(d2, d, gap, ri, rj, table[gi, 9], table[gi, 10], 1.0)
+                if in_i:
+                    best2[k] = min(best2[k], d2)
+                    if d > 0.0:
+                        acc[k, 0] += dx * wi
+                        acc[k, 1] += dy * wi
+                in_j, wj = _one_side_weight(d2, d, gap, rj, ri, table[gj, 9], table[gj, 10], -1.0)
+                if in_j:
+                    best2[kk] = min(best2[kk], d2)
+                    if d > 0.0:
+                        acc[kk, 0] += dx * wj
+                        acc[kk, 1] += dy * wj
+                if (in_i or in_j) and gj != gi:
+                    gap_other = min(gap_other, gap)
         row_gap[cy] = gap_other
 
 
@@ -537,12 +534,15 @@ def goal_seeking_into(pos, grp, ids, goals, gain, out):  # pragma: no cover - co
     group ``grp[k]``) gets its attraction in ``out[ids[k]]``; ``goals (G, 5)`` the goal
     regions, ``gain (G,)`` each group's ``k2 * speed``. The reference's arithmetic, in its
     order (plus 0.0, as the sum of the terms starts from 0 there)."""
+    frames = goal_frames(goals)
     for k in range(pos.shape[0]):
         g = grp[k]
-        inside = contains_one(pos[k, 0], pos[k, 1], goals[g])
+        inside = in_frame(pos[k, 0], pos[k, 1], frames, g)
         tx = goals[g, 0] - pos[k, 0]
         ty = goals[g, 1] - pos[k, 1]
-        dist = math.hypot(tx, ty)
-        w = 0.0 if inside or dist == 0.0 else gain[g] / max(dist, 1e-12)
+        w = 0.0
+        if not inside:
+            dist = math.hypot(tx, ty)
+            w = 0.0 if dist == 0.0 else gain[g] / max(dist, 1e-12)
         out[ids[k], 0] = 0.0 + tx * w
         out[ids[k], 1] = 0.0 + ty * w

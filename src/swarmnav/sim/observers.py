@@ -22,7 +22,8 @@ import math
 import numba
 import numpy as np
 
-from swarmnav.geometry.ellipse_kernels import contains_one
+from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
+from swarmnav.geometry.ellipse_kernels import contains_one, goal_frames, in_frame
 
 #: Completion kinds, as the compiled observer takes them.
 GOAL_REGION, SETTLED = 0, 1
@@ -48,18 +49,31 @@ def observe_step(
     g = goals.shape[0]
     for q in range(g):
         missing[q] = 0
+    # The mean speed is needed only for a settled completion, once every group has arrived.
+    need_mean = check and kind != GOAL_REGION
+    for q in range(g):
+        need_mean = need_mean and arrived[q]
+    frames = goal_frames(goals)
+    slow2 = slow * slow
     slow_count = 0
     away = 0
     total_speed = 0.0
     for k in range(n):
         q = grp[k]
-        at_goal = contains_one(pos[k, 0], pos[k, 1], goals[q])
-        v = math.hypot(vel[k, 0], vel[k, 1])
-        total_speed += v
+        at_goal = in_frame(pos[k, 0], pos[k, 1], frames, q)
+        vx = vel[k, 0]
+        vy = vel[k, 1]
+        if need_mean:
+            total_speed += math.hypot(vx, vy)
         if not at_goal:
             missing[q] += 1
             away += 1
-            if v < slow:
+            # v < slow, with numpy.hypot's v: decided on the squares away from the threshold
+            # (their rounding is far below the margins), exactly near it.
+            v2 = vx * vx + vy * vy
+            if v2 < slow2 * (1.0 - 1e-9):
+                slow_count += 1
+            elif not v2 > slow2 * (1.0 + 1e-9) and math.hypot(vx, vy) < slow:
                 slow_count += 1
     congestion[0] += slow_count
     for q in range(g):
