@@ -60,8 +60,8 @@ def test_a_run_the_batch_leaves_undecided_is_run_again_alone(monkeypatch):
     sc = _scenarios()[:2]
     real = batch.Batch.run
 
-    def undecided_first(self):
-        status = real(self)
+    def undecided_first(self, cancel=None):
+        status = real(self, cancel)
         return [batch.UNDECIDED, *status[1:]]
 
     monkeypatch.setattr(batch.Batch, "run", undecided_first)
@@ -107,3 +107,50 @@ def test_sweep_bench_line(tmp_path):
     assert line["robot_steps_per_s"] == pytest.approx(line["robot_steps"] / line["wall_s"], 1e-3)
     one_line_error(swarmnav("bench", "--sweep", "--scenario", "arc"), "--sweep")
     one_line_error(swarmnav("bench", "--sweep", "--workers", "0"), "--workers")
+
+
+def _endless(n: int = 10):
+    # Without the hierarchy's forces the groups never arrive: a run far longer than any test.
+    dev, _ = load_scenario("deviation-2groups")
+    return resize_scenario(dev, n).with_overrides(method="abstraction-only", max_steps=10**8)
+
+
+def test_a_cancelled_batch_makes_no_run():
+    runs = batch.Batch()
+    worlds = [World(_endless()), World(_endless(12))]
+    for w in worlds:
+        w._add_to(runs)
+    assert runs.run(np.ones(1, dtype=np.int64)) == [batch.CANCELLED] * 2
+    assert all(w.step_count == 0 for w in worlds)
+    from swarmnav.world import Cancelled
+
+    with pytest.raises(Cancelled):
+        run_worlds([World(_endless())], np.ones(1, dtype=np.int64))
+
+
+def test_a_batch_stops_when_another_thread_cancels_it():
+    # The compiled loop holds no GIL and reads its flag every stretch of steps: a batch of
+    # endless runs on a thread ends once this thread sets it (the join's timeout only guards
+    # against a hang).
+    import threading
+
+    from swarmnav.world import Cancelled
+
+    cancel = np.zeros(1, dtype=np.int64)
+    worlds = [World(_endless()), World(_endless(12))]
+    raised = []
+
+    def go() -> None:
+        try:
+            run_worlds(worlds, cancel)
+        except Cancelled as exc:
+            raised.append(exc)
+
+    t = threading.Thread(target=go)
+    t.start()
+    t.join(0.3)  # the batch is running (this thread got the GIL back: it holds none)
+    assert t.is_alive()
+    cancel[0] = 1
+    t.join(60)
+    assert not t.is_alive()
+    assert len(raised) == 1

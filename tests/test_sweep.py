@@ -258,10 +258,12 @@ def test_kill_and_resume(tiny, pool_db, tmp_path):
 def test_workers_do_not_outlive_a_sweep_killed_with_sigkill(tiny, tmp_path):
     # Only the sweep itself is killed (not its process group): its pool's workers must see
     # it gone and exit on their own, not finish their run and wait on a pipe for ever.
+    # (--no-batch: batched runs like these are made on threads of the sweep, not in workers.)
     import psutil
 
     db = tmp_path / "orphans.sqlite"
-    cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "2"]
+    cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "2",
+           "--no-batch"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         while count_rows(db) < 1 and proc.poll() is None:
@@ -277,6 +279,90 @@ def test_workers_do_not_outlive_a_sweep_killed_with_sigkill(tiny, tmp_path):
         p.kill()
     assert not alive, f"{len(alive)} worker(s) alive 10 s after the sweep was killed"
     assert len(gone) == len(workers)
+
+
+def test_batched_runs_are_made_on_threads_of_the_sweep(tiny, pool_db, tmp_path, monkeypatch):
+    # pool_db's runs (batched, the default) were made on threads: no process pool at all, and
+    # the same rows as one by one in worker processes (test_batched_and_unbatched_...).
+    from concurrent.futures import ProcessPoolExecutor
+
+    from swarmnav.experiments import sweep
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("batched runs of small swarms need no worker process")
+
+    monkeypatch.setattr(sweep, "ProcessPoolExecutor", no_pool)
+    scenario, _ = load_scenario(tiny)
+    db = tmp_path / "threads.sqlite"
+    out = run_sweep(scenario, ROBOTS, SEEDS, METHODS, db, workers=2)
+    assert (out.ran, out.failures) == (12, [])
+    assert keyed(db) == keyed(pool_db)
+    # Unbatched runs still go to worker processes.
+    monkeypatch.setattr(sweep, "ProcessPoolExecutor", ProcessPoolExecutor)
+    seen = []
+    monkeypatch.setattr(sweep, "_iter_threads", lambda *a: seen.append(a) or iter(()))
+    run_sweep(scenario, [5], 1, ["coordinated"], tmp_path / "alone.sqlite", batched=False)
+    assert not seen
+
+
+def test_which_runs_go_on_threads(tiny):
+    from swarmnav.experiments.sweep import threadable
+    from swarmnav.sim.engine import PARALLEL_FROM
+
+    scenario, _ = load_scenario(tiny)
+    data = scenario.model_dump(mode="json")
+    assert threadable(data)
+
+    def changed(edit) -> bool:
+        d = json.loads(json.dumps(data))
+        edit(d)
+        return threadable(d)
+
+    # A swarm the engine runs on threads (its parallel kernels), the NumPy engine, another
+    # robot model, noise: each made in a worker process.
+    assert not changed(lambda d: d["groups"][0]["robots"].update(count=PARALLEL_FROM))
+    assert changed(lambda d: d["groups"][0]["robots"].update(count=PARALLEL_FROM - 4))
+    assert not changed(lambda d: d["simulation"].update(engine="reference"))
+    assert not changed(lambda d: d["groups"][1]["robots"].update(model="differential"))
+    assert not changed(lambda d: d["noise"].update(position=0.01))
+    assert not changed(lambda d: d["sensing"].update(dropout=0.1))
+
+
+def test_ctrl_c_stops_a_threaded_sweep_and_it_resumes(tmp_path):
+    # Endless runs (no hierarchy: the groups never arrive), batched on the sweep's threads:
+    # Ctrl-C must stop them half-way (their batch's cancel flag), store nothing of theirs and
+    # exit with 130; the join at exit would wait for ever otherwise (the timeout guards).
+    db = tmp_path / "ctrl-c.sqlite"
+    cmd = [
+        *CLI,
+        "sweep",
+        "deviation-2groups",
+        "--methods",
+        "abstraction-only",
+        "--robots",
+        "10,20",
+        "--seeds",
+        "2",
+        "--steps",
+        "100000000",
+        "--workers",
+        "2",
+        "--db",
+        str(db),
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # (see test_bad_input: a shell without job control starts children ignoring SIGINT)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    time.sleep(4)  # loading, then stepping
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert count_rows(db) == 0
+    assert integrity(db) == "ok"
 
 
 @pytest.mark.slow

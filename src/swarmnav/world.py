@@ -473,7 +473,11 @@ class World:
         return ax
 
 
-def run_worlds(worlds: list[World]) -> list[RunResult]:
+class Cancelled(Exception):
+    """``run_worlds`` was told to stop (its ``cancel`` was set): no result."""
+
+
+def run_worlds(worlds: list[World], cancel: np.ndarray | None = None) -> list[RunResult]:
     """Run every world to its end; the results in order, each what ``world.run()`` gives.
 
     The batchable worlds (``World.batchable``) run together, in one compiled call
@@ -481,12 +485,16 @@ def run_worlds(worlds: list[World]) -> list[RunResult]:
     run the compiled loop could not finish (``sim.batch.UNDECIDED``, ``BROKEN``), run alone.
     A batched run keeps no trajectory frames but its first and last (``recording()``); its
     series are whole; its ``wall_time_s`` is its share of the batch's time, by robot-steps.
+    ``cancel`` (``Batch.run``'s: an int64 array of one element another thread may set):
+    raises ``Cancelled`` once it is set, within a stretch of steps of the batched runs.
     """
     runs = batch.Batch()
     index = {id(w): w._add_to(runs) for w in worlds if w.batchable()}
     t0 = time.perf_counter()
-    status = runs.run()
+    status = runs.run(cancel)
     wall = time.perf_counter() - t0
+    if batch.CANCELLED in status:
+        raise Cancelled("the runs were cancelled")
     out: dict[int, RunResult] = {}
     for w in worlds:
         k = index.get(id(w))
@@ -500,6 +508,8 @@ def run_worlds(worlds: list[World]) -> list[RunResult]:
         r.metrics.update(w.metrics_of_time())
     results = []
     for w in worlds:
+        if cancel is not None and cancel[0]:
+            raise Cancelled("the runs were cancelled")
         if id(w) in out:
             results.append(out[id(w)])
         elif id(w) in index:  # left for Python: run it again, alone

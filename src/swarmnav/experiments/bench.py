@@ -473,7 +473,7 @@ def sweep_once(spec: str, robots: str, seeds: int, batched: bool, workers: int |
         "batched": batched,
         "busy": busy,
         "workers": workers or os.cpu_count(),
-        "wall_s": round(wall, 3),
+        "wall_s": round(wall, 6),  # (a tiny sweep takes milliseconds)
         "robot_steps": work,
         "steps": sum(r["steps"] for r in rows),
         "robot_steps_per_s": round(work / wall, 1),

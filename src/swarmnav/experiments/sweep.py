@@ -30,7 +30,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from contextlib import closing
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -321,16 +321,21 @@ def _failure(exc: BaseException) -> str:
 
 
 def run_tasks(
-    scenarios: list[dict[str, Any]], parent: int | None = None, batched: bool = True
+    scenarios: list[dict[str, Any]],
+    parent: int | None = None,
+    batched: bool = True,
+    cancel: Any = None,
 ) -> list[Outcome]:
     """Worker side: run resolved scenarios; one ``(metrics, None)`` or ``(None, error)`` each,
     in order. ``batched``: the runs the batch can take run together in one compiled call
     (``world.run_worlds``; the same metrics as alone but the wall times), the others alone;
-    else each alone (``run_task``). With ``parent``, the worker exits once the sweep is gone."""
+    else each alone (``run_task``). With ``parent``, the worker exits once the sweep is gone.
+    ``cancel`` (batched, on a thread of the sweep's process): ``run_worlds``' flag; once it is
+    set, raises ``world.Cancelled`` instead of finishing the runs."""
     if parent is not None:
         watch_parent(parent)
     _one_thread()
-    from swarmnav.world import World, run_worlds
+    from swarmnav.world import Cancelled, World, run_worlds
 
     if not batched:
         out: list[Outcome] = []
@@ -348,7 +353,9 @@ def run_tasks(
         except Exception as exc:
             errors[k] = _failure(exc)
     try:
-        results = dict(zip(worlds, run_worlds(list(worlds.values())), strict=True))
+        results = dict(zip(worlds, run_worlds(list(worlds.values()), cancel), strict=True))
+    except Cancelled:
+        raise
     except Exception:  # one run raised: run them one by one, to say which
         return run_tasks(scenarios, None, batched=False)
     return [(results[k].metrics, None) if k in results else (None, errors[k])
@@ -409,6 +416,57 @@ def _iter_processes(tasks: list[SweepTask], workers: int, batched: bool) -> Iter
         for p in list(getattr(ex, "_processes", {}).values()):
             p.terminate()
         ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+
+
+def threadable(scenario: dict[str, Any]) -> bool:
+    """Whether a run (a resolved scenario, as JSON data) is made on a thread of the sweep's own
+    process rather than in a worker process: a run the batch will take (``Batch.accepts``),
+    judged from the scenario alone: the fused numba engine, double integrators, no map, no
+    planned group, no noise nor limited sensing, and fewer robots than the engine runs on
+    threads from (``engine.PARALLEL_FROM``; so no parallel kernel ever runs on a pool's thread).
+    Its compiled loop releases the GIL (``sim.batch``), so such runs on threads use every core
+    as processes would, without starting, importing and loading the kernels in each."""
+    from swarmnav.sim.engine import uses_threads
+
+    groups = scenario["groups"]
+    robots = sum(g["robots"]["count"] for g in groups)
+    noise, sensing = scenario["noise"], scenario["sensing"]
+    return (scenario["simulation"]["engine"] == "numba" and scenario["map"] is None
+            and not uses_threads(robots)
+            and all(g["robots"]["model"] == "double_integrator" and not g["plan"]
+                    for g in groups)
+            and not any(noise.values()) and sensing["range"] is None
+            and not sensing["dropout"])  # fmt: skip
+
+
+def _iter_threads(tasks: list[SweepTask], workers: int) -> Iterator[TaskResult]:
+    # Batched runs on threads of this process (see ``threadable``): the same ``run_tasks`` as
+    # a worker process, each batch's results handed back as it finishes. On Ctrl-C (or if the
+    # consumer stops) the batches not started are dropped and those being made stop within a
+    # stretch of steps (their cancel flag, which the compiled loop reads): the threads end,
+    # nothing of theirs is stored, and nothing of this sweep outlives its process.
+    import numpy as np
+
+    cancel = np.zeros(1, dtype=np.int64)
+    ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="swarmnav-sweep")
+    try:
+        pending = {
+            ex.submit(run_tasks, [t.scenario for t in b], None, True, cancel): b
+            for b in task_batches(tasks, workers, True)
+        }
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                group = pending.pop(fut)
+                exc = fut.exception()
+                outcomes = fut.result() if exc is None else [(None, _failure(exc))] * len(group)
+                for task, (metrics, error) in zip(group, outcomes, strict=True):
+                    yield task, metrics, error
+    except BaseException:
+        cancel[0] = 1
+        ex.shutdown(wait=True, cancel_futures=True)
         raise
     ex.shutdown(wait=True)
 
@@ -477,7 +535,10 @@ def _run_batch(
     """Compute the claimed runs ``batch`` on the backend, storing each as it arrives."""
     if backend == "processes":
         n = min(workers or os.cpu_count() or 1, len(batch))
-        results = _iter_processes(batch, n, batched)
+        if batched and all(threadable(t.scenario) for t in batch):
+            results = _iter_threads(batch, n)
+        else:
+            results = _iter_processes(batch, n, batched)
     else:
         results = _iter_dask(batch, scheduler, dask_local, batched)
     # closing(): if storing fails or is interrupted, the pool stops at once.

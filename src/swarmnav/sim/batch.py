@@ -44,8 +44,10 @@ from swarmnav.sim.kernels import (
 )
 from swarmnav.sim.observers import nearest_in_own_group, series_counts
 
-#: A run's status after ``Batch.run``: made to its end, or left for the caller (see module).
+#: A run's status after ``Batch.run``: made to its end, or left for the caller (see module);
+#: or stopped half-way because the caller asked (``Batch.run``'s ``cancel``).
 DONE, UNDECIDED, BROKEN = RAN, AMBIGUOUS, INVALID
+CANCELLED = max(RAN, REBUILD, STRIDE, COMPLETED, AMBIGUOUS, INVALID) + 1
 #: Columns of a run's samples: robots inside their own ellipse, whose nearest neighbour is of
 #: their own group (-1 for a single robot), in their goal region, congested; the mean speed.
 SAMPLE_COLUMNS = ("inside", "nearest_own", "at_goal", "congested", "mean_speed")
@@ -140,9 +142,10 @@ def _sample(pos, vel, grp, ids, goals, slow, params, speed, out):  # pragma: no 
 @numba.njit(cache=True, error_model="numpy")
 def _run_one(
     r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken,
+    samples, taken, cancel,
 ):  # fmt: skip  # pragma: no cover - compiled
-    # Run r of the batch to its completion or max_steps, on views of its rows (see Batch.run).
+    # Run r of the batch to its completion or max_steps, on views of its rows (see Batch.run);
+    # CANCELLED as soon as cancel[0] is set (looked at every stretch of steps).
     a, b = ro[r], ro[r + 1]
     g0, g1_ = go[r], go[r + 1]
     n = b - a
@@ -191,6 +194,8 @@ def _run_one(
     speed = np.zeros(n)
     fs, ist = fstate[r], istate[r]
     while ist[0] < max_steps:
+        if cancel[0]:
+            return CANCELLED
         lists = (start, cell, order, nx, ny, size, verlet[0], verlet[3], verlet[1])
         scratch = scratch[:5] + (row_gap,) + scratch[6:]  # noqa: RUF005 (numba)
         _, why = run_steps(max_steps - ist[0], robots, lists, scratch, limits, fs, ist, groups,
@@ -216,14 +221,18 @@ def _run_one(
     return DONE
 
 
-@numba.njit(cache=True, error_model="numpy")
+# nogil: a sweep makes its batches on threads of one process (``experiments.sweep``), each
+# thread in here at once; the loop touches only its own batch's arrays.
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _run_all(
     ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken, status,
+    samples, taken, status, cancel,
 ):  # fmt: skip  # pragma: no cover - compiled
     for r in range(ro.shape[0] - 1):
-        status[r] = _run_one(r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate,
-                             istate, congestion, samples, taken)  # fmt: skip
+        status[r] = CANCELLED if cancel[0] else _run_one(
+            r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate,
+            congestion, samples, taken, cancel,
+        )  # fmt: skip
 
 
 class Batch:
@@ -256,9 +265,14 @@ class Batch:
         self._runs.append((sim, observer, int(stride), bool(stop), int(max_steps)))
         return len(self._runs) - 1
 
-    def run(self) -> list[int]:
+    def run(self, cancel: np.ndarray | None = None) -> list[int]:
         """Make every step of every run in one compiled call; returns each run's status:
-        ``DONE``, or ``UNDECIDED`` / ``BROKEN`` for a run to make alone (see the module)."""
+        ``DONE``, or ``UNDECIDED`` / ``BROKEN`` for a run to make alone (see the module).
+        ``cancel``: an int64 array of one element that another thread may set to stop the
+        batch within a stretch of steps (the compiled call holds no GIL): the runs not made to
+        their end are ``CANCELLED``, and hold nothing to hand back."""
+        if cancel is None:
+            cancel = np.zeros(1, dtype=np.int64)
         if not self._runs:
             return []
         packed = [self._pack(*run) for run in self._runs]
@@ -281,7 +295,7 @@ class Batch:
             tuple(cat[k] for k in _GROUP_VECTORS), (cat["n_wp"], cat["idx"], cat["group_done"]),
             cat["arrived"], cat["run_floats"].reshape(nr, -1).T.copy(),
             cat["run_ints"].reshape(nr, -1).T.copy(), fstate, istate, cat["congestion"],
-            cat["samples"], taken, status,
+            cat["samples"], taken, status, cancel,
         )  # fmt: skip
         _run_all(*args)
         self._result = (ro, go, so, cat, fstate, istate, taken)
@@ -340,5 +354,5 @@ class Batch:
         return (None if done < 0 else done), cat["samples"][so[k] : so[k] + taken[k]]
 
 
-__all__ = ["BROKEN", "DONE", "MAX_ROBOTS", "SAMPLE_COLUMNS", "UNDECIDED", "Batch",
+__all__ = ["BROKEN", "CANCELLED", "DONE", "MAX_ROBOTS", "SAMPLE_COLUMNS", "UNDECIDED", "Batch",
            "pairwise_sum"]  # fmt: skip
