@@ -53,7 +53,7 @@ def bench(
         ),
     ] = False,
     workers: Annotated[
-        int | None, typer.Option(help="With --sweep: worker processes (default: CPU count).")
+        int | None, typer.Option(help="With --sweep: workers (default: CPU count).")
     ] = None,
     compare_unbatched: Annotated[
         bool,

@@ -87,7 +87,11 @@ def sweep(
         "results.sqlite"
     ),
     workers: Annotated[
-        int | None, typer.Option(help="Local worker processes (default: CPU count).")
+        int | None,
+        typer.Option(
+            help="Local workers (default: CPU count): threads for batched runs of small "
+            "swarms, else processes."
+        ),
     ] = None,
     scheduler: Annotated[
         str | None, typer.Option(help="Run on a dask cluster: tcp://HOST:PORT.")

@@ -575,7 +575,8 @@ def run_sweep(
 ) -> SweepOutcome:
     """Run the combinations not yet in ``db``; store each as it finishes.
 
-    ``backend="processes"``: a local process pool of ``workers`` (default: the CPU count).
+    ``backend="processes"``: ``workers`` local workers (default: the CPU count): threads of
+    this process when every run is batched and ``threadable``, else a process pool.
     ``backend="dask"`` (implied by ``scheduler`` or ``dask_local``): an existing cluster at
     ``scheduler`` (``tcp://host:port``; its workers need swarmnav installed and one thread each)
     or a ``LocalCluster`` of ``dask_local`` single-threaded worker processes.
