@@ -328,7 +328,7 @@ def test_which_runs_go_on_threads(tiny):
     assert not changed(lambda d: d["sensing"].update(dropout=0.1))
 
 
-def test_ctrl_c_stops_a_threaded_sweep_and_it_resumes(tmp_path):
+def test_ctrl_c_stops_a_threaded_sweep_at_once(tmp_path):
     # Endless runs (no hierarchy: the groups never arrive), batched on the sweep's threads:
     # Ctrl-C must stop them half-way (their batch's cancel flag), store nothing of theirs and
     # exit with 130; the join at exit would wait for ever otherwise (the timeout guards).
