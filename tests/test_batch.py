@@ -56,6 +56,15 @@ def test_batched_runs_equal_runs_alone(both):
     assert a.metrics["wall_time_s"] > 0
 
 
+def test_the_batch_and_a_run_alone_compile_one_run_steps(both):
+    # Both paths call the engine's compiled loop with the same argument types: a second
+    # signature (constants typed as literals in the batch) made numba cache a library that
+    # crashed when a later process loaded it.
+    from swarmnav.sim import kernels
+
+    assert len(kernels.run_steps.signatures) == 1
+
+
 def test_a_run_the_batch_leaves_undecided_is_run_again_alone(monkeypatch):
     sc = _scenarios()[:2]
     real = batch.Batch.run

@@ -159,8 +159,14 @@ def _run_one(
     n_wp, idx, group_done = gi[0][g0:g1_], gi[1][g0:g1_], gi[2][g0:g1_]
     ng = g1_ - g0
     hook = np.zeros((ng, 2))
+    # Flags made at run time, not written as constants: typed bool, not Literal[bool], so
+    # run_steps has the engine's signature. With two signatures, one compiled in a process
+    # that had the other's callees from numba's cache, numba cached a library that crashed
+    # when loaded (a sweep, then two runs of different scenarios).
+    yes = ro.shape[0] > 0
+    no = not yes
     groups = (
-        table, params, rates, wp[g0:g1_], n_wp, idx, v[0], v[1], arrived[g0:g1_], hook, False,
+        table, params, rates, wp[g0:g1_], n_wp, idx, v[0], v[1], arrived[g0:g1_], hook, no,
         v[2], rn[3, r] != 0, np.zeros((ng, 2)), v[3], v[4], v[5], v[6], v[7], v[8], v[9],
         v[10], v[11], v[12], v[13], v[14], np.empty((ng, 5)), np.empty((ng, 5)),
     )  # fmt: skip
@@ -171,7 +177,7 @@ def _run_one(
     stride = rn[1, r]
     stop = rn[2, r] != 0
     limits = (rf[0, r], rf[1, r], rf[2, r], rf[3, r], rf[4, r], rf[5, r], rn[0, r], stride,
-              stop, np.int64(CHUNK), True, False)  # fmt: skip
+              stop, np.int64(CHUNK), yes, no)  # fmt: skip
     max_steps = rn[6, r]
     reach = rf[9, r]
     # The engine's scratch as a new engine has it; the lists are made by the first rebuild.
