@@ -403,14 +403,7 @@ def _iter_processes(tasks: list[SweepTask], workers: int, batched: bool) -> Iter
             ex.submit(run_tasks, [t.scenario for t in b], None, batched): b
             for b in task_batches(tasks, workers, batched)
         }
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                group = pending.pop(fut)
-                exc = fut.exception()
-                outcomes = fut.result() if exc is None else [(None, _failure(exc))] * len(group)
-                for task, (metrics, error) in zip(group, outcomes, strict=True):
-                    yield task, metrics, error
+        yield from _as_finished(pending)
     except BaseException:
         # Interrupted (Ctrl-C, or the consumer stopped): do not wait for the runs in flight.
         for p in list(getattr(ex, "_processes", {}).values()):
@@ -418,6 +411,19 @@ def _iter_processes(tasks: list[SweepTask], workers: int, batched: bool) -> Iter
         ex.shutdown(wait=False, cancel_futures=True)
         raise
     ex.shutdown(wait=True)
+
+
+def _as_finished(pending: dict[Any, list[SweepTask]]) -> Iterator[TaskResult]:
+    """Each batch's runs ``(task, metrics, error)`` as its future finishes (``pending``: the
+    futures of ``run_tasks`` and their batches; emptied); a batch that raised fails each run."""
+    while pending:
+        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in done:
+            group = pending.pop(fut)
+            exc = fut.exception()
+            outcomes = fut.result() if exc is None else [(None, _failure(exc))] * len(group)
+            for task, (metrics, error) in zip(group, outcomes, strict=True):
+                yield task, metrics, error
 
 
 def threadable(scenario: dict[str, Any]) -> bool:
@@ -456,14 +462,7 @@ def _iter_threads(tasks: list[SweepTask], workers: int) -> Iterator[TaskResult]:
             ex.submit(run_tasks, [t.scenario for t in b], None, True, cancel): b
             for b in task_batches(tasks, workers, True)
         }
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                group = pending.pop(fut)
-                exc = fut.exception()
-                outcomes = fut.result() if exc is None else [(None, _failure(exc))] * len(group)
-                for task, (metrics, error) in zip(group, outcomes, strict=True):
-                    yield task, metrics, error
+        yield from _as_finished(pending)
     except BaseException:
         cancel[0] = 1
         ex.shutdown(wait=True, cancel_futures=True)
