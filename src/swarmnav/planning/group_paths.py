@@ -106,15 +106,16 @@ def scenario_planner(
     checker: ValidityChecker,
     world: Map,
     seed: int,
-    time_limit: float | str | None = "planning",
     vertices: int | None = None,
+    clock: bool = True,
 ) -> Planner:
-    """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``, given
-    ``time_limit`` seconds (``"planning"``: ``planning.time_limit``; None: no clock, for the
-    PRM only, bounded by its vertices) and at most ``vertices`` roadmap vertices (None:
-    ``planning.vertices``)."""
+    """The planner ``planning`` asks for, on ``space`` with ``checker`` over ``world``, with at
+    most ``vertices`` roadmap vertices (None: ``planning.vertices``) and
+    ``planning.time_limit`` seconds; without ``clock``, the PRM has no time limit, only its
+    vertices (so its path is the same however busy the machine; OMPL planners keep the
+    limit, which is all they have)."""
     p = planning
-    limit = p.time_limit if time_limit == "planning" else time_limit
+    limit = p.time_limit if clock or p.planner != "prm" else None
     n = p.vertices if vertices is None else vertices
     return make_planner(p.planner, space, checker, vertices=n, k=p.k,
                         resolution=p.resolution, time_limit=limit, seed=seed,

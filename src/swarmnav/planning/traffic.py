@@ -489,11 +489,9 @@ class Traffic:
                 self.stats.plans_ruled_out += 1
                 return None
         checker = make_checker(space, world, float(self.margins[g]))
-        prm = p.planner == "prm"
         planner = scenario_planner(
             p, space, checker, world, sc.simulation.seed + 1000 * self._plans,
-            time_limit=None if prm else p.time_limit,
-            vertices=min(p.vertices, self.config.replan_vertices),
+            vertices=min(p.vertices, self.config.replan_vertices), clock=False,
         )  # fmt: skip
         try:
             res = planner.plan(PlanningProblem(start, goal))
