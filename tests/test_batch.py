@@ -119,9 +119,11 @@ def test_sweep_bench_line(tmp_path):
 
 
 def _endless(n: int = 10):
-    # Without the hierarchy's forces the groups never arrive: a run far longer than any test.
-    dev, _ = load_scenario("deviation-2groups")
-    return resize_scenario(dev, n).with_overrides(method="abstraction-only", max_steps=10**8)
+    # Without the hierarchy's forces, and as in the paper (no return term, no waiting, no
+    # safety layer), the crowds push each other out of their ellipses and the groups never
+    # arrive: a run far longer than any test.
+    paper = resize_scenario(load_scenario("deviation-2groups")[0], n).as_in_the_paper()
+    return paper.with_overrides(method="abstraction-only", max_steps=10**8)
 
 
 def test_a_cancelled_batch_makes_no_run():

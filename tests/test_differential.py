@@ -214,9 +214,10 @@ def test_uncoordinated_epucks_reach_their_goal():
 
 def test_double_integrator_runs_are_unchanged():
     # Reference values of the unchanged engine (computed before robot models existed): the
-    # default path must not move a bit.
+    # default path must not move a bit. (The hash covers every field with its default: it
+    # changed when the safety layer, the return term and the group's wait were added.)
     m = swarmnav.make("deviation-2groups", max_steps=400, engine="reference").run().metrics
-    assert m["scenario_hash"] == "d65609c2b3a9ee73"
+    assert m["scenario_hash"] == "6b5564eb611b6187"
     w = swarmnav.make("deviation-2groups", max_steps=400)
     assert type(w.engine).__name__ == "Simulator"
     m2 = w.run().metrics

@@ -512,7 +512,8 @@ def test_compiled_stretches_of_steps_equal_single_steps():
     b = Simulator(_copy_state(state), Controller(specs), Simulation(dt=0.05))
     g = state.n_groups
     observer = (state.params.copy(), 0.03, np.zeros(g, np.int64), np.full(g, -1, np.int64),
-                np.zeros(1, np.int64), 0, 0.05, 0.95)  # fmt: skip
+                np.zeros(1, np.int64), 0, 0.05, 0.95, np.zeros(state.n_robots, np.int64),
+                np.zeros(state.n_robots, np.int64))  # fmt: skip
     made, why, _ = a.run_compiled(37, observer, 10**9, False, None)
     assert (made, why) == (37, RAN)
     made, why, _ = a.run_compiled(50, observer, 20, False, None)

@@ -22,6 +22,7 @@ import traceback
 from pathlib import Path
 
 import pytest
+import yaml
 
 from _util import TINY
 from swarmnav.experiments.store import ResultStore
@@ -333,10 +334,15 @@ def test_ctrl_c_stops_a_threaded_sweep_at_once(tmp_path):
     # Ctrl-C must stop them half-way (their batch's cancel flag), store nothing of theirs and
     # exit with 130; the join at exit would wait for ever otherwise (the timeout guards).
     db = tmp_path / "ctrl-c.sqlite"
+    # As in the paper (no return term, no waiting, no safety layer): abstraction-only runs
+    # lose their robots and never complete.
+    paper = tmp_path / "paper.yaml"
+    paper.write_text(yaml.safe_dump(load_scenario("deviation-2groups")[0].as_in_the_paper()
+                                    .model_dump(mode="json")))  # fmt: skip
     cmd = [
         *CLI,
         "sweep",
-        "deviation-2groups",
+        str(paper),
         "--methods",
         "abstraction-only",
         "--robots",

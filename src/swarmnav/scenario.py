@@ -177,6 +177,9 @@ class RobotGains(Strict):
     gamma: Annotated[float, Field(gt=0, le=LARGE)] = 4.0  # 1 / (wall thickness)^2
     delta: Annotated[float, Field(gt=0, le=1e4)] = 0.6  # repulsion range (centre to centre)
     k_rep: Annotated[float, Field(ge=0, le=LARGE)] = 0.01  # repulsion gain
+    # The return term: a robot outside its ellipse comes back at up to this speed (m/s; None:
+    # twice the abstraction's max_speed; 0: off, as in the paper). See docs/method.md.
+    return_speed: Annotated[float, Field(ge=0, le=LARGE)] | None = None
 
 
 class AbstractionGains(Strict):
@@ -196,6 +199,9 @@ class AbstractionGains(Strict):
     hold: Annotated[float, Field(ge=0, le=LARGE)] = 0.0  # seconds at each waypoint
     k3: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # eq. 7: gain of the congestion forces D
     max_group_accel: Annotated[float, Field(gt=0, le=LARGE)] = 1.0  # limit of k3 * sum D
+    # Below this fraction of its robots inside its ellipse the abstraction slows, and stops
+    # at twice the deficit (0: never waits, as in the paper).
+    cohesion_wait: Annotated[float, Field(ge=0, le=0.99)] = 0.9
 
 
 class Group(Strict):
@@ -315,6 +321,21 @@ class Simulation(Strict):
     stop_on_completion: bool = True
 
 
+class Safety(Strict):
+    """The safety layer on the robots' velocity commands (``swarmnav.control.safety``): every
+    pair within ``delta`` keeps at least ``r_i + r_j + 2 margin`` apart, a step closing at most
+    ``rate`` of the gap left, braking at ``brake`` m/s^2 at most (None: the robots'
+    ``simulation.max_accel``). ``latency`` (seconds) is what a real fleet adds between a pose
+    and the command it causes taking effect (the ROS 2 bridge's ``--latency`` overrides it).
+    ``enabled: false`` leaves eq. 4's commands as they are (the paper)."""
+
+    enabled: bool = True
+    rate: Annotated[float, Field(gt=0, le=1)] = 0.2
+    brake: Annotated[float, Field(ge=0, le=LARGE)] | None = None
+    margin: Annotated[float, Field(ge=0, le=MAX_EXTENT)] = 0.0
+    latency: Annotated[float, Field(ge=0, le=10)] = 0.0
+
+
 class Noise(Strict):
     """Noise on the robots (all off by default; seeded from ``simulation.seed``).
 
@@ -353,6 +374,8 @@ class Completion(Strict):
     speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
     goal_scale: Annotated[float, Field(gt=0, le=LARGE)] = 1.0
     congestion_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.03
+    # A robot outside its group's ellipse for longer than this (seconds) is stranded.
+    stranded_time: Annotated[float, Field(gt=0, le=LARGE)] = 10.0
 
 
 class Traffic(Strict):
@@ -395,6 +418,7 @@ class Scenario(Strict):
     completion: Completion = Completion()
     noise: Noise = Noise()
     sensing: Sensing = Sensing()
+    safety: Safety = Safety()
     traffic: Traffic = Traffic()
 
     @model_validator(mode="after")
@@ -405,6 +429,17 @@ class Scenario(Strict):
         if any(g.plan for g in self.groups) and self.map is None:
             raise ValueError("groups with plan: true need a map (obstacles or grid)")
         return self
+
+    def as_in_the_paper(self) -> Scenario:
+        """A copy with swarmnav's departures that keep a swarm whole turned off: no return
+        term (``gains.return_speed: 0``), no waiting for robots left behind
+        (``controller.cohesion_wait: 0``) and no safety layer (``safety.enabled: false``)."""
+        data = self.model_dump(mode="json")
+        for g in data["groups"]:
+            g["gains"]["return_speed"] = 0.0
+            g["controller"]["cohesion_wait"] = 0.0
+        data["safety"]["enabled"] = False
+        return Scenario.model_validate(data)
 
     def with_overrides(self, method: str | None = None, **simulation: Any) -> Scenario:
         """A copy with the method and some ``simulation`` fields replaced (validated again;

@@ -153,9 +153,14 @@ class World:
         c = scenario.completion
         kind = GOAL_REGION if c.kind == "goal_region" else SETTLED
         #: observe_step's arguments: what is measured after a step, kept in place.
+        n = self.engine.n_robots
+        #: Per robot: the steps outside its ellipse without a break, and the longest spell.
+        self._outside = np.zeros(n, dtype=np.int64)
+        self._longest_outside = np.zeros(n, dtype=np.int64)
         self._observer = (goals, float(c.congestion_speed),
                           np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
-                          float(c.speed), float(c.cohesion))  # fmt: skip
+                          float(c.speed), float(c.cohesion), self._outside,
+                          self._longest_outside)  # fmt: skip
         self.obstacle_contacts = 0
         #: Several groups on a map: free space and deadlocks (planning.traffic).
         self.traffic: Traffic | None = None
@@ -272,13 +277,13 @@ class World:
         """This step's observations by ``observe_step``, on the fused engine's own arrays."""
         eng = self.engine
         eng.sync()  # the obstacles' contact pass may have moved robots through eng.state
-        pos, vel, grp, _ = eng.slots()
-        goals, slow, missing, done, congestion, kind, speed, cohesion = self._observer
+        pos, vel, grp, ids = eng.slots()
+        goals, slow, missing, done, congestion, kind, speed, cohesion, out, longest = self._observer
         step = eng.step_count
         found = observe_step(
             pos, vel, grp, goals, slow, missing, done, step, congestion,
             self.completion_step is None, kind, speed, cohesion, self.controller.arrived,
-            self.controller.params,
+            self.controller.params, ids, out, longest,
         )  # fmt: skip
         if step % self.scenario.simulation.record_stride == 0:
             self._sample_compiled()
@@ -294,6 +299,10 @@ class World:
         step = eng.step_count
         positions = eng.state.positions
         at_goal = in_goal(positions, self._robot_goals)
+        e = self.controller.params[self._group]
+        out = ~contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+        self._outside[:] = np.where(out, self._outside + 1, 0)
+        np.maximum(self._longest_outside, self._outside, out=self._longest_outside)
         v = eng.state.velocities
         speed = np.hypot(v[:, 0], v[:, 1])
         congested = (speed < c.congestion_speed) & ~at_goal
@@ -410,7 +419,11 @@ class World:
             "min_pair_distance": None if math.isinf(min_d) else min_d,
             "robot_radius": float(radii[0]) if len(radii) == 1 else [float(r) for r in radii],
             "contacts": eng.contacts,
+            "contact_corrections": eng.contact_corrections,
             "unresolved_overlaps": eng.unresolved_overlaps,
+            "safety_changes": getattr(eng, "safety_changes", 0),
+            "safety_unmet": getattr(eng, "safety_unmet", 0),
+            **self.stranded_metrics(),
             # Inside the own group's ellipse; undefined without an abstraction.
             "cohesion": None if uncoordinated else eng.cohesion(),
             "coherence": coherence(st.positions, st.group),
@@ -434,6 +447,18 @@ class World:
             "dt": sc.simulation.dt,
             "engine": sc.simulation.engine,
         }
+
+    def stranded_metrics(self) -> dict[str, Any]:
+        """``stranded_robots``: the robots that have been outside their own ellipse for longer
+        than ``completion.stranded_time`` without a break, at any time of the run;
+        ``max_time_outside_s``: the longest such spell of any robot (None without an
+        abstraction, where the ellipses do not move)."""
+        if self.scenario.method == "uncoordinated":
+            return {"stranded_robots": None, "max_time_outside_s": None}
+        limit = self.scenario.completion.stranded_time
+        spell = self._longest_outside * self.dt
+        return {"stranded_robots": int(np.count_nonzero(spell > limit)),
+                "max_time_outside_s": float(spell.max(initial=0))}  # fmt: skip
 
     def metrics_of_time(self) -> dict[str, Any]:
         """The metrics that measure time: ``wall_time_s`` (the time spent stepping) and

@@ -107,6 +107,16 @@ def ros2(
             "default: the group's robots.offset).",
         ),
     ] = None,
+    actuation_lag: Annotated[
+        float | None,
+        typer.Option(
+            "--actuation-lag",
+            min=0.0,
+            max=10.0,
+            help="Seconds before a command takes effect on the robots, for the safety layer "
+            "(default: the scenario's safety.latency, or 0.1 where that is 0).",
+        ),
+    ] = None,
     robots: RobotsOpt = None,
     name_pattern: PatternOpt = "robot{i}",
     odom_topic: OdomOpt = "/{robot}/odom",
@@ -123,7 +133,7 @@ def ros2(
 
     opts = BridgeOptions(rate=rate, timeout=timeout, max_speed=max_speed, drive=drive,
                          lookahead=lookahead, frame_id=frame_id, odom_pattern=odom_topic,
-                         cmd_pattern=cmd_topic)  # fmt: skip
+                         cmd_pattern=cmd_topic, actuation_lag=actuation_lag)  # fmt: skip
     run_bridge(sc, names, opts, duration)
 
 

@@ -26,10 +26,21 @@ def _clip_norm(x, y, limit):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, error_model="numpy")
+def wait_factor(coherence, cohesion_wait):  # pragma: no cover - compiled
+    """The factor on a group's speed limit while its robots fall behind: 1 at a coherence
+    (fraction inside) of ``cohesion_wait`` or more, down linearly to 0 at
+    ``2 cohesion_wait - 1`` (a deficit as large again as the robots the threshold lets go);
+    always 1 when ``cohesion_wait <= 0`` (the paper: the abstraction never waits)."""
+    if cohesion_wait <= 0.0 or coherence >= cohesion_wait:
+        return 1.0
+    return max(0.0, 1.0 - (cohesion_wait - coherence) / (1.0 - cohesion_wait))
+
+
+@numba.njit(cache=True, error_model="numpy")
 def advance_groups(
     params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3, congestion,
     dev, kp, kd, max_accel, max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol,
-    shape_tol, pass_factor, speed_tol, dt, p_out, r_out,
+    shape_tol, pass_factor, speed_tol, coherence, cohesion_wait, dt, p_out, r_out,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every group's abstraction step and waypoint bookkeeping, in one compiled loop.
 
@@ -38,6 +49,9 @@ def advance_groups(
     equal to the NumPy form). The new configurations and rates go to ``p_out`` and ``r_out``;
     the waypoint bookkeeping (``idx``, ``hold_left``, ``arrived``) is updated in place. False if
     the congestion term met an invalid ellipse.
+
+    ``coherence`` (G,): each group's fraction of robots inside its ellipse; a group below its
+    ``cohesion_wait`` (> 0) has its centre's speed limit scaled by ``wait_factor``.
     """
     if congestion:
         if not deviation_forces_into(params, k3, dev):
@@ -73,7 +87,7 @@ def advance_groups(
         v2 = rates[g, 2] + a2 * dt
         v3 = rates[g, 3] + a3 * dt
         v4 = rates[g, 4] + a4 * dt
-        v0, v1 = _clip_norm(v0, v1, max_speed[g])
+        v0, v1 = _clip_norm(v0, v1, max_speed[g] * wait_factor(coherence[g], cohesion_wait[g]))
         v2 = min(max(v2, -max_ang[g]), max_ang[g])
         v3 = min(max(v3, -max_shape[g]), max_shape[g])
         v4 = min(max(v4, -max_shape[g]), max_shape[g])

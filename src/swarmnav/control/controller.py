@@ -33,14 +33,16 @@ from swarmnav.control.abstraction import (
     integrate_abstraction,
     pd_accel,
 )
-from swarmnav.control.abstraction_kernels import advance_groups
+from swarmnav.control.abstraction_kernels import advance_groups, wait_factor
 from swarmnav.control.group_kernels import deviation_forces
 from swarmnav.control.robot import SensedPairs, goal_seeking, robot_control_reference
 from swarmnav.control.robot_kernels import group_table, robot_control
+from swarmnav.control.safety import safe_velocities
+from swarmnav.geometry.ellipse import contains
 from swarmnav.scenario import METHODS, Group
 
 if TYPE_CHECKING:
-    from swarmnav.scenario import Scenario
+    from swarmnav.scenario import Safety, Scenario
 
 FloatArray = NDArray[np.float64]
 
@@ -70,6 +72,13 @@ class Controller:
     arrays after each ``advance`` (one kept from before does not change under its holder).
     ``group_hook(controller) -> (G, 2)`` adds a force of your own to every group's centre (with
     eq. 7's term, before the ``max_group_accel`` limit).
+
+    ``safety`` (``swarmnav.scenario.Safety``; None: off): the safety layer's settings, for
+    ``safe_velocities`` and the engines; ``max_accel`` is the robots' acceleration limit,
+    the safety layer's deceleration when ``safety.brake`` is not given. ``coherence`` ``(G,)``
+    holds each group's fraction of robots inside its ellipse as last measured (by
+    ``commands`` or an engine); a group below its ``cohesion_wait`` slows down (see
+    ``abstraction_kernels.wait_factor``).
     """
 
     def __init__(
@@ -79,6 +88,8 @@ class Controller:
         goal_scale: float = 1.0,
         engine: str = "numba",
         group_hook: GroupHook | None = None,
+        safety: Safety | None = None,
+        max_accel: float = 0.0,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
@@ -99,6 +110,21 @@ class Controller:
         self.delta = np.array([x.delta for x in gains], dtype=float)
         self.k_rep = np.array([x.k_rep for x in gains], dtype=float)
         ab = [x.controller for x in g]
+        #: The return term's gain per group (``control.robot``): ``k2`` times the speed at
+        #: which a robot outside its ellipse comes back (``gains.return_speed``, by default
+        #: twice its abstraction's ``max_speed``; 0: off).
+        self.k_return = np.array(
+            [x.k2 * (2.0 * a.max_speed if x.return_speed is None else x.return_speed)
+             for x, a in zip(gains, ab, strict=True)], dtype=float,
+        )  # fmt: skip
+        self.cohesion_wait = np.array([a.cohesion_wait for a in ab], dtype=float)
+        self.coherence = np.ones(len(g))
+        self.safety = safety
+        on = safety is not None and safety.enabled
+        brake = 0.0 if not on else (max_accel if safety.brake is None else safety.brake)
+        self.safety_rate = np.full(len(g), safety.rate if on else 0.0)
+        self.safety_brake = np.full(len(g), brake)
+        self.safety_margin = np.full(len(g), safety.margin if on else 0.0)
         self.kp = np.array([a.kp for a in ab], dtype=float)
         self.kd = np.array([a.kd for a in ab], dtype=float)
         self.max_speed = np.array([a.max_speed for a in ab], dtype=float)
@@ -151,7 +177,9 @@ class Controller:
         #: The ``(G, 13)`` table of the ellipses and eq. 4's gains the compiled kernels read
         #: (``robot_kernels.group_table``); an engine refreshes its ellipse columns each step.
         self.table = group_table(self.params, self.k1, self.k2, self.gamma, self.delta,
-                                 self.k_rep)  # fmt: skip
+                                 self.k_rep, k_return=self.k_return,
+                                 safety_rate=self.safety_rate, safety_brake=self.safety_brake,
+                                 safety_margin=self.safety_margin)  # fmt: skip
         self._dev = np.zeros((len(g), 2))
         self._no_hook = np.zeros((len(g), 2))
         self._no_k3 = np.zeros(len(g))  # stands for k3 when the term is off (one compiled form)
@@ -164,6 +192,8 @@ class Controller:
             scenario.method,
             goal_scale=scenario.completion.goal_scale,
             engine=scenario.simulation.engine,
+            safety=scenario.safety,
+            max_accel=scenario.simulation.max_accel,
         )
 
     # -- parameters ----------------------------------------------------------------------------
@@ -245,12 +275,15 @@ class Controller:
             raise ValueError(f"group must be in 0 .. {self.n_groups - 1}")
         args = (pos, vel, grp, rad, self.params, self.k1, self.k2, self.gamma, self.delta,
                 self.k_rep)  # fmt: skip
+        k_ret = self.k_return
         if sensed is not None:
-            u, min_d, gap = robot_control_reference(*args, sensed=sensed)
+            u, min_d, gap = robot_control_reference(*args, sensed=sensed, k_return=k_ret)
         elif self.engine == "reference":
-            u, min_d, gap = robot_control_reference(*args)
+            u, min_d, gap = robot_control_reference(*args, k_return=k_ret)
         else:
-            u, min_d, gap = robot_control(*args, serial=len(pos) < SERIAL_COMMANDS_BELOW)
+            u, min_d, gap = robot_control(*args, serial=len(pos) < SERIAL_COMMANDS_BELOW,
+                                          k_return=k_ret)  # fmt: skip
+        self.measure_coherence(pos, grp)
         self.last_min_pair_distance, self.last_min_intergroup_gap = min_d, gap
         # The terms are summed first, then added (the order the fused engine adds them in).
         terms = []
@@ -261,6 +294,50 @@ class Controller:
         if terms:
             u += sum(terms)
         return u
+
+    def measure_coherence(self, positions: FloatArray, group: NDArray[np.int64]) -> None:
+        """Set ``coherence`` from the robots at ``positions`` of groups ``group``: each group's
+        fraction inside its current ellipse (1.0 for a group with no robot given)."""
+        e = self.params[group]
+        inside = contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+        size = np.bincount(group, minlength=self.n_groups)
+        count = np.bincount(group, weights=inside, minlength=self.n_groups)
+        self.coherence = np.where(size > 0, count / np.maximum(size, 1), 1.0)
+
+    def safe_velocities(
+        self,
+        positions: ArrayLike,
+        velocities: ArrayLike,
+        group: ArrayLike,
+        radius: ArrayLike,
+        preferred: ArrayLike,
+        dt: float,
+        *,
+        latency: float = 0.0,
+        max_speed: float = 0.0,
+        max_accel: float = 0.0,
+    ) -> tuple[FloatArray, NDArray[np.bool_], int]:
+        """The safety layer (``control.safety.safe_velocities``) with this controller's
+        settings: the velocities nearest to ``preferred`` ``(N, 2)`` that keep every pair of
+        robots within ``delta`` of each other apart over the next ``dt`` (``radius``: the
+        discs to keep apart, e.g. a differential drive's body radius plus its offset). Returns
+        ``(velocities, infeasible, changed)``; ``preferred`` unchanged when the layer is off."""
+        pref = np.array(preferred, dtype=np.float64).reshape(-1, 2)
+        grp = np.asarray(group, dtype=np.int64)
+        if not np.any(self.safety_rate[grp] > 0):
+            return pref, np.zeros(len(pref), dtype=bool), 0
+        rad = np.broadcast_to(np.asarray(radius, dtype=float), len(pref))
+        # The pairs within delta, and farther where the robots can close more than the gap
+        # in a step and its latency (a slow fleet's commands).
+        closing = 2.0 * (max_speed if max_speed > 0 else float(np.abs(pref).max(initial=0)))
+        reach = np.maximum(self.delta[grp], 2.0 * rad.max(initial=0.0)
+                           + 2.0 * self.safety_margin[grp] + closing * (dt + latency))  # fmt: skip
+        return safe_velocities(
+            positions, velocities, rad, pref, dt, reach=reach,
+            rate=self.safety_rate[grp], brake=self.safety_brake[grp],
+            margin=self.safety_margin[grp], latency=latency, max_speed=max_speed,
+            max_accel=max_accel,
+        )  # fmt: skip
 
     # -- the groups ----------------------------------------------------------------------------
     def group_accel(self) -> FloatArray:
@@ -296,8 +373,10 @@ class Controller:
 
     def _advance_numpy(self, dt: float) -> None:
         a = self.group_accel()
+        wait = np.array([wait_factor(c, w) for c, w in zip(self.coherence, self.cohesion_wait,
+                                                           strict=True)])  # fmt: skip
         self.params, self.rates = integrate_abstraction(
-            self.params, self.rates, a, dt, self.max_speed,
+            self.params, self.rates, a, dt, self.max_speed * wait,
             self.max_accel + self.max_group_accel, self.max_angular_speed, self.max_shape_rate,
         )  # fmt: skip
         last = self.waypoint_index >= self.n_waypoints - 1
@@ -328,7 +407,7 @@ class Controller:
             hook is not None, k3, self._k3 is not None, self._dev, self.kp, self.kd,
             self.max_accel, self.max_group_accel, self.max_speed, self.max_angular_speed,
             self.max_shape_rate, self.position_tol, self.angle_tol, self.shape_tol,
-            self.pass_factor, self.speed_tol,
+            self.pass_factor, self.speed_tol, self.coherence, self.cohesion_wait,
         )  # fmt: skip
 
     def step(

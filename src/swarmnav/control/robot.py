@@ -11,6 +11,17 @@ with ``g0 = delta - r_i - r_k`` the gap at which it vanishes:
 It grows without bound as the discs close (the gap is floored at ``GAP_FLOOR * r_i`` so the
 force stays finite) and vanishes at ``delta``.
 
+The return term (a departure from the paper, off with ``k_return = 0``): outside its own
+ellipse (``phi > 0``) eq. 3's wall pushes a robot *away*, and a few ``1 / sqrt(gamma)`` out it
+has no force at all, so a robot that has left its ellipse is lost for good. With
+``k_return > 0`` a robot of a group with an abstraction (``k1 > 0``) that is outside its
+ellipse is instead drawn back: the wall's force is mirrored (inwards) and a bounded
+attraction ``k_return (1 - U)`` towards the centre takes over where it fades,
+
+    u_agg = +k1 grad U + k_return (1 - U) (mu - q_i) / |mu - q_i|    where phi(q_i) > 0
+
+(``return_term``). Inside the ellipse nothing changes.
+
 This module is the straightforward form, NumPy and a ``scipy.spatial.cKDTree``:
 ``robot_control_reference`` for eq. 4 and ``goal_seeking`` for the uncoordinated baseline's
 attraction. ``swarmnav.control.robot_kernels`` holds the compiled forms (cell and Verlet lists,
@@ -28,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from swarmnav.geometry.ellipse import contains, potential_grad
+from swarmnav.geometry.ellipse import contains, phi, potential, potential_grad
 
 FloatArray = NDArray[np.float64]
 #: ``sensed(i, j, d)``: which directed pairs (robot ``i`` feels robot ``j`` at distance ``d``,
@@ -57,6 +68,7 @@ def robot_control_reference(
     delta: FloatArray,
     k_rep: FloatArray,
     sensed: SensedPairs | None = None,
+    k_return: FloatArray | float = 0.0,
 ) -> tuple[FloatArray, float, float]:
     """Eq. 4 for every robot, the straightforward way.
 
@@ -70,10 +82,15 @@ def robot_control_reference(
     ``delta`` (robot ``i`` would feel robot ``j`` at distance ``d``) robot ``i`` actually
     senses: the others add no repulsion (limited sensing range, dropped detections). The
     distances measured are those of every pair within ``delta``, sensed or not.
+
+    ``k_return`` (per group): the return term's gain outside the ellipse (see the module).
     """
     e = ellipses[group]
     grad = potential_grad(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma[group])
-    u = -k1[group][:, None] * grad - k2[group][:, None] * velocities
+    k_ret = np.broadcast_to(np.asarray(k_return, dtype=float), k1.shape)[group]
+    back, ret = return_term(positions, e, gamma[group], np.where(k1[group] != 0, k_ret, 0.0))
+    grad = np.where(back[:, None], -grad, grad)
+    u = -k1[group][:, None] * grad - k2[group][:, None] * velocities + ret
     n = len(positions)
     pairs = cKDTree(positions).query_pairs(float(delta.max()), output_type="ndarray")
     min_d = math.inf
@@ -97,6 +114,23 @@ def robot_control_reference(
         u[:, 0] += np.bincount(i, weights=f[:, 0], minlength=n)
         u[:, 1] += np.bincount(i, weights=f[:, 1], minlength=n)
     return u, min_d, min_gap_other
+
+
+def return_term(
+    positions: FloatArray, ellipses: FloatArray, gamma: FloatArray, k_return: FloatArray
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    """The return term for robots at ``positions`` ``(N, 2)``, each against its own ellipse
+    (``ellipses`` ``(N, 5)``, ``gamma`` and ``k_return`` per robot): ``(outside, term)``,
+    where ``outside`` marks the robots (``k_return > 0``, ``phi > 0``) whose wall force is
+    mirrored and ``term`` ``(N, 2)`` is ``k_return (1 - U)`` towards the centre (0 elsewhere)."""
+    e = ellipses
+    ph = phi(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+    outside = (k_return > 0) & (ph > 0)
+    u = potential(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma)
+    to_centre = e[:, :2] - positions
+    dist = np.hypot(to_centre[:, 0], to_centre[:, 1])
+    w = np.where(outside, k_return * (1.0 - u) / np.where(dist > 0, dist, 1.0), 0.0)
+    return outside, to_centre * w[:, None]
 
 
 #: U = exp(-gamma phi^2) is taken as 0 where ``gamma phi^2 >= NEGLIGIBLE_ARG``: U is below

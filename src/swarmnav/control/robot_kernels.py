@@ -19,6 +19,13 @@ from numpy.typing import NDArray
 
 from swarmnav._jit import parallel_kernel, serial_kernel
 from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
+from swarmnav.control.safety import (
+    MAX_CONSTRAINTS,
+    add_constraint,
+    pair_bound,
+    safe_velocity,
+    velocity_domain,
+)
 from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
 from swarmnav.geometry.ellipse import CENTRE_CUTOFF
 from swarmnav.geometry.ellipse_kernels import goal_frames, in_frame
@@ -28,7 +35,11 @@ FloatArray = NDArray[np.float64]
 #: Robots whose grad U is computed together: their square roots and divisions in SIMD lanes.
 GRAD_BATCH = 128
 #: Rows of the scratch a batch needs (see _own_terms_batch).
-_GRAD_ROWS = 14
+_GRAD_ROWS = 17
+#: Columns of ``group_table``'s table.
+TABLE_COLUMNS = 17
+#: Columns of ``control_step``'s per-chunk results.
+CHUNK_COLUMNS = 6
 
 
 # exp in SIMD lanes (libm's is a call per value): 2^n exp(r), n = round(x / ln 2), with
@@ -139,10 +150,11 @@ def _batch_scratch():  # pragma: no cover - compiled
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
-    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v; idx (3, GRAD_BATCH) and sc are
-    # scratch. table columns: x, y, cos, sin, s, t,
-    # gamma, k1, k2, delta, k_rep, and the squared radii inside / outside which U is
-    # negligible (NEGLIGIBLE_ARG): most robots of a large group skip grad U altogether.
+    # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v (+ the return term outside the
+    # ellipse); sc[16, k - b0] = 1.0 where the robot is inside its ellipse; idx (3,
+    # GRAD_BATCH) and sc are scratch. table columns: see group_table. Most robots of a large
+    # group are inside or outside the band where U is not negligible (NEGLIGIBLE_ARG) and skip
+    # grad U altogether.
     m = 0
     for k in range(b0, b1):
         g = grp[k]
@@ -153,6 +165,15 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         lx = c * dx + sn * dy
         ly = -sn * dx + c * dy
         r2 = lx * lx + ly * ly
+        s = table[g, 4]
+        t = table[g, 5]
+        st = s * t
+        sc[16, k - b0] = 1.0 if lx * lx * t * t + ly * ly * s * s < st * st else 0.0
+        # The return term beyond the band (U negligible there): k_return towards the centre.
+        far = (table[g, 16] > 0.0) & (table[g, 7] != 0.0) & (r2 > table[g, 12])
+        w = -table[g, 16] / math.sqrt(r2) if far else 0.0
+        sc[14, k - b0] = w * dx
+        sc[15, k - b0] = w * dy
         # Gathered without a branch: which robots need grad U is unpredictable.
         idx[0, m] = k - b0
         idx[1, m] = g
@@ -171,14 +192,26 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         sc[6, q] = table[g, 3]
     _grad_u_batch(m, sc, idx[2])
     for q in range(m):
-        ox[idx[0, q]] = sc[7, q]
-        oy[idx[0, q]] = sc[8, q]
+        i = idx[0, q]
+        ox[i] = sc[7, q]
+        oy[i] = sc[8, q]
+        k_ret = table[idx[1, q], 16]
+        if sc[10, q] > 0.0 and k_ret > 0.0:
+            # Outside its own ellipse a robot is drawn back (the return term): the wall of U
+            # mirrored (inwards), plus k_return (1 - U) towards the centre.
+            ox[i] = -ox[i]
+            oy[i] = -oy[i]
+            lx = sc[0, q]
+            ly = sc[1, q]
+            w = -k_ret * (1.0 - sc[11, q]) / sc[9, q]
+            sc[14, i] = w * (sc[5, q] * lx - sc[6, q] * ly)
+            sc[15, i] = w * (sc[6, q] * lx + sc[5, q] * ly)
     for k in range(b0, b1):
         g = grp[k]
         k1 = table[g, 7]
         k2 = table[g, 8]
-        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0]
-        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
+        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0] + sc[14, k - b0]
+        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1] + sc[15, k - b0]
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -229,18 +262,27 @@ def pair_forces(
     verlet.build(pos, cells.start, cells.nx, cells.ny, reach, parallel=not serial)
     row_gap = np.full(cells.ny, np.inf)
     pairs = listed_pair_forces_serial if serial else listed_pair_forces
+    # No safety layer here (it filters velocities, and this gives forces): its columns off.
+    table = np.ascontiguousarray(table)
+    if np.any(table[:, 13] != 0.0):
+        table = table.copy()
+        table[:, 13] = 0.0
+    no_vel = np.zeros((1, 2))
+    no_cons = np.zeros((1, MAX_CONSTRAINTS, 3), dtype=np.float32)
+    no_count = np.zeros(1, dtype=np.uint8)
     for parity in (0, 1):
         pairs(
             pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
             cells.start, cells.nx, cells.ny, verlet.offsets, verlet.row_end, verlet.partners,
-            table, reach * reach, acc, best2, row_gap, parity,
+            table, reach * reach, acc, best2, row_gap, parity, no_vel, no_cons, no_count, 1.0,
+            0.0,
         )  # fmt: skip
     return float(row_gap.min(initial=np.inf))
 
 
 def listed_pair_forces(
     pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc, best2, row_gap,
-    parity,
+    parity, vel, cons, ncons, dt, max_speed,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Sum of F_r over a Verlet list (``geometry.cells.VerletList``) of robots stored sorted
     by cell, each pair within the largest delta (``cut2`` its square) once, its force added to
@@ -252,6 +294,11 @@ def listed_pair_forces(
     row's, so rows of one parity never write to the same slots and run in parallel, each in
     order: every slot's sum is built in the same order whatever the number of threads.
     ``row_gap[row]`` gets the row's smallest gap between robots of different groups.
+
+    With the safety layer on for both robots' groups (``table`` column 13), each pair within
+    delta also gives each robot its half of the pair's constraint (``control.safety``, (S2),
+    from the velocities ``vel`` at the start of the step), added to ``cons[k, :ncons[k]]``
+    unless it cannot bind a velocity of at most ``max_speed``.
     """
     # The gathered pairs of every row, each row in its own range of partners' indices (from
     # q0, the row's first; the rows' ranges do not overlap): one allocation serves them all.
@@ -291,6 +338,18 @@ def listed_pair_forces(
             rj = rad[kk]
             d = math.sqrt(d2)
             gap = d - ri - rj
+            rate = min(table[gi, 13], table[gj, 13])
+            if rate > 0.0 and d > 0.0:
+                safe = ri + rj + table[gi, 15] + table[gj, 15]
+                brake = min(table[gi, 14], table[gj, 14])
+                ux, uy, bi = pair_bound(dx, dy, d, vel[k, 0], vel[k, 1], vel[kk, 0], vel[kk, 1],
+                                        safe, rate, brake, dt, 0.0)  # fmt: skip
+                _, _, bj = pair_bound(-dx, -dy, d, vel[kk, 0], vel[kk, 1], vel[k, 0],
+                                      vel[k, 1], safe, rate, brake, dt, 0.0)  # fmt: skip
+                if max_speed <= 0.0 or bi > -max_speed:
+                    add_constraint(cons, ncons, k, ux, uy, bi, MAX_CONSTRAINTS)
+                if max_speed <= 0.0 or bj > -max_speed:
+                    add_constraint(cons, ncons, kk, -ux, -uy, bj, MAX_CONSTRAINTS)
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).
@@ -375,7 +434,7 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
 
 def control_step(
     pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
-    r_max, d_bound, pos_built, flag, chunks, chunk,
+    r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, inside,
 ):  # fmt: skip  # pragma: no cover - compiled
     """The simulator's pass after the pair passes: the rest of eq. 4 and the integration, in
     place, robot by robot (slot ``k`` is robot ``ids[k]``).
@@ -387,21 +446,33 @@ def control_step(
     nearest neighbour within delta, ``best2[k]``, is closer than ``r + r_max + 2 d_bound``, or
     than ``+ own displacement + d_bound`` without a speed limit; an overlapping pair has both
     its robots flagged). Per chunk ``c`` of ``chunk`` slots, ``chunks[c]``: the nearest
-    neighbour distance, the largest displacement this step, the number flagged, and the
-    largest distance from ``pos_built`` (the positions the Verlet list was built on).
+    neighbour distance, the largest displacement this step, the number flagged, the
+    largest distance from ``pos_built`` (the positions the Verlet list was built on), the
+    robots whose velocity the safety layer changed, and those whose constraints it could not
+    all meet; ``inside[c, g]``: the chunk's robots of group ``g`` inside its ellipse.
+
+    The safety layer (``control.safety``): a robot with constraints (``ncons[k] > 0``, from the
+    pair passes; reset as they are read) takes the velocity nearest to its limited one that
+    meets them, within the velocities it can reach this step.
     """
     n = pos.shape[0]
+    n_groups = inside.shape[1]
     for c in numba.prange(chunks.shape[0]):
         best = np.inf
         dmax = 0.0
         nflag = 0
         far2 = 0.0
+        n_safe = 0
+        n_unmet = 0
+        for g in range(n_groups):
+            inside[c, g] = 0
         idx, sc, ox, oy = _batch_scratch()
         hi = min(n, (c + 1) * chunk)
         for b0 in range(c * chunk, hi, GRAD_BATCH):
             b1 = min(hi, b0 + GRAD_BATCH)
             _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy)
             for k in range(b0, b1):
+                inside[c, grp[k]] += sc[16, k - b0] != 0.0
                 ux = ox[k - b0] + acc[k, 0]
                 uy = oy[k - b0] + acc[k, 1]
                 b2 = best2[k]
@@ -413,6 +484,20 @@ def control_step(
                     ux += extra[ids[k], 0]
                     uy += extra[ids[k], 1]
                 vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
+                m = ncons[k]
+                if m > 0:
+                    ncons[k] = 0
+                    cx, cy, radius = velocity_domain(vel[k, 0], vel[k, 1], vx, vy, dt,
+                                                     max_speed, max_accel)  # fmt: skip
+                    sx, sy, met = safe_velocity(cons, k, m, cx, cy, radius, vx, vy)
+                    if max_speed > 0.0 and sx * sx + sy * sy > max_speed * max_speed:
+                        f = max_speed / math.hypot(sx, sy)
+                        sx *= f
+                        sy *= f
+                    n_safe += (sx != vx) | (sy != vy)
+                    n_unmet += not met
+                    vx = sx
+                    vy = sy
                 px = pos[k, 0] + vx * dt
                 py = pos[k, 1] + vy * dt
                 vel[k, 0] = vx
@@ -436,6 +521,8 @@ def control_step(
         chunks[c, 1] = dmax
         chunks[c, 2] = nflag
         chunks[c, 3] = math.sqrt(far2)
+        chunks[c, 4] = n_safe
+        chunks[c, 5] = n_unmet
 
 
 control_step_serial = serial_kernel(control_step)
@@ -470,21 +557,33 @@ def group_table(
     delta: FloatArray,
     k_rep: FloatArray,
     out: FloatArray | None = None,
+    *,
+    k_return: FloatArray | float = 0.0,
+    safety_rate: FloatArray | float = 0.0,
+    safety_brake: FloatArray | float = 0.0,
+    safety_margin: FloatArray | float = 0.0,
 ) -> FloatArray:
-    """Pack per-group parameters into the ``(G, 13)`` table the compiled kernels read.
+    """Pack per-group parameters into the ``(G, TABLE_COLUMNS)`` table the compiled kernels
+    read.
 
-    Columns: x, y, cos theta, sin theta, s, t, gamma, k1, k2, delta, k_rep, and the squared
-    radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``). With ``out`` (a
-    table made earlier with the same gains) only the ellipse's columns are rewritten, in place.
+    Columns: 0-5 x, y, cos theta, sin theta, s, t; 6-10 gamma, k1, k2, delta, k_rep; 11-12
+    the squared radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``);
+    13-15 the safety layer's rate (0: off), brake and margin (``control.safety``); 16 the
+    return gain ``k_return`` (0: off; see ``control.robot.return_term``). With ``out`` (a table
+    made earlier with the same gains) only the ellipse's columns are rewritten, in place.
     """
     e = np.asarray(ellipses, dtype=float)
     if out is None:
-        out = np.empty((len(e), 13))
+        out = np.empty((len(e), TABLE_COLUMNS))
         out[:, 6] = gamma
         out[:, 7] = k1
         out[:, 8] = k2
         out[:, 9] = delta
         out[:, 10] = k_rep
+        out[:, 13] = safety_rate
+        out[:, 14] = safety_brake
+        out[:, 15] = safety_margin
+        out[:, 16] = k_return
     ellipse_columns(np.ascontiguousarray(e.reshape(-1, 5)), out)
     return out
 
@@ -502,10 +601,11 @@ def robot_control(
     k_rep: FloatArray,
     out: FloatArray | None = None,
     serial: bool = False,
+    k_return: FloatArray | float = 0.0,
 ) -> tuple[FloatArray, float, float]:
     """Eq. 4 for every robot over cell lists (numba; on threads unless ``serial``). Same
     contract as ``control.robot.robot_control_reference``."""
-    table = group_table(ellipses, k1, k2, gamma, delta, k_rep)
+    table = group_table(ellipses, k1, k2, gamma, delta, k_rep, k_return=k_return)
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     radius = np.ascontiguousarray(radius, dtype=np.float64)
     group = np.ascontiguousarray(group, dtype=np.int64)

@@ -6,6 +6,13 @@ turns it into a velocity command and publishes it as ``geometry_msgs/Twist`` on
 ``/<robot>/cmd_vel``; then it advances the groups' ellipses by the period and publishes them
 as a ``visualization_msgs/MarkerArray`` on ``/swarmnav/ellipses``.
 
+The velocity commands go through the controller's safety layer (``control.safety``; the
+scenario's ``safety`` section) before they are sent: every pair of robots keeps at least two
+radii apart (for a differential drive, the point ahead of the axle is kept ``radius +
+lookahead`` from the others, which keeps the bodies apart), over one period, from poses that
+are ``latency`` seconds old by the time the command has taken effect: the pose's measured age,
+plus half a period, plus ``actuation_lag`` (the fleet's own, which the bridge cannot measure).
+
 Zero-Twist guarantees: a robot whose last pose is older than ``timeout`` seconds (or that has
 not reported yet) is sent a zero Twist every period; on SIGINT or SIGTERM every robot is sent
 a zero Twist before the bridge exits (it waits, up to a second, for the robots to have it).
@@ -37,6 +44,8 @@ FloatArray = NDArray[np.float64]
 ODOM_PATTERN = "/{robot}/odom"
 CMD_PATTERN = "/{robot}/cmd_vel"
 ELLIPSES_TOPIC = "/swarmnav/ellipses"
+#: The actuation lag assumed when neither the command line nor the scenario gives one (s).
+DEFAULT_LAG = 0.1
 #: ``BridgeOptions.drive``'s values.
 DRIVES = ("auto", "holonomic", "diff")
 
@@ -114,6 +123,10 @@ class BridgeOptions:
     drive: str = "auto"
     lookahead: float | None = None  # metres ahead of the axle; None: the group's offset
     frame_id: str = "odom"
+    # Seconds between a command and its taking effect on the robots (their drivers' lag),
+    # added to the poses' measured age for the safety layer; None: the scenario's
+    # safety.latency, or 0.1 s where that is 0.
+    actuation_lag: float | None = None
     odom_pattern: str = ODOM_PATTERN
     cmd_pattern: str = CMD_PATTERN
     extra: dict[str, Any] = field(default_factory=dict)
@@ -168,6 +181,15 @@ class Bridge:
         sim = scenario.simulation
         self.max_speed = sim.max_speed if options.max_speed is None else options.max_speed
         self.period = 1.0 / options.rate
+        lag = options.actuation_lag
+        if lag is None:
+            lag = scenario.safety.latency if scenario.safety.latency > 0 else DEFAULT_LAG
+        if lag < 0:
+            raise ValueError("actuation lag must be >= 0")
+        self.actuation_lag = float(lag)
+        #: The discs the safety layer keeps apart: the body, grown by the lookahead for
+        #: differential drives (the body lies within it of the steered point).
+        self.safe_radius = self.radius + np.where(self.diff, self.lookahead, 0.0)
         self.poses = [_Pose() for _ in names]
         self.started = False  # the controller runs once every robot has reported
         self.node = rclpy.create_node("swarmnav_bridge")
@@ -236,7 +258,15 @@ class Bridge:
             # Every robot seen is in the field (a stale one as an obstacle where it was last).
             idx = np.flatnonzero(seen)
             u = self.controller.commands(pos[idx], vel[idx], self.group[idx], self.radius[idx])
-            v[idx] = velocity_command(u, vel[idx], self.period, self.max_speed)
+            want = velocity_command(u, vel[idx], self.period, self.max_speed)
+            # Stale robots stand still (they are sent zero): they hold no share of a pair.
+            want[~fresh[idx]] = 0.0
+            age = max(0.0, max(now - self.poses[i].stamp for i in idx))
+            latency = age + 0.5 * self.period + self.actuation_lag
+            v[idx], _, _ = self.controller.safe_velocities(
+                pos[idx], vel[idx], self.group[idx], self.safe_radius[idx], want, self.period,
+                latency=latency, max_speed=self.max_speed,
+            )  # fmt: skip
         for i, pub in enumerate(self.cmd):
             pub.publish(self.twist(i, v[i]) if fresh[i] and self.started else self._Twist())
         if self.started:

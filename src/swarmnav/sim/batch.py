@@ -30,6 +30,8 @@ import numba
 import numpy as np
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
+from swarmnav.control.robot_kernels import CHUNK_COLUMNS
+from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import CHUNK
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import (
@@ -57,7 +59,8 @@ MAX_ROBOTS = 1024
 #: The per-group arrays of a batch, in the order of ``Batch``'s group vectors.
 _GROUP_VECTORS = ("hold_left", "hold", "k3", "kp", "kd", "max_accel", "max_group_accel",
                   "max_speed", "max_angular_speed", "max_shape_rate", "position_tol",
-                  "angle_tol", "shape_tol", "pass_factor", "speed_tol", "goal_gain")  # fmt: skip
+                  "angle_tol", "shape_tol", "pass_factor", "speed_tol", "goal_gain", "coherence",
+                  "cohesion_wait")  # fmt: skip
 #: A run's settings (floats, then integers), in the order of ``Batch``'s run vectors.
 _RUN_FLOATS = ("dt", "max_speed", "max_accel", "r_max", "cut2", "half_skin", "slow", "c_speed",
                "c_cohesion", "reach")  # fmt: skip
@@ -151,6 +154,7 @@ def _run_one(
     n = b - a
     pos, vel = r2[0][a:b], r2[1][a:b]
     grp, ids = ri[0][a:b], ri[1][a:b]
+    outside, longest = ri[2][a:b], ri[3][a:b]
     rad_ = rad[a:b]
     robots = (pos, vel, grp, rad_, ids)
     table, params, rates, goals = g2[0][g0:g1_], g2[1][g0:g1_], g2[2][g0:g1_], g2[3][g0:g1_]
@@ -168,12 +172,12 @@ def _run_one(
     groups = (
         table, params, rates, wp[g0:g1_], n_wp, idx, v[0], v[1], arrived[g0:g1_], hook, no,
         v[2], rn[3, r] != 0, np.zeros((ng, 2)), v[3], v[4], v[5], v[6], v[7], v[8], v[9],
-        v[10], v[11], v[12], v[13], v[14], np.empty((ng, 5)), np.empty((ng, 5)),
+        v[10], v[11], v[12], v[13], v[14], v[16], v[17], np.empty((ng, 5)), np.empty((ng, 5)),
     )  # fmt: skip
     seeking = rn[4, r] != 0
     goal_terms = (seeking, seek_goals, v[15])
     observer = (goals, rf[6, r], np.zeros(ng, dtype=np.int64), group_done, congestion[r : r + 1],
-                rn[5, r], rf[7, r], rf[8, r])  # fmt: skip
+                rn[5, r], rf[7, r], rf[8, r], outside, longest)  # fmt: skip
     stride = rn[1, r]
     stop = rn[2, r] != 0
     limits = (rf[0, r], rf[1, r], rf[2, r], rf[3, r], rf[4, r], rf[5, r], rn[0, r], stride,
@@ -188,9 +192,15 @@ def _run_one(
     lst2 = np.zeros(n, dtype=np.int64)
     dvel = np.zeros((n, 2))
     extra = np.zeros((n if seeking else 0, 2))
+    nc = max(1, (n + CHUNK - 1) // CHUNK)
+    group_size = np.zeros(ng, dtype=np.int64)
+    for k in range(n):
+        group_size[grp[k]] += 1
     scratch = (pos_built, np.zeros((n, 2)), best2, np.zeros(n, dtype=np.uint8),
-               np.zeros((max(1, (n + CHUNK - 1) // CHUNK), 4)), np.zeros(1), lst2,
-               np.zeros((n, 2)), dvel, np.zeros(n, dtype=np.bool_), extra)  # fmt: skip
+               np.zeros((nc, CHUNK_COLUMNS)), np.zeros(1), lst2, np.zeros((n, 2)), dvel,
+               np.zeros(n, dtype=np.bool_), extra,
+               np.zeros((n, MAX_CONSTRAINTS, 3), dtype=np.float32), np.zeros(n, dtype=np.uint8),
+               np.zeros((nc, ng), dtype=np.int64), group_size)  # fmt: skip
     verlet = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int32),
               np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
               np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 4.0)  # fmt: skip
@@ -291,11 +301,12 @@ class Batch:
                              for p in packed])  # fmt: skip
         nr = len(packed)
         fstate = np.tile([0.0, np.inf, np.inf], (nr, 1))
-        istate = np.tile(np.array([0, 0, 0, 0, -1], dtype=np.int64), (nr, 1))
+        istate = np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0], dtype=np.int64), (nr, 1))
         taken = np.zeros(nr, dtype=np.int64)
         status = np.zeros(nr, dtype=np.int64)
         args = (
-            ro, go, so, (cat["pos"], cat["vel"]), cat["rad"], (cat["grp"], cat["ids"]),
+            ro, go, so, (cat["pos"], cat["vel"]), cat["rad"],
+            (cat["grp"], cat["ids"], cat["outside"], cat["longest"]),
             (cat["table"], cat["params"], cat["rates"], cat["goals"], cat["seek_goals"]),
             wp,
             tuple(cat[k] for k in _GROUP_VECTORS), (cat["n_wp"], cat["idx"], cat["group_done"]),
@@ -313,14 +324,16 @@ class Batch:
         # One run's rows: the engine's robots and its controller's groups as they are now.
         ctl = sim.controller
         robots, _, limits, groups, goal_terms = sim.compiled_args(stride, stop)
-        goals, slow, _, group_done, congestion, kind, c_speed, c_cohesion = observer
+        goals, slow, _, group_done, congestion, kind, c_speed, c_cohesion, outside, longest = (
+            observer
+        )
         k3 = groups[11]  # (zeros when the congestion term is off)
         out = {
             "pos": robots[0], "vel": robots[1], "grp": robots[2], "rad": robots[3],
             "ids": robots[4], "table": ctl.table, "params": groups[1], "rates": groups[2],
             "goals": goals, "seek_goals": goal_terms[1], "wp": ctl.waypoints,
             "n_wp": ctl.n_waypoints, "idx": ctl.waypoint_index, "group_done": group_done,
-            "arrived": ctl.arrived,
+            "arrived": ctl.arrived, "outside": outside, "longest": longest,
             "congestion": congestion, "samples": np.zeros((max_steps // stride,
                                                            len(SAMPLE_COLUMNS))),
         }  # fmt: skip
@@ -350,9 +363,11 @@ class Batch:
         ctl = sim.controller
         ctl.params, ctl.rates = cat["params"][g0:g1].copy(), cat["rates"][g0:g1].copy()
         for name, key in (("waypoint_index", "idx"), ("arrived", "arrived"),
-                          ("hold_left", "hold_left")):  # fmt: skip
+                          ("hold_left", "hold_left"), ("coherence", "coherence")):  # fmt: skip
             getattr(ctl, name)[:] = cat[key][g0:g1]
         observer[3][:] = cat["group_done"][g0:g1]
+        observer[8][:] = cat["outside"][a:b]
+        observer[9][:] = cat["longest"][a:b]
         observer[4][0] = cat["congestion"][k]
         ist = istate[k].copy()
         ist[3] = 0  # the batch's lists were its own

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from swarmnav.control.controller import Controller
 from swarmnav.control.robot_kernels import (
+    CHUNK_COLUMNS,
     control_step,
     control_step_serial,
     ellipse_columns,
@@ -32,6 +33,7 @@ from swarmnav.control.robot_kernels import (
     listed_pair_forces,
     listed_pair_forces_serial,
 )
+from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import (
     CHUNK,
     VerletList,
@@ -216,6 +218,12 @@ class Simulator:
         self.rebuilds = 0  # of the cell and Verlet lists
         self.contacts = 0
         self.unresolved_overlaps = 0
+        #: Steps in which the contact pass had to push robots apart (the last resort).
+        self.contact_corrections = 0
+        #: Robot-steps whose velocity the safety layer changed, and those whose constraints it
+        #: could not all meet.
+        self.safety_changes = 0
+        self.safety_unmet = 0
         self.min_pair_distance = math.inf
         self.min_intergroup_gap = math.inf  # between robots of different groups, within delta
         #: Set to a dict to accumulate seconds per phase of the step (profiling; off by default).
@@ -287,7 +295,14 @@ class Simulator:
         self._dpos = np.zeros((n, 2))
         self._dvel = np.zeros((n, 2))
         self._extra = np.zeros((0, 2))
-        self._chunks = np.zeros((n_chunks(n), 4))
+        self._chunks = np.zeros((n_chunks(n), CHUNK_COLUMNS))
+        # The safety layer's constraints per slot (filled by the pair passes, read and reset
+        # by the integration pass), and each chunk's robots inside their ellipse per group.
+        on = bool(np.any(self.controller.safety_rate > 0))
+        self._cons = np.zeros((n if on else 1, MAX_CONSTRAINTS, 3), dtype=np.float32)
+        self._ncons = np.zeros(n, dtype=np.uint8)
+        self._inside = np.zeros((n_chunks(n), self.controller.n_groups), dtype=np.int64)
+        self._group_size = np.bincount(c.grp, minlength=self.controller.n_groups)
         self._row_gap = np.zeros(1)
         self._fresh = set(ROBOT_FIELDS)  # user-order arrays up to date
         self._handed: set[str] = set()  # user-order arrays read since the last step
@@ -420,7 +435,7 @@ class Simulator:
         }
         scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
                    self._dvel, self._extra, self._extra_goal, self._chunks,
-                   self._row_gap]  # fmt: skip
+                   self._row_gap, self._cons, self._ncons, self._inside]  # fmt: skip
         out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes
@@ -494,15 +509,18 @@ class Simulator:
         for parity in (0, 1):
             k.pairs(
                 c.pos, c.grp, c.rad, start, nx, ny, v.offsets, v.row_end, v.partners, table,
-                self._cut2, self._acc, self._best2, row_gap, parity,
+                self._cut2, self._acc, self._best2, row_gap, parity, c.vel, self._cons,
+                self._ncons, self.dt, self.max_speed,
             )  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
         k.control(
             c.pos, c.vel, c.grp, c.rad, c.ids, self._acc, self._best2, table, extra,
             has_extra, self.dt, self.max_speed, self.max_accel, self._r_max, d_bound,
-            self._pos_built, self._flag, self._chunks, CHUNK,
+            self._pos_built, self._flag, self._chunks, CHUNK, self._cons, self._ncons,
+            self._inside,
         )  # fmt: skip
+        kernels.coherence_into(self._inside, self._group_size, self.controller.coherence)
         t0 = self._lap("control", t0)
         # The handed-out positions and velocities are out of date now (a hook may have read
         # them during the step): they are gathered again when read, and not taken back.
@@ -510,7 +528,11 @@ class Simulator:
         self._handed.difference_update(("positions", "velocities"))
         if not self._n:
             return
-        min_d, gap, moved, nflag, self._far = kernels.reduce_chunks(self._chunks, row_gap)
+        min_d, gap, moved, nflag, self._far, changed, unmet = kernels.reduce_chunks(
+            self._chunks, row_gap
+        )
+        self.safety_changes += changed
+        self.safety_unmet += unmet
         self.min_pair_distance = min(self.min_pair_distance, min_d)
         self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
         # The contact pass runs on the rebuild's cell list (robots still in its order). That
@@ -527,6 +549,7 @@ class Simulator:
             )  # fmt: skip
             self.contacts += contacts
             self.unresolved_overlaps += left
+            self.contact_corrections += contacts > 0
             if rebinned:
                 self._list_valid = False
             elif contacts:
@@ -613,7 +636,7 @@ class Simulator:
                   False)  # fmt: skip
         scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
                    self._row_gap, self._lst2, self._dpos, self._dvel, self._hit,
-                   extra)  # fmt: skip
+                   extra, self._cons, self._ncons, self._inside, self._group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
         self._fresh.difference_update(("positions", "velocities"))
         self._handed.difference_update(("positions", "velocities"))
@@ -651,12 +674,16 @@ class Simulator:
         step, or -1)."""
         fstate = np.array([self._far, self.min_pair_distance, self.min_intergroup_gap])
         istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
-                           int(self._list_valid), done], dtype=np.int64)  # fmt: skip
+                           int(self._list_valid), done, self.contact_corrections,
+                           self.safety_changes, self.safety_unmet], dtype=np.int64)  # fmt: skip
         return fstate, istate
 
     def take_counters(self, fstate: np.ndarray, istate: np.ndarray) -> int:
         """Take back ``kernels.run_steps``' counters; returns the completion step (or -1)."""
         self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
+        self.contact_corrections, self.safety_changes, self.safety_unmet = (
+            int(x) for x in istate[5:8]
+        )
         self._list_valid = bool(istate[3])
         self._far = float(fstate[0])
         self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])

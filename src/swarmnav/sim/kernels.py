@@ -103,7 +103,18 @@ def reduce_chunks(chunks, row_gap):  # pragma: no cover - compiled
     # The per-chunk results of robot.control_step and the rows' gaps, reduced (exact: min,
     # max, integer sum).
     return (chunks[:, 0].min(), row_gap.min(), chunks[:, 1].max(), int(chunks[:, 2].sum()),
-            chunks[:, 3].max())  # fmt: skip
+            chunks[:, 3].max(), int(chunks[:, 4].sum()), int(chunks[:, 5].sum()))  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy")
+def coherence_into(inside, size, out):  # pragma: no cover - compiled
+    # Each group's fraction of robots inside its ellipse (robot_kernels.control_step's
+    # per-chunk counts), into out (G,); 1.0 for a group without robots.
+    for g in range(out.shape[0]):
+        total = 0
+        for c in range(inside.shape[0]):
+            total += inside[c, g]
+        out[g] = total / size[g] if size[g] > 0 else 1.0
 
 
 def max_distance(a, b):  # pragma: no cover - compiled
@@ -193,13 +204,15 @@ def run_steps(
     False, come from Python so that the kernels called here are compiled for the argument
     types their Python callers give, not for literals: one compilation each in the cache);
     ``fstate`` (far, min pair distance, min intergroup gap) and ``istate`` (step, contacts,
-    unresolved overlaps, lists valid, completion step or -1) are read and written; ``groups``:
+    unresolved overlaps, lists valid, completion step or -1, contact corrections, safety
+    changes, safety unmet) are read and written; ``groups``:
     ``advance_groups``'s arguments; ``goal_terms``: the uncoordinated attraction;
     ``observer``: ``observe_step``'s.
     """
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
-    pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra = scratch
+    (pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra, cons,
+     ncons, inside, group_size) = scratch  # fmt: skip
     dt, max_speed, max_accel, r_max, cut2, half_skin, sweeps, stride, stop, chunk, yes, no = limits
     (
         table,
@@ -228,11 +241,14 @@ def run_steps(
         shape_tol,
         pass_factor,
         speed_tol,
+        coherence,
+        cohesion_wait,
         p_out,
         r_out,
     ) = groups
     seeking, goals, gain = goal_terms
-    (obs_goals, slow, missing, group_done, congestion, kind, c_speed, c_cohesion) = observer
+    (obs_goals, slow, missing, group_done, congestion, kind, c_speed, c_cohesion, outside,
+     longest) = observer  # fmt: skip
     start = start_all[: nx * ny + 1]
     row_gap = row_gap_all[:ny]
     d_bound = max_speed * dt * (1.0 + 1e-9) if max_speed > 0 else np.inf
@@ -246,14 +262,17 @@ def run_steps(
         for parity in (0, 1):
             listed_pair_forces_serial(
                 pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc,
-                best2, row_gap, parity,
+                best2, row_gap, parity, vel, cons, ncons, dt, max_speed,
             )  # fmt: skip
         control_step_serial(
             pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
-            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk,
+            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, inside,
         )  # fmt: skip
+        coherence_into(inside, group_size, coherence)
         if n:
-            min_d, gap, moved, nflag, far = reduce_chunks(chunks, row_gap)
+            min_d, gap, moved, nflag, far, changed, unmet = reduce_chunks(chunks, row_gap)
+            istate[6] += changed
+            istate[7] += unmet
             fstate[0] = far
             fstate[1] = min(fstate[1], min_d)
             fstate[2] = min(fstate[2], gap)
@@ -266,6 +285,7 @@ def run_steps(
                 )  # fmt: skip
                 istate[1] += contacts
                 istate[2] += left
+                istate[5] += contacts > 0
                 if rebinned:
                     istate[3] = 0
                 elif contacts:
@@ -273,7 +293,8 @@ def run_steps(
         if not advance_groups(
             params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3,
             congestion_on, dev, kp, kd, g_max_accel, g_max_group_accel, g_max_speed, max_ang,
-            max_shape, pos_tol, ang_tol, shape_tol, pass_factor, speed_tol, dt, p_out, r_out,
+            max_shape, pos_tol, ang_tol, shape_tol, pass_factor, speed_tol, coherence,
+            cohesion_wait, dt, p_out, r_out,
         ):  # fmt: skip
             return made, INVALID
         params[:] = p_out
@@ -282,7 +303,7 @@ def run_steps(
         step = istate[0]
         found = observe_step(
             pos, vel, grp, obs_goals, slow, missing, group_done, step, congestion,
-            istate[4] < 0, kind, c_speed, c_cohesion, arrived, params,
+            istate[4] < 0, kind, c_speed, c_cohesion, arrived, params, ids, outside, longest,
         )  # fmt: skip
         if found == _UNDECIDED:
             return made + 1, AMBIGUOUS

@@ -54,6 +54,11 @@ class ControlLoop:
         self.dt = float(dt)
         self.robot_hook = robot_hook
         self.step_count = 0
+        #: See ``Simulator``: the safety layer's changes and unmet constraints (robot-steps).
+        self.safety_changes = 0
+        self.safety_unmet = 0
+        self._corrections = 0
+        self._contacts_seen = 0
         self.min_pair_distance = math.inf
         self.min_intergroup_gap = math.inf
         self.phase_times: dict[str, float] | None = None
@@ -88,6 +93,11 @@ class ControlLoop:
         return int(getattr(self.robots, "contacts", 0))
 
     @property
+    def contact_corrections(self) -> int:
+        """Steps in which the robots' contact pass had to push bodies apart."""
+        return self._corrections
+
+    @property
     def unresolved_overlaps(self) -> int:
         return int(getattr(self.robots, "unresolved_overlaps", 0))
 
@@ -115,9 +125,54 @@ class ControlLoop:
                                      self.controller.last_min_pair_distance)  # fmt: skip
         self.min_intergroup_gap = min(self.min_intergroup_gap,
                                       self.controller.last_min_intergroup_gap)  # fmt: skip
+        u = self._safe_commands(pos, vel, u)
         r.apply(u, self.dt)
         self.controller.advance(self.dt)
         self.step_count += 1
+        if self.contacts > self._contacts_seen:
+            self._corrections += 1
+            self._contacts_seen = self.contacts
+
+    def _safe_commands(self, pos: FloatArray, vel: FloatArray, u: FloatArray) -> FloatArray:
+        """The commands ``u`` through the controller's safety layer (``control.safety``), for
+        the robots' limits: the acceleration that takes each steered point to its safe
+        velocity. A differential drive's point is kept ``r + offset`` from the others (the
+        body lies within ``offset`` of it)."""
+        ctl = self.controller
+        if not np.any(ctl.safety_rate > 0):
+            return u
+        r = self.robots
+        dt = self.dt
+        radius = np.asarray(r.radius, dtype=float)
+        offset = getattr(r, "offset", None)
+        holonomic = getattr(r, "holonomic", None)
+        if offset is not None and holonomic is not None:
+            # Unicycles: the point's reachable speed is about a wheel's; its acceleration is
+            # bounded by the wheels' (not a disc): no acceleration disc.
+            radius = radius + np.where(holonomic, 0.0, offset)
+            max_speed = float(np.max(np.where(holonomic, r.max_speed, r.max_wheel_speed)))
+            max_accel = 0.0
+        else:
+            max_speed, max_accel = float(r.max_speed), float(r.max_accel)
+        want = vel + u * dt
+        if max_accel > 0:
+            change = u * dt
+            norm = np.hypot(change[:, 0], change[:, 1])
+            big = norm > max_accel * dt
+            want[big] = vel[big] + change[big] * (max_accel * dt / norm[big])[:, None]
+        if max_speed > 0:
+            speed = np.hypot(want[:, 0], want[:, 1])
+            fast = speed > max_speed
+            want[fast] *= (max_speed / speed[fast])[:, None]
+        safe, unmet, changed = ctl.safe_velocities(
+            pos, vel, self.group, radius, want, dt, max_speed=max_speed, max_accel=max_accel
+        )
+        self.safety_changes += changed
+        self.safety_unmet += int(unmet.sum())
+        moved = np.any(safe != want, axis=1)
+        out = np.array(u, dtype=float)
+        out[moved] = (safe[moved] - vel[moved]) / dt
+        return out
 
     def cohesion(self) -> float:
         """Fraction of robots inside their own group's ellipse now."""

@@ -36,14 +36,16 @@ SPEED_MARGIN = 1e-9
 @numba.njit(cache=True, error_model="numpy")
 def observe_step(
     pos, vel, grp, goals, slow, missing, group_done, step, congestion, check, kind, speed,
-    cohesion, arrived, params,
+    cohesion, arrived, params, ids, outside, longest,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Count the step's observations in place and test completion (see the module).
 
     ``goals (G, 5)``: the goal regions; ``missing (G,)`` scratch; ``group_done (G,)``: each
     group's completion step, -1 until it has one; ``congestion[0]`` accumulates the congested
     robots. With ``check``, returns ``COMPLETE``, ``NOT_COMPLETE`` or ``AMBIGUOUS``; without,
-    ``NOT_COMPLETE``.
+    ``NOT_COMPLETE``. ``outside[ids[k]]`` counts the steps robot ``ids[k]`` has been outside
+    its own ellipse ``params[grp[k]]`` without a break, ``longest[ids[k]]`` the longest such
+    spell (the stranded robots are those whose spell grew past the scenario's time).
     """
     n = pos.shape[0]
     g = goals.shape[0]
@@ -54,6 +56,7 @@ def observe_step(
     for q in range(g):
         need_mean = need_mean and arrived[q]
     frames = goal_frames(goals)
+    own = goal_frames(params)
     slow2 = slow * slow
     slow_count = 0
     away = 0
@@ -61,6 +64,12 @@ def observe_step(
     for k in range(n):
         q = grp[k]
         at_goal = in_frame(pos[k, 0], pos[k, 1], frames, q)
+        i = ids[k]
+        if in_frame(pos[k, 0], pos[k, 1], own, q):
+            outside[i] = 0
+        else:
+            outside[i] += 1
+            longest[i] = max(longest[i], outside[i])
         vx = vel[k, 0]
         vy = vel[k, 1]
         if need_mean:
