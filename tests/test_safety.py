@@ -93,7 +93,7 @@ def test_a_full_list_keeps_the_most_binding_constraints():
     count = np.zeros(1, dtype=np.uint8)
     for b in (0.1, -0.5, 0.3, -0.2, 0.7):
         add_constraint(cons, count, 0, 1.0, 0.0, b, 3)
-    assert count[0] == 3
+    assert count[0] == 5  # all counted: more than the list keeps
     assert sorted(np.round(cons[0, :, 2].astype(float), 6)) == [0.1, 0.3, 0.7]
 
 
@@ -176,9 +176,11 @@ def test_the_fused_engine_with_the_layer_equals_the_straightforward_loop():
     assert loop.contacts == sim.contacts == 0
 
 
-def test_safe_velocities_keep_a_random_crowd_apart_for_many_steps():
-    # The Controller's filter on its own, driving points straight at each other: the discs
-    # never overlap, and nothing moves them apart but the filter.
+def test_a_pair_closes_below_two_radii_only_where_a_robot_could_not_meet_its_constraints():
+    # The Controller's filter on its own, driving points straight at each other's places
+    # through a crowd: nothing but the filter keeps them apart. A robot sandwiched between
+    # neighbours that press on it from both sides can have constraints no velocity meets;
+    # every pair of robots that both met theirs keeps (S1).
     rng = np.random.default_rng(3)
     n, r, dt = 60, 0.1, 0.05
     side = math.ceil(math.sqrt(n))
@@ -186,16 +188,30 @@ def test_safe_velocities_keep_a_random_crowd_apart_for_many_steps():
     pos = grid * 0.35 + rng.uniform(-0.05, 0.05, (n, 2))
     vel = np.zeros((n, 2))
     target = pos[rng.permutation(n)]
-    worst = math.inf
+    met_steps = overlaps = 0
     for _ in range(300):
         want = target - pos
         speed = np.hypot(want[:, 0], want[:, 1])[:, None]
         want = want / np.maximum(speed, 1e-9) * np.minimum(speed / dt, 0.5)
-        new, _, _ = safe_velocities(pos, vel, np.full(n, r), want, dt, reach=0.6,
-                                    max_speed=0.5)  # fmt: skip
+        new, unmet, _ = safe_velocities(pos, vel, np.full(n, r), want, dt, reach=0.4,
+                                        max_speed=0.5, brake=2.0)  # fmt: skip
+        before = _gaps(pos, r)
         pos = pos + new * dt
         vel = new
-        diff = pos[:, None] - pos[None]
-        d = np.hypot(diff[..., 0], diff[..., 1]) + np.eye(n) * 9
-        worst = min(worst, d.min())
-    assert worst >= 2 * r - 1e-9, worst
+        after = _gaps(pos, r)
+        # (S1) for every pair within reach whose robots both met their constraints: the gap
+        # shrinks by at most `rate` of itself (an overlap, a negative gap, shrinks).
+        near = before < 0.4 - 2 * r
+        both = ~(unmet[:, None] | unmet[None])
+        ok = after >= (1 - 0.2) * before - 1e-7
+        assert np.all(ok[near & both])
+        met_steps += int(np.count_nonzero(~unmet))
+        overlaps += int(np.count_nonzero(after < 0)) // 2
+    # Crowded enough that many robot-steps cannot be met (here about a fifth), so the
+    # assertion above was put to the test on both kinds of pairs.
+    assert 0.5 * 300 * n < met_steps < 300 * n and overlaps > 0
+
+
+def _gaps(pos: np.ndarray, r: float) -> np.ndarray:
+    diff = pos[:, None] - pos[None]
+    return np.hypot(diff[..., 0], diff[..., 1]) - 2 * r + np.eye(len(pos)) * 9

@@ -297,9 +297,11 @@ class Controller:
 
     def measure_coherence(self, positions: FloatArray, group: NDArray[np.int64]) -> None:
         """Set ``coherence`` from the robots at ``positions`` of groups ``group``: each group's
-        fraction inside its current ellipse (1.0 for a group with no robot given)."""
+        fraction of robots with it, within the wall's thickness ``1 / sqrt(gamma)`` of its
+        current ellipse (1.0 for a group with no robot given)."""
         e = self.params[group]
-        inside = contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
+        wall = 1.0 / np.sqrt(self.gamma[group])
+        inside = contains(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3] + wall, e[:, 4] + wall)
         size = np.bincount(group, minlength=self.n_groups)
         count = np.bincount(group, weights=inside, minlength=self.n_groups)
         self.coherence = np.where(size > 0, count / np.maximum(size, 1), 1.0)

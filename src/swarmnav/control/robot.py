@@ -15,12 +15,13 @@ The return term (a departure from the paper, off with ``k_return = 0``): outside
 ellipse (``phi > 0``) eq. 3's wall pushes a robot *away*, and a few ``1 / sqrt(gamma)`` out it
 has no force at all, so a robot that has left its ellipse is lost for good. With
 ``k_return > 0`` a robot of a group with an abstraction (``k1 > 0``) that is outside its
-ellipse is instead drawn back: the wall's force is mirrored (inwards) and a bounded
-attraction ``k_return (1 - U)`` towards the centre takes over where it fades,
+ellipse is instead held and drawn back: the wall's peak force ``k1 sqrt(2 gamma / e)`` times
+``U`` along ``grad U`` (which points inwards outside), and a bounded attraction
+``k_return (1 - U)`` towards the centre that takes over where ``U`` fades,
 
-    u_agg = +k1 grad U + k_return (1 - U) (mu - q_i) / |mu - q_i|    where phi(q_i) > 0
+    u_agg = k1 sqrt(2 gamma / e) U grad U / |grad U| + k_return (1 - U) (mu - q_i) / |mu - q_i|
 
-(``return_term``). Inside the ellipse nothing changes.
+where ``phi(q_i) > 0`` (``return_term``). Inside the ellipse nothing changes.
 
 This module is the straightforward form, NumPy and a ``scipy.spatial.cKDTree``:
 ``robot_control_reference`` for eq. 4 and ``goal_seeking`` for the uncoordinated baseline's
@@ -88,9 +89,10 @@ def robot_control_reference(
     e = ellipses[group]
     grad = potential_grad(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma[group])
     k_ret = np.broadcast_to(np.asarray(k_return, dtype=float), k1.shape)[group]
-    back, ret = return_term(positions, e, gamma[group], np.where(k1[group] != 0, k_ret, 0.0))
-    grad = np.where(back[:, None], -grad, grad)
-    u = -k1[group][:, None] * grad - k2[group][:, None] * velocities + ret
+    kg = k1[group]
+    back, ret = return_term(positions, e, gamma[group], np.where(kg != 0, k_ret, 0.0), kg, grad)
+    grad = np.where(back[:, None], 0.0, grad)
+    u = -kg[:, None] * grad - k2[group][:, None] * velocities + ret
     n = len(positions)
     pairs = cKDTree(positions).query_pairs(float(delta.max()), output_type="ndarray")
     min_d = math.inf
@@ -117,20 +119,33 @@ def robot_control_reference(
 
 
 def return_term(
-    positions: FloatArray, ellipses: FloatArray, gamma: FloatArray, k_return: FloatArray
+    positions: FloatArray,
+    ellipses: FloatArray,
+    gamma: FloatArray,
+    k_return: FloatArray,
+    k1: FloatArray,
+    grad: FloatArray,
 ) -> tuple[NDArray[np.bool_], FloatArray]:
     """The return term for robots at ``positions`` ``(N, 2)``, each against its own ellipse
-    (``ellipses`` ``(N, 5)``, ``gamma`` and ``k_return`` per robot): ``(outside, term)``,
-    where ``outside`` marks the robots (``k_return > 0``, ``phi > 0``) whose wall force is
-    mirrored and ``term`` ``(N, 2)`` is ``k_return (1 - U)`` towards the centre (0 elsewhere)."""
+    (``ellipses`` ``(N, 5)``; ``gamma``, ``k_return`` and ``k1`` per robot; ``grad`` its grad
+    U ``(N, 2)``): ``(outside, term)``, where ``outside`` marks the robots (``k_return > 0``,
+    ``phi > 0``) whose eq. 3 term ``term`` ``(N, 2)`` replaces (0 elsewhere; see the module)."""
     e = ellipses
     ph = phi(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4])
     outside = (k_return > 0) & (ph > 0)
     u = potential(positions, e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], gamma)
+    # U as the compiled kernels take it: 0 where it is negligible.
+    u = np.where(gamma * ph * ph >= NEGLIGIBLE_ARG, 0.0, u)
     to_centre = e[:, :2] - positions
     dist = np.hypot(to_centre[:, 0], to_centre[:, 1])
     w = np.where(outside, k_return * (1.0 - u) / np.where(dist > 0, dist, 1.0), 0.0)
-    return outside, to_centre * w[:, None]
+    norm = np.hypot(grad[:, 0], grad[:, 1])
+    hold = np.where(
+        outside & (norm > 0),
+        k1 * np.sqrt(2.0 * gamma / np.e) * u / np.where(norm > 0, norm, 1.0),
+        0.0,
+    )
+    return outside, to_centre * w[:, None] + grad * hold[:, None]
 
 
 #: U = exp(-gamma phi^2) is taken as 0 where ``gamma phi^2 >= NEGLIGIBLE_ARG``: U is below

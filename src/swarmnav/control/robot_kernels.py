@@ -37,7 +37,7 @@ GRAD_BATCH = 128
 #: Rows of the scratch a batch needs (see _own_terms_batch).
 _GRAD_ROWS = 17
 #: Columns of ``group_table``'s table.
-TABLE_COLUMNS = 17
+TABLE_COLUMNS = 18
 #: Columns of ``control_step``'s per-chunk results.
 CHUNK_COLUMNS = 6
 
@@ -151,7 +151,8 @@ def _batch_scratch():  # pragma: no cover - compiled
 def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: no cover
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
     # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v (+ the return term outside the
-    # ellipse); sc[16, k - b0] = 1.0 where the robot is inside its ellipse; idx (3,
+    # ellipse); sc[16, k - b0] = 1.0 where the robot is with its group (group_table's column
+    # 17); idx (3,
     # GRAD_BATCH) and sc are scratch. table columns: see group_table. Most robots of a large
     # group are inside or outside the band where U is not negligible (NEGLIGIBLE_ARG) and skip
     # grad U altogether.
@@ -165,8 +166,9 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         lx = c * dx + sn * dy
         ly = -sn * dx + c * dy
         r2 = lx * lx + ly * ly
-        s = table[g, 4]
-        t = table[g, 5]
+        # With its group: within the wall's thickness of the ellipse (the ellipse grown by it).
+        s = table[g, 4] + table[g, 17]
+        t = table[g, 5] + table[g, 17]
         st = s * t
         sc[16, k - b0] = 1.0 if lx * lx * t * t + ly * ly * s * s < st * st else 0.0
         # The return term beyond the band (U negligible there): k_return towards the centre.
@@ -197,15 +199,25 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         oy[i] = sc[8, q]
         k_ret = table[idx[1, q], 16]
         if sc[10, q] > 0.0 and k_ret > 0.0:
-            # Outside its own ellipse a robot is drawn back (the return term): the wall of U
-            # mirrored (inwards), plus k_return (1 - U) towards the centre.
-            ox[i] = -ox[i]
-            oy[i] = -oy[i]
+            # Outside its own ellipse a robot is drawn back (the return term, instead of eq.
+            # 3's): the wall's peak force k1 sqrt(2 gamma / e) times U along grad U (inwards
+            # there), plus k_return (1 - U) towards the centre.
+            g = idx[1, q]
+            u = sc[11, q]
             lx = sc[0, q]
             ly = sc[1, q]
-            w = -k_ret * (1.0 - sc[11, q]) / sc[9, q]
-            sc[14, i] = w * (sc[5, q] * lx - sc[6, q] * ly)
-            sc[15, i] = w * (sc[6, q] * lx + sc[5, q] * ly)
+            w = -k_ret * (1.0 - u) / sc[9, q]
+            rx = w * (sc[5, q] * lx - sc[6, q] * ly)
+            ry = w * (sc[6, q] * lx + sc[5, q] * ly)
+            norm = math.sqrt(ox[i] * ox[i] + oy[i] * oy[i])
+            if norm > 0.0:
+                f = table[g, 7] * math.sqrt(2.0 * table[g, 6] / math.e) * u / norm
+                rx += f * ox[i]
+                ry += f * oy[i]
+            ox[i] = 0.0
+            oy[i] = 0.0
+            sc[14, i] = rx
+            sc[15, i] = ry
     for k in range(b0, b1):
         g = grp[k]
         k1 = table[g, 7]
@@ -449,7 +461,8 @@ def control_step(
     neighbour distance, the largest displacement this step, the number flagged, the
     largest distance from ``pos_built`` (the positions the Verlet list was built on), the
     robots whose velocity the safety layer changed, and those whose constraints it could not
-    all meet; ``inside[c, g]``: the chunk's robots of group ``g`` inside its ellipse.
+    all meet; ``inside[c, g]``: the chunk's robots of group ``g`` with their group (within the
+    wall's thickness of its ellipse).
 
     The safety layer (``control.safety``): a robot with constraints (``ncons[k] > 0``, from the
     pair passes; reset as they are read) takes the velocity nearest to its limited one that
@@ -489,7 +502,9 @@ def control_step(
                     ncons[k] = 0
                     cx, cy, radius = velocity_domain(vel[k, 0], vel[k, 1], vx, vy, dt,
                                                      max_speed, max_accel)  # fmt: skip
-                    sx, sy, met = safe_velocity(cons, k, m, cx, cy, radius, vx, vy)
+                    sx, sy, met = safe_velocity(cons, k, min(m, MAX_CONSTRAINTS), cx, cy,
+                                                radius, vx, vy)  # fmt: skip
+                    met = met and m <= MAX_CONSTRAINTS
                     if max_speed > 0.0 and sx * sx + sy * sy > max_speed * max_speed:
                         f = max_speed / math.hypot(sx, sy)
                         sx *= f
@@ -569,8 +584,10 @@ def group_table(
     Columns: 0-5 x, y, cos theta, sin theta, s, t; 6-10 gamma, k1, k2, delta, k_rep; 11-12
     the squared radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``);
     13-15 the safety layer's rate (0: off), brake and margin (``control.safety``); 16 the
-    return gain ``k_return`` (0: off; see ``control.robot.return_term``). With ``out`` (a table
-    made earlier with the same gains) only the ellipse's columns are rewritten, in place.
+    return gain ``k_return`` (0: off; see ``control.robot.return_term``); 17 the wall's
+    thickness ``1 / sqrt(gamma)``: a robot within it of its ellipse counts as with its group
+    for the group's wait. With ``out`` (a table made earlier with the same gains) only the
+    ellipse's columns are rewritten, in place.
     """
     e = np.asarray(ellipses, dtype=float)
     if out is None:
@@ -584,6 +601,7 @@ def group_table(
         out[:, 14] = safety_brake
         out[:, 15] = safety_margin
         out[:, 16] = k_return
+        out[:, 17] = 1.0 / np.sqrt(np.asarray(gamma, dtype=float))
     ellipse_columns(np.ascontiguousarray(e.reshape(-1, 5)), out)
     return out
 

@@ -99,13 +99,16 @@ def pair_bound(dx, dy, d, vix, viy, vjx, vjy, safe, rate, brake, dt, latency):  
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def add_constraint(cons, count, row, nx, ny, b, cap):  # pragma: no cover - compiled
     """Add the half-plane ``(nx, ny, b)`` to ``cons[row, :count[row]]`` (``cap`` rows at most:
-    when full, it replaces the least binding one, of smallest ``b``, if it binds more)."""
+    when full, it replaces the least binding one, of smallest ``b``, if it binds more).
+    ``count[row]`` goes on counting past ``cap`` (to 255): a robot with more constraints than
+    it keeps is not guaranteed to meet them all (``safe_velocity``'s caller says so)."""
     c = count[row]
+    if c < 255:
+        count[row] = c + 1
     if c < cap:
         cons[row, c, 0] = nx
         cons[row, c, 1] = ny
         cons[row, c, 2] = b
-        count[row] = c + 1
         return
     low = 0
     for q in range(1, cap):
@@ -248,8 +251,11 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
                                 a, dt, latency)  # fmt: skip
         _, _, bj = pair_bound(-dx, -dy, d, vel[j, 0], vel[j, 1], vel[i, 0], vel[i, 1], safe, r,
                               a, dt, latency)  # fmt: skip
-        add_constraint(cons, count, i, nx, ny, bi, MAX_CONSTRAINTS)
-        add_constraint(cons, count, j, -nx, -ny, bj, MAX_CONSTRAINTS)
+        # A half-plane that no velocity of at most max_speed violates is left out.
+        if max_speed <= 0.0 or bi > -max_speed:
+            add_constraint(cons, count, i, nx, ny, bi, MAX_CONSTRAINTS)
+        if max_speed <= 0.0 or bj > -max_speed:
+            add_constraint(cons, count, j, -nx, -ny, bj, MAX_CONSTRAINTS)
     constrained = 0
     for i in range(n):
         px = pref[i, 0]
@@ -261,12 +267,12 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
         if m == 0:
             continue
         cx, cy, radius = velocity_domain(vel[i, 0], vel[i, 1], px, py, dt, max_speed, max_accel)
-        x, y, ok = safe_velocity(cons, i, m, cx, cy, radius, px, py)
+        x, y, ok = safe_velocity(cons, i, min(m, MAX_CONSTRAINTS), cx, cy, radius, px, py)
         if x != px or y != py:
             constrained += 1
         out[i, 0] = x
         out[i, 1] = y
-        infeasible[i] = not ok
+        infeasible[i] = not ok or m > MAX_CONSTRAINTS
     return constrained
 
 
@@ -292,7 +298,9 @@ def safe_velocities(
     are constrained by (S2); ``rate``, ``brake`` and ``margin`` are per robot or shared;
     ``latency`` (s) shortens the gaps by the distance the pairs close in that time;
     ``max_speed`` and ``max_accel`` (``<= 0``: none) bound the velocities reachable in a step.
-    Returns ``(velocities (N, 2), infeasible (N,), robots whose velocity was changed)``.
+    Returns ``(velocities (N, 2), infeasible (N,), robots whose velocity was changed)``;
+    ``infeasible`` marks the robots whose constraints could not all be met (or that had more
+    than ``MAX_CONSTRAINTS``, of which the most binding were kept).
     """
     pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 2)
     n = len(pos)

@@ -190,6 +190,7 @@ class Bridge:
         #: The discs the safety layer keeps apart: the body, grown by the lookahead for
         #: differential drives (the body lies within it of the steered point).
         self.safe_radius = self.radius + np.where(self.diff, self.lookahead, 0.0)
+        self._warm_up()
         self.poses = [_Pose() for _ in names]
         self.started = False  # the controller runs once every robot has reported
         self.node = rclpy.create_node("swarmnav_bridge")
@@ -203,6 +204,30 @@ class Bridge:
             for i, n in enumerate(names)
         ]
         self.timer = self.node.create_timer(self.period, self.tick)
+
+    def _warm_up(self) -> None:
+        """Compile (or load) the kernels a tick uses now, not at the first tick that needs
+        them: a tick that compiles stalls the fleet for seconds."""
+        state, _ = initial_state(self.scenario)
+        pos = np.array(state.positions[:2], dtype=float).reshape(-1, 2)
+        if len(pos) < 2:
+            return
+        pos[1] = pos[0] + [float(self.safe_radius[:2].sum()) * 1.01, 0.0]
+        vel = np.array([[0.05, 0.0], [-0.05, 0.0]])
+        params, rates = self.controller.params.copy(), self.controller.rates.copy()
+        self.controller.commands(pos, vel, self.group[:2], self.radius[:2])
+        self.controller.safe_velocities(
+            pos,
+            vel,
+            self.group[:2],
+            self.safe_radius[:2],
+            vel,
+            self.period,
+            latency=0.1,
+            max_speed=self.max_speed,
+        )
+        self.controller.params, self.controller.rates = params, rates
+        self.controller.coherence = np.ones(self.controller.n_groups)
 
     def _on_odom(self, i: int) -> Callable[[Any], None]:
         def receive(msg: Any) -> None:
