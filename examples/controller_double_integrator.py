@@ -4,7 +4,8 @@
 
 swarmnav's Controller takes the robots' measured positions and velocities and returns each
 robot's command (an acceleration); what moves the robots is up to you. Here, the simplest robot
-model there is: semi-implicit Euler with a speed limit, no contact handling at all.
+model there is: semi-implicit Euler with a speed limit, no contact handling at all; the
+controller's safety layer keeps the robots apart.
 """
 
 import numpy as np
@@ -31,9 +32,11 @@ def in_goal(p):
 closest = np.inf
 for step in range(1, scenario.simulation.max_steps + 1):
     u = controller.commands(pos, vel, group, radius)  # eq. 4 for the robots as measured
-    vel = vel + u * dt  # my robots: v += u dt, capped, then q += v dt
-    speed = np.linalg.norm(vel, axis=1, keepdims=True)
-    vel = np.where(speed > top_speed, vel * top_speed / np.maximum(speed, 1e-12), vel)
+    want = vel + u * dt  # my robots: v += u dt, capped, then q += v dt
+    speed = np.linalg.norm(want, axis=1, keepdims=True)
+    want = np.where(speed > top_speed, want * top_speed / np.maximum(speed, 1e-12), want)
+    # The safety layer: the velocities nearest to those that keep every pair apart.
+    vel, _, _ = controller.safe_velocities(pos, vel, group, radius, want, dt, max_speed=top_speed)
     pos = pos + vel * dt
     controller.advance(dt)  # the groups' ellipses move on (eqs. 5-7)
     gaps = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos)) * 1e9

@@ -358,10 +358,11 @@ def listed_pair_forces(
                                         safe, rate, brake, dt, 0.0)  # fmt: skip
                 _, _, bj = pair_bound(-dx, -dy, d, vel[kk, 0], vel[kk, 1], vel[k, 0],
                                       vel[k, 1], safe, rate, brake, dt, 0.0)  # fmt: skip
+                # (Slots as int64, as every other caller gives them: one signature.)
                 if max_speed <= 0.0 or bi > -max_speed:
-                    add_constraint(cons, ncons, k, ux, uy, bi, MAX_CONSTRAINTS)
+                    add_constraint(cons, ncons, np.int64(k), ux, uy, bi, MAX_CONSTRAINTS)
                 if max_speed <= 0.0 or bj > -max_speed:
-                    add_constraint(cons, ncons, kk, -ux, -uy, bj, MAX_CONSTRAINTS)
+                    add_constraint(cons, ncons, np.int64(kk), -ux, -uy, bj, MAX_CONSTRAINTS)
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).

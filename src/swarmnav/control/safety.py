@@ -306,7 +306,8 @@ def safe_velocities(
     n = len(pos)
 
     def per(x: float | FloatArray) -> FloatArray:
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), n))
+        # A writable copy: a read-only array would be another compiled signature.
+        return np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), n), dtype=np.float64)
 
     vel = np.ascontiguousarray(velocities, dtype=np.float64).reshape(n, 2)
     pref = np.ascontiguousarray(preferred, dtype=np.float64).reshape(n, 2)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from swarmnav.control.controller import Controller
-from swarmnav.scenario import Group, RobotGains, Robots, Simulation
+from swarmnav.scenario import Group, RobotGains, Robots, Safety, Simulation
 from swarmnav.sim.loop import make_engine
 from swarmnav.sim.state import SwarmState
 
@@ -110,9 +110,12 @@ def bench_once(
 
     state, specs = bench_state(n, groups)
     g = state.n_groups
-    controller = Controller(specs, engine=engine)
+    simulation = Simulation(dt=DT, max_speed=MAX_SPEED, engine=engine)
+    # The defaults a scenario has: the safety layer on, braking at the robots' max_accel.
+    controller = Controller(specs, engine=engine, safety=Safety(),
+                            max_accel=simulation.max_accel)  # fmt: skip
     controller.congestion_gain = np.ones(g) if group_forces and g > 1 else None
-    sim = make_engine(state, controller, Simulation(dt=DT, max_speed=MAX_SPEED, engine=engine))
+    sim = make_engine(state, controller, simulation)
     for _ in range(3):  # compile and warm up
         sim.step()
     times = []
@@ -136,6 +139,7 @@ def bench_once(
         "peak_rss_mb": _peak_rss_mb(),
         "bytes_per_robot": round(float(mem["bytes_per_robot"]), 1),
         "contacts": sim.contacts,
+        "safety_changes": getattr(sim, "safety_changes", 0),
         "list_rebuilds": getattr(sim, "rebuilds", 0) - rebuilds,
         "group_forces": bool(group_forces and g > 1),
     }
