@@ -21,8 +21,8 @@ from swarmnav._jit import parallel_kernel, serial_kernel
 from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
 from swarmnav.control.safety import (
     MAX_CONSTRAINTS,
-    add_constraint,
-    pair_bound,
+    VIOLATION_TOL,
+    allowed_closing_speed,
     safe_velocity,
     velocity_domain,
 )
@@ -352,17 +352,56 @@ def listed_pair_forces(
             gap = d - ri - rj
             rate = min(table[gi, 13], table[gj, 13])
             if rate > 0.0 and d > 0.0:
-                safe = ri + rj + table[gi, 15] + table[gj, 15]
-                brake = min(table[gi, 14], table[gj, 14])
-                ux, uy, bi = pair_bound(dx, dy, d, vel[k, 0], vel[k, 1], vel[kk, 0], vel[kk, 1],
-                                        safe, rate, brake, dt, 0.0)  # fmt: skip
-                _, _, bj = pair_bound(-dx, -dy, d, vel[kk, 0], vel[kk, 1], vel[k, 0],
-                                      vel[k, 1], safe, rate, brake, dt, 0.0)  # fmt: skip
-                # (Slots as int64, as every other caller gives them: one signature.)
+                # control.safety.pair_bound for both robots (the same arithmetic; the pair's
+                # two bounds share their terms: b_j = -b_i - w), written here because an
+                # array handed to a function costs reference counts per pair.
+                inv = 1.0 / d
+                ux = dx * inv
+                uy = dy * inv
+                gap_s = d - (ri + rj + table[gi, 15] + table[gj, 15])
+                w = allowed_closing_speed(gap_s, rate, min(table[gi, 14], table[gj, 14]), dt)
+                mean = 0.5 * (ux * (vel[k, 0] + vel[kk, 0]) + uy * (vel[k, 1] + vel[kk, 1]))
+                bi = mean - 0.5 * w
+                bj = -mean - 0.5 * w
+                # A bound that no velocity within max_speed violates is left out.
                 if max_speed <= 0.0 or bi > -max_speed:
-                    add_constraint(cons, ncons, np.int64(k), ux, uy, bi, MAX_CONSTRAINTS)
+                    c = ncons[k]
+                    if c < MAX_CONSTRAINTS:
+                        cons[k, c, 0] = ux
+                        cons[k, c, 1] = uy
+                        cons[k, c, 2] = bi
+                        ncons[k] = c + 1
+                    else:
+                        # Full: replace the least binding bound (smallest b) if this one binds more.
+                        if c < 255:
+                            ncons[k] = c + 1
+                        low = 0
+                        for q in range(1, MAX_CONSTRAINTS):
+                            if cons[k, q, 2] < cons[k, low, 2]:
+                                low = q
+                        if bi > cons[k, low, 2]:
+                            cons[k, low, 0] = ux
+                            cons[k, low, 1] = uy
+                            cons[k, low, 2] = bi
                 if max_speed <= 0.0 or bj > -max_speed:
-                    add_constraint(cons, ncons, np.int64(kk), -ux, -uy, bj, MAX_CONSTRAINTS)
+                    c = ncons[kk]
+                    if c < MAX_CONSTRAINTS:
+                        cons[kk, c, 0] = -ux
+                        cons[kk, c, 1] = -uy
+                        cons[kk, c, 2] = bj
+                        ncons[kk] = c + 1
+                    else:
+                        # Full: replace the least binding bound (smallest b) if this one binds more.
+                        if c < 255:
+                            ncons[kk] = c + 1
+                        low = 0
+                        for q in range(1, MAX_CONSTRAINTS):
+                            if cons[kk, q, 2] < cons[kk, low, 2]:
+                                low = q
+                        if bj > cons[kk, low, 2]:
+                            cons[kk, low, 0] = -ux
+                            cons[kk, low, 1] = -uy
+                            cons[kk, low, 2] = bj
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).
@@ -499,8 +538,14 @@ def control_step(
                     uy += extra[ids[k], 1]
                 vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
                 m = ncons[k]
-                if m > 0:
-                    ncons[k] = 0
+                ncons[k] = 0
+                # Most robots' velocities meet their constraints: tested here, without a call.
+                met = m <= MAX_CONSTRAINTS
+                for q in range(min(m, MAX_CONSTRAINTS)):
+                    if cons[k, q, 0] * vx + cons[k, q, 1] * vy < cons[k, q, 2] - VIOLATION_TOL:
+                        met = False
+                        break
+                if not met:
                     cx, cy, radius = velocity_domain(vel[k, 0], vel[k, 1], vx, vy, dt,
                                                      max_speed, max_accel)  # fmt: skip
                     sx, sy, met = safe_velocity(cons, k, min(m, MAX_CONSTRAINTS), cx, cy,

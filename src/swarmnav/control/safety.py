@@ -68,13 +68,14 @@ VIOLATION_TOL = 1e-12
 RELAX_STEPS = 48
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def allowed_closing_speed(gap, rate, brake, dt):  # pragma: no cover - compiled
     """``w(h)`` of (S1): the closing speed a pair with gap ``gap`` may have over the next step
     (negative when the gap is: the pair must then separate). ``brake <= 0``: no braking bound."""
     w = rate * gap / dt
-    if brake > 0.0 and gap > 0.0:
-        w = min(w, math.sqrt(2.0 * brake * gap))
+    # (The square root only where it is the smaller: far gaps.)
+    if brake > 0.0 and gap > 0.0 and w * w > 2.0 * brake * gap:
+        w = math.sqrt(2.0 * brake * gap)
     return w
 
 
