@@ -34,6 +34,15 @@ SCENARIOS = {
         "groups[0].robots: 5000 robots",
     ),
     "huge roadmap": (GOOD + "planning: {vertices: 100000000}\n", "planning.vertices"),
+    "safety rate above 1": (GOOD + "safety: {rate: 2}\n", "safety.rate"),
+    "negative return speed": (
+        GOOD.replace("1.2]", "1.2]\n    gains: {return_speed: -1}"),
+        "groups[0].gains.return_speed",
+    ),
+    "wait for every robot": (
+        GOOD.replace("1.2]", "1.2]\n    controller: {cohesion_wait: 1.0}"),
+        "groups[0].controller.cohesion_wait",
+    ),
     "tiny resolution": (GOOD + "planning: {resolution: 1.0e-9}\n", "planning.resolution"),
     "huge gain": (
         GOOD.replace("1.2]", "1.2]\n    gains: {k_rep: 1.0e+308}"),

@@ -318,12 +318,15 @@ class Controller:
         latency: float = 0.0,
         max_speed: float = 0.0,
         max_accel: float = 0.0,
+        extra_margin: float = 0.0,
     ) -> tuple[FloatArray, NDArray[np.bool_], int]:
         """The safety layer (``control.safety.safe_velocities``) with this controller's
         settings: the velocities nearest to ``preferred`` ``(N, 2)`` that keep every pair of
         robots within ``delta`` of each other apart over the next ``dt`` (``radius``: the
-        discs to keep apart, e.g. a differential drive's body radius plus its offset). Returns
-        ``(velocities, infeasible, changed)``; ``preferred`` unchanged when the layer is off."""
+        discs to keep apart, e.g. a differential drive's body radius plus its offset;
+        ``extra_margin`` is added to each robot's ``safety.margin``, e.g. for its pose's
+        error). Returns ``(velocities, infeasible, changed)``; ``preferred`` unchanged when the
+        layer is off."""
         pref = np.array(preferred, dtype=np.float64).reshape(-1, 2)
         grp = np.asarray(group, dtype=np.int64)
         if not np.any(self.safety_rate[grp] > 0):
@@ -332,12 +335,13 @@ class Controller:
         # The pairs within delta, and farther where the robots can close more than the gap
         # in a step and its latency (a slow fleet's commands).
         closing = 2.0 * (max_speed if max_speed > 0 else float(np.abs(pref).max(initial=0)))
-        reach = np.maximum(self.delta[grp], 2.0 * rad.max(initial=0.0)
-                           + 2.0 * self.safety_margin[grp] + closing * (dt + latency))  # fmt: skip
+        margin = self.safety_margin[grp] + float(extra_margin)
+        reach = np.maximum(self.delta[grp], 2.0 * rad.max(initial=0.0) + 2.0 * margin
+                           + closing * (dt + latency))  # fmt: skip
         return safe_velocities(
             positions, velocities, rad, pref, dt, reach=reach,
             rate=self.safety_rate[grp], brake=self.safety_brake[grp],
-            margin=self.safety_margin[grp], latency=latency, max_speed=max_speed,
+            margin=margin, latency=latency, max_speed=max_speed,
             max_accel=max_accel,
         )  # fmt: skip
 

@@ -11,7 +11,9 @@ scenario's ``safety`` section) before they are sent: every pair of robots keeps 
 radii apart (for a differential drive, the point ahead of the axle is kept ``radius +
 lookahead`` from the others, which keeps the bodies apart), over one period, from poses that
 are ``latency`` seconds old by the time the command has taken effect: the pose's measured age,
-plus half a period, plus ``actuation_lag`` (the fleet's own, which the bridge cannot measure).
+plus half a period (as long as ticks come, measured), plus ``actuation_lag`` (the fleet's own,
+which the bridge cannot measure); each robot's margin is grown by twice the scenario's
+localisation noise (``noise.position``).
 
 Zero-Twist guarantees: a robot whose last pose is older than ``timeout`` seconds (or that has
 not reported yet) is sent a zero Twist every period; on SIGINT or SIGTERM every robot is sent
@@ -190,6 +192,10 @@ class Bridge:
         #: The discs the safety layer keeps apart: the body, grown by the lookahead for
         #: differential drives (the body lies within it of the steered point).
         self.safe_radius = self.radius + np.where(self.diff, self.lookahead, 0.0)
+        #: Each robot's margin for the error of its pose: twice the scenario's localisation
+        #: noise (``noise.position``, a standard deviation).
+        self.pose_margin = 2.0 * scenario.noise.position
+        self._last_tick = 0.0
         self._warm_up()
         self.poses = [_Pose() for _ in names]
         self.started = False  # the controller runs once every robot has reported
@@ -274,6 +280,7 @@ class Bridge:
     def tick(self) -> None:
         """One period: commands (zero for the stale), the ellipses advanced and published."""
         now = time.monotonic()
+        last, self._last_tick = self._last_tick, now
         seen = np.array([math.isfinite(p.stamp) for p in self.poses])
         fresh = np.array([now - p.stamp <= self.options.timeout for p in self.poses])
         self.started = self.started or bool(seen.all())
@@ -286,11 +293,14 @@ class Bridge:
             want = velocity_command(u, vel[idx], self.period, self.max_speed)
             # Stale robots stand still (they are sent zero): they hold no share of a pair.
             want[~fresh[idx]] = 0.0
+            # The step the command holds for: the period, or longer when ticks come late (a
+            # busy machine), as the last interval between ticks says.
+            step = max(self.period, now - last) if last else self.period
             age = max(0.0, max(now - self.poses[i].stamp for i in idx))
-            latency = age + 0.5 * self.period + self.actuation_lag
+            latency = age + 0.5 * step + self.actuation_lag
             v[idx], _, _ = self.controller.safe_velocities(
-                pos[idx], vel[idx], self.group[idx], self.safe_radius[idx], want, self.period,
-                latency=latency, max_speed=self.max_speed,
+                pos[idx], vel[idx], self.group[idx], self.safe_radius[idx], want, step,
+                latency=latency, max_speed=self.max_speed, extra_margin=self.pose_margin,
             )  # fmt: skip
         for i, pub in enumerate(self.cmd):
             pub.publish(self.twist(i, v[i]) if fresh[i] and self.started else self._Twist())
