@@ -11,9 +11,10 @@ scenario's ``safety`` section) before they are sent: every pair of robots keeps 
 radii apart (for a differential drive, the point ahead of the axle is kept ``radius +
 lookahead`` from the others, which keeps the bodies apart), over one period, from poses that
 are ``latency`` seconds old by the time the command has taken effect: the pose's measured age,
-plus half a period (as long as ticks come, measured), plus ``actuation_lag`` (the fleet's own,
-which the bridge cannot measure); each robot's margin is grown by twice the scenario's
-localisation noise (``noise.position``).
+plus half a period, plus ``actuation_lag`` (the fleet's own, which the bridge cannot
+measure); each robot's margin is grown by twice the scenario's localisation noise
+(``noise.position``). A stale robot is an obstacle at rest where it was last seen, and its
+group does not wait for it.
 
 Zero-Twist guarantees: a robot whose last pose is older than ``timeout`` seconds (or that has
 not reported yet) is sent a zero Twist every period; on SIGINT or SIGTERM every robot is sent
@@ -195,7 +196,6 @@ class Bridge:
         #: Each robot's margin for the error of its pose: twice the scenario's localisation
         #: noise (``noise.position``, a standard deviation).
         self.pose_margin = 2.0 * scenario.noise.position
-        self._last_tick = 0.0
         self._warm_up()
         self.poses = [_Pose() for _ in names]
         self.started = False  # the controller runs once every robot has reported
@@ -280,7 +280,6 @@ class Bridge:
     def tick(self) -> None:
         """One period: commands (zero for the stale), the ellipses advanced and published."""
         now = time.monotonic()
-        last, self._last_tick = self._last_tick, now
         seen = np.array([math.isfinite(p.stamp) for p in self.poses])
         fresh = np.array([now - p.stamp <= self.options.timeout for p in self.poses])
         self.started = self.started or bool(seen.all())
@@ -290,16 +289,21 @@ class Bridge:
             # Every robot seen is in the field (a stale one as an obstacle where it was last).
             idx = np.flatnonzero(seen)
             u = self.controller.commands(pos[idx], vel[idx], self.group[idx], self.radius[idx])
+            # A group waits only for the robots it drives: a stale one cannot catch up.
+            live = np.flatnonzero(fresh)
+            self.controller.measure_coherence(pos[live], self.group[live])
             want = velocity_command(u, vel[idx], self.period, self.max_speed)
-            # Stale robots stand still (they are sent zero): they hold no share of a pair.
-            want[~fresh[idx]] = 0.0
-            # The step the command holds for: the period, or longer when ticks come late (a
-            # busy machine), as the last interval between ticks says.
-            step = max(self.period, now - last) if last else self.period
+            # Stale robots stand still (they are sent zero): to the safety layer they are
+            # obstacles at rest where they were last seen, not moving at their last speed.
+            stale = ~fresh[idx]
+            want[stale] = 0.0
+            now_vel = vel[idx].copy()
+            now_vel[stale] = 0.0
+            step = self.period
             age = max(0.0, max(now - self.poses[i].stamp for i in idx))
             latency = age + 0.5 * step + self.actuation_lag
             v[idx], _, _ = self.controller.safe_velocities(
-                pos[idx], vel[idx], self.group[idx], self.safe_radius[idx], want, step,
+                pos[idx], now_vel, self.group[idx], self.safe_radius[idx], want, step,
                 latency=latency, max_speed=self.max_speed, extra_margin=self.pose_margin,
             )  # fmt: skip
         for i, pub in enumerate(self.cmd):
