@@ -62,11 +62,7 @@ simulation: {dt: 0.02, max_steps: 15000, seed: 3, engine: reference, max_speed: 
              max_accel: 1.75}
 """
 # name -> (scenario, radius the others end within, seconds of the bridge running, diff drive)
-# (The others end within their circle grown by a body radius: the safety layer holds back a
-# robot closing on its neighbours, and the stale robot's last pose keeps its room; the strict
-# test of every robot inside its ellipse is tests/test_ros2_fleet.py's.)
-FLEETS = {"holonomic": (SCENARIO, 1.4 + 0.2, 14.0, False),
-          "epuck": (EPUCKS, 0.16 + 0.035, 18.0, True)}  # fmt: skip
+FLEETS = {"holonomic": (SCENARIO, 1.4, 14.0, False), "epuck": (EPUCKS, 0.16, 18.0, True)}
 N = 5
 DROPPED, DROP_AFTER = "robot4", 6.0  # the sim stops this robot's odometry after DROP_AFTER s
 RATE, TIMEOUT = 20.0, 0.5

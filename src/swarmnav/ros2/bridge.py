@@ -300,7 +300,8 @@ class Bridge:
             now_vel = vel[idx].copy()
             now_vel[stale] = 0.0
             step = self.period
-            age = max(0.0, max(now - self.poses[i].stamp for i in idx))
+            # (The poses of the robots it drives: a stale one's age is not theirs.)
+            age = max(0.0, max(now - self.poses[i].stamp for i in live))
             latency = age + 0.5 * step + self.actuation_lag
             v[idx], _, _ = self.controller.safe_velocities(
                 pos[idx], now_vel, self.group[idx], self.safe_radius[idx], want, step,
