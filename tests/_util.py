@@ -81,3 +81,15 @@ def ellipse_polygons(
     lx, ly = (s + grow) * np.cos(a) * scale, (t + grow) * np.sin(a) * scale
     c, sn = np.cos(th), np.sin(th)
     return shapely.polygons(np.stack((x + c * lx - sn * ly, y + sn * lx + c * ly), axis=-1))
+
+
+def rclpy_or_skip():
+    """rclpy, loaded as the ROS 2 commands load it; the test is skipped where it cannot be."""
+    import pytest
+
+    from swarmnav.ros2.env import RosUnavailable, load_rclpy
+
+    try:
+        return load_rclpy()
+    except RosUnavailable as exc:
+        pytest.skip(f"rclpy cannot be imported: {exc}")

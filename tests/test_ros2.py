@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _util import one_line_error, swarmnav
+from _util import one_line_error, rclpy_or_skip, swarmnav
 from swarmnav.ros2.bridge import (
     point_ahead_velocity,
     unicycle_command,
@@ -78,15 +78,6 @@ def test_velocity_command_integrates_and_limits() -> None:
 def test_unicycle_command_gives_the_point_ahead_its_velocity(yaw: float) -> None:
     linear, angular = unicycle_command(0.3, -0.4, yaw, 0.15)
     np.testing.assert_allclose(point_ahead_velocity(linear, angular, yaw, 0.15), [0.3, -0.4])
-
-
-def _rclpy():
-    from swarmnav.ros2.env import RosUnavailable, load_rclpy
-
-    try:
-        return load_rclpy()
-    except RosUnavailable as exc:
-        pytest.skip(f"rclpy cannot be imported: {exc}")
 
 
 class _Listener:
@@ -154,7 +145,7 @@ def _stop(p: subprocess.Popen | None) -> None:
 @pytest.mark.parametrize("fleet", FLEETS)
 def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch, fleet: str) -> None:
     text, gathered, run, diff = FLEETS[fleet]
-    rclpy = _rclpy()
+    rclpy = rclpy_or_skip()
     domain = os.getpid() % 100 + 1
     # Discovery on this machine only, in a domain of the test's own (the variable of Jazzy
     # and later; Humble reads ROS_LOCALHOST_ONLY instead).
@@ -237,7 +228,7 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
 def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, command) -> None:
-    _rclpy()
+    rclpy_or_skip()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
     scenario = tmp_path / "tiny.yaml"
@@ -272,7 +263,7 @@ def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, comm
 
 @pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
 def test_robots_that_cannot_be_placed_are_one_error_line(tmp_path: Path, command) -> None:
-    _rclpy()
+    rclpy_or_skip()
     bad = tmp_path / "crowded.yaml"
     bad.write_text(EPUCKS.replace("clearance: 0.015", "clearance: 0.5"))
     r = swarmnav(command, str(bad), "--duration", "5")

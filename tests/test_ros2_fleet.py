@@ -37,6 +37,7 @@ import pytest
 import shapely
 import yaml
 
+from _util import rclpy_or_skip
 from swarmnav.scenario import bundled_path, load_scenario
 from swarmnav.sim.placement import initial_state
 
@@ -173,15 +174,6 @@ def test_unicycles_record_the_closest_approach_between_ticks() -> None:
 
 
 # -- the fleet's ROS node -----------------------------------------------------------------------
-def _rclpy():
-    from swarmnav.ros2.env import RosUnavailable, load_rclpy
-
-    try:
-        return load_rclpy()
-    except RosUnavailable as exc:
-        pytest.skip(f"rclpy cannot be imported: {exc}")
-
-
 class Fleet:
     """The robots ``names`` behind ``/<name>/cmd_vel`` and ``/<name>/odom``, and a listener of
     the bridge's ellipses, in one node spun by its own executor in a thread."""
@@ -303,7 +295,7 @@ def _domain() -> int:
 def _run(case: Case, spec: str, tmp_path: Path, monkeypatch) -> dict:
     """The fleet of the scenario ``spec`` driven by the bridge until its ellipses have been at
     their goals for ``case.settle`` seconds (at most ``case.limit`` s); the figures."""
-    rclpy = _rclpy()
+    rclpy = rclpy_or_skip()
     scenario, _ = load_scenario(spec)
     state, _ = initial_state(scenario)
     n = len(state.group)
