@@ -222,9 +222,16 @@ def test_store_under_concurrent_writers(tmp_path):
 # -- running ---------------------------------------------------------------------------------
 
 
+#: Seeds of the sweep that is killed: a run of the tiny scenario takes ~10 ms once its kernels
+#: are loaded, so 12 runs could all be stored between two looks at the store; 160 cannot.
+KILL_SEEDS = 40
+
+
 def test_kill_and_resume(tiny, pool_db, tmp_path):
     db = tmp_path / "resume.sqlite"
-    cmd = [*CLI, "sweep", str(tiny), *SWEEP_ARGS, "--db", str(db), "--workers", "2"]
+    args = ["--robots", "4,6", "--seeds", str(KILL_SEEDS), "--methods", ",".join(METHODS)]
+    expected = {(n, s, m) for n in ROBOTS for s in range(KILL_SEEDS) for m in METHODS}
+    cmd = [*CLI, "sweep", str(tiny), *args, "--db", str(db), "--workers", "2"]
     # A new POSIX session: killing its process group kills the pool workers too.
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)  # fmt: skip
@@ -237,23 +244,27 @@ def test_kill_and_resume(tiny, pool_db, tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
     before = count_rows(db)
-    assert 1 <= before < len(EXPECTED_KEYS), "the sweep should be killed half-way"
+    assert 1 <= before < len(expected), "the sweep should be killed half-way"
     assert integrity(db) == "ok"
 
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stderr
-    assert f"12 runs, {before} already in" in r.stdout
+    assert f"{len(expected)} runs, {before} already in" in r.stdout
     conn = sqlite3.connect(db)
     keys = conn.execute("SELECT robots, seed, method FROM runs").fetchall()
     conn.close()
-    assert len(keys) == len(set(keys)) == len(EXPECTED_KEYS)
-    assert set(keys) == EXPECTED_KEYS
+    assert len(keys) == len(set(keys)) == len(expected)
+    assert set(keys) == expected
     assert integrity(db) == "ok"
-    assert keyed(db) == keyed(pool_db)  # same results as a clean, uninterrupted sweep
+    # Same results as a clean, uninterrupted sweep, on the runs both made.
+    resumed = keyed(db)
+    assert {k: resumed[k] for k in EXPECTED_KEYS} == keyed(pool_db)
 
     # Done: a third run does nothing.
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
-    assert r.returncode == 0 and "12 runs, 12 already in" in r.stdout and " 0 run now" in r.stdout
+    total = len(expected)
+    assert r.returncode == 0 and f"{total} runs, {total} already in" in r.stdout
+    assert " 0 run now" in r.stdout
 
 
 def test_workers_do_not_outlive_a_sweep_killed_with_sigkill(tiny, tmp_path):
