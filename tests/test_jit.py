@@ -73,3 +73,47 @@ def test_functions_of_other_packages_keep_numbas_locators(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert KernelSourcesLocator.from_function(mod.f, str(src)) is None
+
+
+def _saver(cache_dir: str, writer: int, saves: int, locked: bool, start) -> None:
+    from numba.core.caching import IndexDataCacheFile
+
+    cache = IndexDataCacheFile(cache_dir, "kernel-1.py311", "stamp")
+    save = _jit.locked_save if locked else _jit._unlocked_save
+    start.wait(30)
+    for i in range(saves):
+        save(cache, ("signature", writer, i), ("machine code", writer, i))
+
+
+def _concurrent_saves(cache_dir, locked: bool, writers: int = 4, saves: int = 100) -> int:
+    """Entries that load as another's after ``writers`` processes saved at once."""
+    import multiprocessing as mp
+
+    from numba.core.caching import IndexDataCacheFile
+
+    ctx = mp.get_context("spawn")
+    start = ctx.Event()
+    procs = [ctx.Process(target=_saver, args=(str(cache_dir), w, saves, locked, start))
+             for w in range(writers)]  # fmt: skip
+    for p in procs:
+        p.start()
+    start.set()
+    for p in procs:
+        p.join(120)
+        assert p.exitcode == 0
+    cache = IndexDataCacheFile(str(cache_dir), "kernel-1.py311", "stamp")
+    return sum(cache.load(("signature", w, i)) != ("machine code", w, i)
+               for w in range(writers) for i in range(saves))  # fmt: skip
+
+
+def test_processes_saving_one_kernel_at_once_keep_every_signature(tmp_path):
+    # numba's own save, four processes at once: entries are lost, or name another's data
+    # (the crash); the locked save in a keyed directory keeps all 400 entries and their data.
+    keyed = tmp_path / "swarmnav-kernels-0123"
+    keyed.mkdir()
+    assert _concurrent_saves(keyed, locked=True) == 0
+    assert (keyed / _jit.LOCK_NAME).exists()
+    # Reference: without the lock, the same saves lose some (the race this lock closes).
+    plain = tmp_path / "swarmnav-kernels-4567"
+    plain.mkdir()
+    assert _concurrent_saves(plain, locked=False) > 0

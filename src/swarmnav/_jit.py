@@ -15,6 +15,8 @@ package's kernel sources (``kernel_sources_key``): ``KernelSourcesLocator`` puts
 a directory named by that key, inside the one numba would have chosen, and stamps its index
 with it, so a change to any kernel file recompiles every kernel once, and another checkout's
 kernels never load. Every module that compiles kernels imports this one first (tested).
+Saves into those directories hold a file lock (``locked_save``), so that processes compiling
+the same kernels at once do not corrupt them.
 """
 
 from __future__ import annotations
@@ -30,6 +32,11 @@ from typing import Any
 
 import numba
 from numba.core import caching
+
+try:
+    import fcntl
+except ImportError:  # (not POSIX: numba's saves as they are)
+    fcntl = None  # type: ignore[assignment]
 
 #: The package's root: its kernels are cached by ``KernelSourcesLocator``.
 PACKAGE = Path(__file__).resolve().parent
@@ -98,6 +105,37 @@ class KernelSourcesLocator(caching._CacheLocator):
 
 if KernelSourcesLocator not in caching.CacheImpl._locator_classes:
     caching.CacheImpl._locator_classes.insert(0, KernelSourcesLocator)
+
+
+#: The name of the lock file in a keyed cache directory (see ``locked_save``).
+LOCK_NAME = ".lock"
+_unlocked_save = getattr(caching.IndexDataCacheFile.save, "__wrapped__",
+                         caching.IndexDataCacheFile.save)  # fmt: skip
+
+
+@functools.wraps(_unlocked_save)
+def locked_save(self: caching.IndexDataCacheFile, key: Any, data: Any) -> None:
+    """numba's ``IndexDataCacheFile.save``, under an exclusive lock of the cache directory when
+    it is one of swarmnav's keyed directories.
+
+    numba reads a function's index, picks the first data file name the index does not use,
+    then writes the index and the data, with no lock: two processes compiling two signatures
+    of one kernel at once both pick ``.1.nbc``; one index entry is lost and the other may name
+    the other signature's machine code, which crashes when loaded. Under the lock each save
+    reads the index the last one wrote. (Other caches are left as numba makes them.)"""
+    path = self._cache_path
+    if fcntl is None or not os.path.basename(path).startswith("swarmnav-kernels-"):
+        _unlocked_save(self, key, data)
+        return
+    fd = os.open(os.path.join(path, LOCK_NAME), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        _unlocked_save(self, key, data)
+    finally:
+        os.close(fd)  # (releases the lock)
+
+
+caching.IndexDataCacheFile.save = locked_save
 
 #: Options of every kernel: cached on disk, and NumPy's error model (a division by zero gives
 #: inf or nan, as in NumPy, and the division carries no exception branch).
