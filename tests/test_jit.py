@@ -117,3 +117,45 @@ def test_processes_saving_one_kernel_at_once_keep_every_signature(tmp_path):
     plain = tmp_path / "swarmnav-kernels-4567"
     plain.mkdir()
     assert _concurrent_saves(plain, locked=False) > 0
+
+
+_LITERAL_PROBE = """
+import importlib, json, sys
+from numba.core.registry import CPUDispatcher
+from swarmnav._jit import PACKAGE
+from swarmnav.scenario import load_scenario, resize_scenario
+from swarmnav.world import World, run_worlds
+
+dev, _ = load_scenario("deviation-2groups")
+World(dev.with_overrides(max_steps=300)).run()
+run_worlds([World(resize_scenario(dev, n).with_overrides(max_steps=200)) for n in (6, 13)])
+rooms, _ = load_scenario("rooms")
+World(rooms.with_overrides(max_steps=200)).run()
+found = []
+for path in sorted(PACKAGE.rglob("*.py")):
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    if rel.name == "__main__":
+        continue
+    module = importlib.import_module(".".join(rel.parts))
+    for name, obj in vars(module).items():
+        if isinstance(obj, CPUDispatcher):
+            found += [f"{module.__name__}.{name}{sig}" for sig in obj.signatures
+                      if "Literal[int]" in str(sig)]
+print(json.dumps(sorted(set(found))))
+"""
+
+
+def test_no_kernel_is_compiled_for_a_literal_integer():
+    # A kernel called from another with an integer constant is typed Literal[int] when no
+    # int64 compilation of it exists in the process yet, else cast to that: which of the two
+    # depends on the process's history, and caching both crashed a later process (a batch
+    # after a full test run). Kernels pass integer constants as np.int64(...). The probe runs
+    # in a process of its own: in this one, earlier tests may have compiled the int64 forms.
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", _LITERAL_PROBE], capture_output=True, text=True,
+                       timeout=600, check=False)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == []

@@ -422,7 +422,7 @@ def build_verlet(
         total = _regrow_rows(need, room, row_base)
         if total < 0:
             break
-    rate = _densest_rate(start, nx, ny, need, RATE_ROWS)
+    rate = _densest_rate(start, nx, ny, need, np.int64(RATE_ROWS))
     return partners, row_base, row_end, need, room, rate, scans
 
 

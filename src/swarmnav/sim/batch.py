@@ -139,7 +139,7 @@ def _sample(pos, vel, grp, ids, goals, slow, params, speed, out):  # pragma: no 
     out[1] = nearest_in_own_group(pos, grp) if n > 1 else -1
     out[2] = at_goal
     out[3] = congested
-    out[4] = pairwise_sum(speed, 0, n) / n if n else 0.0
+    out[4] = pairwise_sum(speed, np.int64(0), n) / n if n else 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")

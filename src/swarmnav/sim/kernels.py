@@ -163,7 +163,7 @@ def rebuild_lists(
     pos_built, vel_tmp, int_tmp, best2 = scratch
     offsets, partners, row_base, row_end, need, room, rate = verlet
     n = pos.shape[0]
-    bx0, by0, bx1, by1 = bounds_of_serial(pos, CHUNK)
+    bx0, by0, bx1, by1 = bounds_of_serial(pos, np.int64(CHUNK))
     nx, ny, x0, y0, size = grid_for(bx0, by0, bx1, by1, n, reach, np.int64(4))
     if start.shape[0] < nx * ny + 1:
         start = np.zeros(max(nx * ny + 1, int(1.25 * start.shape[0])), dtype=np.int64)

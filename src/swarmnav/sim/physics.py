@@ -238,7 +238,7 @@ def resolve_listed(
         if parallel and nl >= PARALLEL_SWEEP_MIN:
             _sweep_parallel(
                 lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx,
-                ny, fix, dpos, dvel, hit, ccount, 1024,
+                ny, fix, dpos, dvel, hit, ccount, np.int64(1024),
             )  # fmt: skip
             for c in range((nl + 1023) // 1024):
                 found += ccount[c]
