@@ -21,10 +21,11 @@ install: $(STAMP)
 demo: install
 	$(BIN)/swarmnav paper --quick --out $(OUT)
 
+# The tests on every core (pytest-xdist): most are independent runs of seconds each.
 test: install
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 # The acceptance runs of the multi-group scenarios (minutes each; not part of `make test`).
 acceptance: install
