@@ -27,7 +27,8 @@ test: install
 	$(BIN)/ruff format --check src tests examples
 	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
-# The acceptance runs of the multi-group scenarios (minutes each; not part of `make test`).
+# The acceptance runs (the issues' long runs, the paper's quick report, the bridge driving
+# the simulated fleet, a sweep compiling in its workers): minutes each, not in `make test`.
 acceptance: install
 	$(BIN)/python -m pytest -q -m acceptance
 

@@ -9,7 +9,7 @@ from swarmnav.experiments.paper import QUICK_SWEEP, run_paper, section_scalabili
 from swarmnav.experiments.sweep import ResultStore
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_quick_paper_report(tmp_path):
     report = run_paper(tmp_path, quick=True, workers=2, log=lambda _: None)
     text = report.read_text()

@@ -140,7 +140,7 @@ def _stop(p: subprocess.Popen | None) -> None:
         p.wait(5)
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 @pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 @pytest.mark.parametrize("fleet", FLEETS)
 def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch, fleet: str) -> None:

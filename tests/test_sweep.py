@@ -382,7 +382,7 @@ def test_ctrl_c_stops_a_threaded_sweep_at_once(tmp_path):
     assert integrity(db) == "ok"
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_sweep_from_a_plain_shell_compiles_in_its_workers(tiny, tmp_path):
     # A shell with no NUMBA_NUM_THREADS and a cold numba cache: each worker compiles the
     # kernels after numba has read its thread count. Changing that count under it (as the
