@@ -106,6 +106,9 @@ class Strict(BaseModel):
 
 
 class World(Strict):
+    """The world's bounds (metres), ``xmin`` < ``xmax`` and ``ymin`` < ``ymax``: the figures'
+    extent, and where robots may be placed."""
+
     xmin: Coord = -10.0
     xmax: Coord = 10.0
     ymin: Coord = -10.0
@@ -121,9 +124,9 @@ class World(Strict):
 class Distribution(Strict):
     """Where a group's robots start."""
 
-    kind: Literal["normal", "uniform", "grid"] = "normal"
+    kind: Literal["normal", "uniform", "grid"] = "normal"  # about centre, in region, a lattice
     centre: tuple[Coord, Coord] | None = None  # default: the group's initial ellipse centre
-    std: tuple[Positive, Positive] = (1.0, 1.0)
+    std: tuple[Positive, Positive] = (1.0, 1.0)  # normal: standard deviations in x and y
     region: tuple[Coord, Coord, Coord, Coord] | None = None  # xmin, ymin, xmax, ymax
     inside_ellipse: bool = True  # reject positions outside the group's initial ellipse
     clearance: Annotated[float, Field(ge=0, le=LARGE)] = 0.1  # extra gap between robots
@@ -145,7 +148,7 @@ EPUCK_RADIUS = 0.035
 EPUCK_WHEEL_DISTANCE = 0.053
 EPUCK_MAX_WHEEL_SPEED = 0.13
 
-#: How a group's robots move (see README, "Robot models, noise and sensing").
+#: How a group's robots move (docs/robots.md).
 RobotKind = Literal["double_integrator", "differential_drive"]
 
 
@@ -161,7 +164,7 @@ class Robots(Strict):
 
     count: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]  # strict: `true` is no count
     radius: Annotated[float, Field(ge=1e-4, le=1e3)] = 0.2  # 0.1 mm to 1 km
-    distribution: Distribution = Distribution()
+    distribution: Distribution = Distribution()  # where they start
     model: RobotKind = "double_integrator"
     wheel_distance: Annotated[float, Field(gt=0, le=1e3)] = EPUCK_WHEEL_DISTANCE  # metres
     max_wheel_speed: Annotated[float, Field(gt=0, le=LARGE)] = EPUCK_MAX_WHEEL_SPEED  # m/s
@@ -186,15 +189,21 @@ class AbstractionGains(Strict):
     """The abstraction's controller (the ``controller`` of a group in a scenario file): its PD
     gains and limits, eq. 7's ``k3``, and how waypoints are passed (tolerances, ``hold``)."""
 
-    kp: Annotated[float, Field(gt=0, le=LARGE)] = 1.0
-    kd: Annotated[float, Field(ge=0, le=LARGE)] = 2.0
-    max_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    kp: Annotated[float, Field(gt=0, le=LARGE)] = 1.0  # PD gain on the error to the waypoint
+    kd: Annotated[float, Field(ge=0, le=LARGE)] = 2.0  # PD damping
+    max_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.3  # the centre's speed limit (m/s)
+    # The centre's acceleration limit (m/s^2).
     max_accel: Annotated[float, Field(gt=0, le=LARGE)] = 0.5
+    # Limit of theta's rate (rad/s).
     max_angular_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    # Limit of the semi-axes' rates (m/s).
     max_shape_rate: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
+    # A waypoint is reached within this distance.
     position_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.1
-    angle_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    angle_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.05  # ... and this angle (rad)
+    # ... and this error of the semi-axes (m).
     shape_tol: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    # Intermediate waypoints: tolerances times this.
     pass_factor: Annotated[float, Field(ge=1, le=LARGE)] = 5.0
     hold: Annotated[float, Field(ge=0, le=LARGE)] = 0.0  # seconds at each waypoint
     k3: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # eq. 7: gain of the congestion forces D
@@ -205,14 +214,16 @@ class AbstractionGains(Strict):
 
 
 class Group(Strict):
-    name: Text
-    robots: Robots
-    ellipse: Config5
-    target: Config5 | None = None
-    waypoints: list[Config5] | None = None
+    """A group of robots and its ellipse: where it starts, where it goes, its gains."""
+
+    name: Text  # unique among the groups
+    robots: Robots  # how many, their size, where they start, how they move
+    ellipse: Config5  # the initial ellipse [x, y, theta, s, t]
+    target: Config5 | None = None  # the goal ellipse (one waypoint)
+    waypoints: list[Config5] | None = None  # ellipses to pass in order (instead of target)
     plan: bool = False  # plan a path from ``ellipse`` to ``target`` among the map's obstacles
-    gains: RobotGains = RobotGains()
-    controller: AbstractionGains = AbstractionGains()
+    gains: RobotGains = RobotGains()  # eq. 4's gains for its robots
+    controller: AbstractionGains = AbstractionGains()  # the abstraction's controller
 
     @field_validator("ellipse", "target")
     @classmethod
@@ -257,8 +268,9 @@ class MapSpec(Strict):
     """Obstacles: polygons (lists of ``[x, y]`` vertices) and/or an occupancy grid in the ROS
     map_server format (a YAML file, relative to the scenario file, or a bundled map's name)."""
 
+    # Polygons, each a list of at least three [x, y] vertices.
     obstacles: list[Annotated[list[Point], Field(min_length=3)]] = []
-    grid: Text | None = None
+    grid: Text | None = None  # a map_server YAML file (relative to the scenario) or a bundled map
 
     @model_validator(mode="after")
     def _one_kind(self) -> MapSpec:
@@ -282,7 +294,8 @@ class Planning(Strict):
     # The PRM grows its roadmap until start and goal connect; ``vertices`` only bounds its size
     # (and so its memory: about 1 kB a vertex).
     vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES)] = 100_000
-    k: Annotated[int, Field(ge=1, le=100)] = 10
+    k: Annotated[int, Field(ge=1, le=100)] = 10  # the PRM's neighbours per vertex
+    # The collision check's step along an edge (metres).
     resolution: Annotated[float, Field(ge=1e-3)] = 0.05
     time_limit: Annotated[float, Field(gt=0, le=86400)] = 10.0  # seconds, every planner
     simplify: bool = True  # shortcut and smooth the path found
@@ -290,11 +303,12 @@ class Planning(Strict):
     prefer_clearance: Annotated[float, Field(ge=0, le=LARGE)] | None = None
     packing_density: Annotated[float, Field(gt=0, le=0.9)] = 0.35  # min area = footprint / it
     min_area: Annotated[float, Field(ge=0, le=LARGE)] | None = None  # default: from the footprint
+    # [min, max] of the semi-axes (default: from the group).
     shape_bounds: tuple[Positive, Positive] | None = None
     margin: Annotated[float, Field(ge=0, le=LARGE)] | None = None  # default: robot radius + 0.2 m
     waypoint_spacing: Annotated[float, Field(gt=0, le=LARGE)] = 0.25  # densified path's step
     obstacle_delta: Annotated[float, Field(gt=0, le=LARGE)] = 0.5  # repulsion range from walls
-    obstacle_k_rep: Annotated[float, Field(ge=0, le=LARGE)] = 0.01
+    obstacle_k_rep: Annotated[float, Field(ge=0, le=LARGE)] = 0.01  # the walls' repulsion gain
 
     @field_validator("planner")
     @classmethod
@@ -309,16 +323,19 @@ class Planning(Strict):
 
 
 class Simulation(Strict):
-    dt: Annotated[float, Field(gt=0, le=1)] = 0.02
-    max_steps: Annotated[int, Field(ge=1, le=10**9)] = 15000
-    record_stride: Annotated[int, Field(ge=1, le=10**9)] = 25
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    """The run: time step, length, recording, seed, the robots' limits and the engine."""
+
+    dt: Annotated[float, Field(gt=0, le=1)] = 0.02  # time step (seconds)
+    max_steps: Annotated[int, Field(ge=1, le=10**9)] = 15000  # the run stops after this many steps
+    record_stride: Annotated[int, Field(ge=1, le=10**9)] = 25  # record every this many steps
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0  # seeds every random choice of the run
     max_speed: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # robots' speed limit (0: none)
     max_accel: Annotated[float, Field(ge=0, le=LARGE)] = (
         10.0  # robots' acceleration limit (0: none)
     )
+    # The compiled engine, or the plain NumPy one (slow; a reference).
     engine: Literal["numba", "reference"] = "numba"
-    stop_on_completion: bool = True
+    stop_on_completion: bool = True  # stop once complete (else run max_steps)
 
 
 class Safety(Strict):
@@ -329,10 +346,14 @@ class Safety(Strict):
     and the command it causes taking effect (the ROS 2 bridge's ``--latency`` overrides it).
     ``enabled: false`` leaves eq. 4's commands as they are (the paper)."""
 
-    enabled: bool = True
+    enabled: bool = True  # false: eq. 4's commands as they are (the paper)
+    # A step closes at most this fraction of the gap left.
     rate: Annotated[float, Field(gt=0, le=1)] = 0.2
+    # M/s^2 (none: simulation.max_accel).
     brake: Annotated[float, Field(ge=0, le=LARGE)] | None = None
+    # Metres added to each robot's radius.
     margin: Annotated[float, Field(ge=0, le=MAX_EXTENT)] = 0.0
+    # Seconds from a pose to its command taking effect.
     latency: Annotated[float, Field(ge=0, le=10)] = 0.0
 
 
@@ -345,9 +366,11 @@ class Noise(Strict):
     robots measure (the controller gets the noisy positions; a differential drive steers by its
     noisy heading); the true state is what moves."""
 
+    # Relative std of each wheel speed command.
     wheel_speed: Annotated[float, Field(ge=0, le=10)] = 0.0
+    # Std of the measured positions (m).
     position: Annotated[float, Field(ge=0, le=MAX_EXTENT)] = 0.0
-    heading: Annotated[float, Field(ge=0, le=10)] = 0.0
+    heading: Annotated[float, Field(ge=0, le=10)] = 0.0  # std of the measured headings (rad)
 
 
 class Sensing(Strict):
@@ -355,7 +378,9 @@ class Sensing(Strict):
     (metres, measured centre to centre; None: all within ``delta``), each detection dropped
     with probability ``dropout`` every step (seeded from ``simulation.seed``)."""
 
+    # Metres, centre to centre (none: all within delta).
     range: Annotated[float, Field(gt=0, le=MAX_EXTENT)] | None = None
+    # Probability a detection is dropped each step.
     dropout: Annotated[float, Field(ge=0, le=1)] = 0.0
 
 
@@ -369,17 +394,21 @@ class Completion(Strict):
     slower than this counts as congested.
     """
 
-    kind: Literal["settled", "goal_region"] = "settled"
+    kind: Literal["settled", "goal_region"] = "settled"  # settled or goal_region (above)
+    # Settled: fraction of robots inside their ellipse.
     cohesion: Annotated[float, Field(ge=0, le=1)] = 0.95
+    # Settled: the robots' mean speed below this (m/s).
     speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.05
+    # Goal_region: the last waypoint scaled by this.
     goal_scale: Annotated[float, Field(gt=0, le=LARGE)] = 1.0
+    # Slower than this (m/s) and not in the goal: congested.
     congestion_speed: Annotated[float, Field(gt=0, le=LARGE)] = 0.03
     # A robot outside its group's ellipse for longer than this (seconds) is stranded.
     stranded_time: Annotated[float, Field(gt=0, le=LARGE)] = 10.0
 
 
 class Traffic(Strict):
-    """Several groups among obstacles (README, "Many groups among obstacles").
+    """Several groups among obstacles (docs/multigroup.md).
 
     ``keep_free``: a step that would bring a group's ellipse within its planning margin of an
     obstacle keeps only the part of its motion that stays clear (None: on when the scenario
@@ -391,35 +420,41 @@ class Traffic(Strict):
     PRM of at most ``replan_vertices`` vertices, with no time limit, so that a run repeats
     bit for bit on a busy machine."""
 
-    keep_free: bool | None = None
+    keep_free: bool | None = None  # keep ellipses clear of obstacles (none: with a map and groups)
+    # Seconds without progress: a deadlock.
     deadlock_time: Annotated[float, Field(gt=0, le=LARGE)] = 8.0
+    # Metres along the path that count as progress.
     progress: Annotated[float, Field(gt=0, le=LARGE)] = 0.3
-    resolve: bool = True
-    wait_timeout: Annotated[float, Field(gt=0, le=LARGE)] = 120.0
+    resolve: bool = True  # resolve deadlocks (back off, wait, replan)
+    wait_timeout: Annotated[float, Field(gt=0, le=LARGE)] = 120.0  # seconds at most at the refuge
+    # Resolutions at most in a run.
     max_resolutions: Annotated[int, Field(ge=0, le=10_000, strict=True)] = 200
     neighbour_gap: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # jam: ellipses this close
+    # The replans' PRM size.
     replan_vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES, strict=True)] = 8000
 
 
-#: How groups are steered (see README, "Methods").
+#: How groups are steered (docs/cli.md, "Methods").
 Method = Literal["coordinated", "uncoordinated", "abstraction-only"]
 METHODS: tuple[str, ...] = ("coordinated", "uncoordinated", "abstraction-only")
 
 
 class Scenario(Strict):
-    name: Text
-    description: Text = ""
-    world: World = World()
-    method: Method = "coordinated"
-    map: MapSpec | None = None
-    planning: Planning = Planning()
-    groups: Annotated[list[Group], Field(min_length=1)]
-    simulation: Simulation = Simulation()
-    completion: Completion = Completion()
-    noise: Noise = Noise()
-    sensing: Sensing = Sensing()
-    safety: Safety = Safety()
-    traffic: Traffic = Traffic()
+    """A scenario file: the world, its obstacles and groups, and how the run is made."""
+
+    name: Text  # the scenario's name
+    description: Text = ""  # one line on what it shows
+    world: World = World()  # the world's bounds
+    method: Method = "coordinated"  # how groups are steered (coordinated: eqs. 5-7)
+    map: MapSpec | None = None  # obstacles (none: open space)
+    planning: Planning = Planning()  # how planned groups get their path
+    groups: Annotated[list[Group], Field(min_length=1)]  # at least one
+    simulation: Simulation = Simulation()  # time step, length, seed, limits
+    completion: Completion = Completion()  # when a run is complete
+    noise: Noise = Noise()  # actuation and localisation noise
+    sensing: Sensing = Sensing()  # what robots sense of their neighbours
+    safety: Safety = Safety()  # the safety layer on the robots' commands
+    traffic: Traffic = Traffic()  # several groups among obstacles
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:
