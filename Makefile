@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= results
 
-.PHONY: install demo test acceptance lint format bench clean
+.PHONY: install demo test acceptance docs lint format bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -13,7 +13,7 @@ $(BIN)/python:
 
 # Installs the package with every extra the tests and benchmarks need, pinned by constraints.txt.
 $(STAMP): $(BIN)/python pyproject.toml constraints.txt Makefile
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,sweep,planning,bench,ros2]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,sweep,planning,bench,ros2,docs]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -32,6 +32,10 @@ test: install
 acceptance: install
 	$(BIN)/python -m pytest -q -m acceptance
 
+# The manual (docs/, mkdocs.yml) as a site in site/; --strict: every link and anchor resolves.
+docs: install
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
+
 lint: install
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
@@ -44,4 +48,4 @@ bench: install
 	$(BIN)/swarmnav bench
 
 clean:
-	rm -rf $(VENV) $(OUT) build *.egg-info src/*.egg-info
+	rm -rf $(VENV) $(OUT) site build *.egg-info src/*.egg-info

@@ -1,15 +1,16 @@
-"""The README's table of where each equation lives stays true: every name in it exists."""
+"""The table of where each equation lives (docs/equations.md) stays true: every name in it
+exists."""
 
 import importlib
 import re
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+EQUATIONS = Path(__file__).resolve().parents[1] / "docs" / "equations.md"
 
 
 def _table_names() -> list[str]:
-    text = README.read_text(encoding="utf-8")
-    table = text.split("## Where each equation lives", 1)[1].split("\n## ", 1)[0]
+    text = EQUATIONS.read_text(encoding="utf-8")
+    table = text.split("# Where each equation lives", 1)[1].split("\n## ", 1)[0]
     return sorted(set(re.findall(r"`(swarmnav(?:\.\w+)+)`", table)))
 
 
@@ -35,4 +36,4 @@ def test_every_name_in_the_equation_table_exists():
             _resolve(name)
         except (AttributeError, ModuleNotFoundError):
             missing.append(name)
-    assert not missing, f"README names that do not exist: {missing}"
+    assert not missing, f"docs/equations.md names that do not exist: {missing}"

@@ -397,7 +397,7 @@ class World:
 
     # -- results -------------------------------------------------------------------------------
     def metrics(self) -> dict[str, Any]:
-        """The run's measurements so far: the keys of ``metrics.json`` (see the README)."""
+        """The run's measurements so far: the keys of ``metrics.json`` (docs/cli.md, "Metrics")."""
         eng = self.engine
         sc = self.scenario
         st = eng.state

@@ -33,7 +33,7 @@ out = Console(highlight=False, soft_wrap=True)
 
 
 class Method(StrEnum):
-    """How groups are steered (see the README, "Methods")."""
+    """How groups are steered (docs/cli.md, "Methods")."""
 
     coordinated = "coordinated"
     uncoordinated = "uncoordinated"

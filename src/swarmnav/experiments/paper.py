@@ -406,8 +406,7 @@ def section_many_groups(out: Path, quick: bool = False) -> Section:
     s.notes.append(
         "Both keep every ellipse out of its margin of the obstacles (a step keeps only its free "
         "part) and resolve deadlocks (a group idle in the way steps aside; else the "
-        "lowest-priority group of a jam backs off, waits, replans); see the README, "
-        '"Many groups among obstacles".'
+        "lowest-priority group of a jam backs off, waits, replans); see docs/multigroup.md."
     )
     return s
 

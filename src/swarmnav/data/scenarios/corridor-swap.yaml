@@ -4,7 +4,7 @@ description: >
   ellipse wide, so eqs. 5-7 cannot make them pass each other and they meet head on (the hard
   deadlock). The deadlock is detected and the lower-priority group (the second) backs off
   into its room, clear of the other's path, waits for it to pass, then replans
-  (README, "Many groups among obstacles").
+  (docs/multigroup.md).
 world: {xmin: 0, xmax: 34, ymin: 0, ymax: 14}
 map:
   obstacles:

@@ -3,7 +3,7 @@ description: >
   Four groups of 8 robots cross where two corridors 5 m wide meet: north and south swap ends of
   one corridor, east and west of the other. Each group plans its own path (PRM in the 5-D space
   of its ellipse); eqs. 5-7 deviate them from each other, kept in free space, and a group that
-  stops gaining ground backs off or replans (README, "Many groups among obstacles").
+  stops gaining ground backs off or replans (docs/multigroup.md).
 world: {xmin: 0, xmax: 30, ymin: 0, ymax: 30}
 map:
   obstacles:

@@ -4,7 +4,7 @@ description: >
   `warehouse`, made by `swarmnav make-map warehouse --seed 0 --resolution 0.1`: 41 x 29 m at
   0.1 m per cell, ROS map_server format). Four pairs swap places between the far ends of the
   aisles and the loading area, so pairs meet head on in aisles one ellipse wide; the groups
-  from the loading area come last and so give way (README, "Many groups among obstacles").
+  from the loading area come last and so give way (docs/multigroup.md).
 world: {xmin: -2.9, xmax: 38.2, ymin: -3.1, ymax: 25.7}
 map: {grid: warehouse}
 planning: {planner: prm, k: 10, resolution: 0.05, margin: 0.3}

@@ -1,0 +1,53 @@
+"""The documentation site (``mkdocs.yml``, ``docs/``): it builds with ``--strict`` (every link
+and anchor resolves), its scenario reference is the schema's, and the README stays a front
+door."""
+
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+from swarmnav.scenario import Scenario
+from swarmnav.schema_doc import _walk, field_comments, scenario_reference
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_site_builds_strict_and_shows_every_scenario_field(tmp_path):
+    site = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(site)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       check=False)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    page = (site / "scenario" / "index.html").read_text(encoding="utf-8")
+    for _, model in _walk(Scenario):
+        assert f'id="{model.__name__.lower()}"' in page, model.__name__
+        for name in model.model_fields:
+            assert f"<code>{name}</code>" in page, (model.__name__, name)
+    reference = (site / "reference" / "index.html").read_text(encoding="utf-8")
+    assert "swarmnav.world.make" in reference and "swarmnav.control.safety" in reference
+
+
+def test_every_scenario_field_is_described():
+    # In a comment on (or above) the field, or by name in its section's docstring.
+    missing = []
+    for _, model in _walk(Scenario):
+        comments = field_comments(model)
+        doc = inspect.getdoc(model) or ""
+        missing += [f"{model.__name__}.{f}" for f in model.model_fields
+                    if f not in comments and f"``{f}``" not in doc]  # fmt: skip
+    assert missing == []
+
+
+def test_the_reference_follows_the_schema():
+    text = scenario_reference()
+    # A bound and a default from the schema, a comment from the source.
+    assert "| `rate` | number (> 0, <= 1) | `0.2` |" in text
+    assert "| `count` | integer (>= 1, <= 10000000) | required |" in text
+    assert "repulsion range (centre to centre)" in text
+
+
+def test_the_readme_is_a_front_door():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(readme.encode()) < 15_000
+    assert "make demo" in readme and "make test" in readme
