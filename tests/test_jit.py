@@ -159,3 +159,51 @@ def test_no_kernel_is_compiled_for_a_literal_integer():
                        timeout=600, check=False)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads(r.stdout.strip().splitlines()[-1]) == []
+
+
+def _compile_one(locked: bool, start, results) -> None:
+    import numpy as np
+    from numba.core.dispatcher import Dispatcher
+
+    if not locked:
+        Dispatcher.compile = _jit._unlocked_compile
+    from swarmnav.sim.batch import pairwise_sum
+
+    start.wait(60)
+    pairwise_sum(np.ones(16), 0, 16)
+    results.put(sum(pairwise_sum.stats.cache_misses.values()))
+
+
+def _compiles_at_once(cache_dir, locked: bool, processes: int = 2) -> int:
+    """How many of ``processes`` processes, starting at once on an empty cache, compiled the
+    kernel rather than loading it."""
+    import multiprocessing as mp
+    import os
+
+    ctx = mp.get_context("spawn")
+    start, results = ctx.Event(), ctx.Queue()
+    old = os.environ.get("NUMBA_CACHE_DIR")
+    os.environ["NUMBA_CACHE_DIR"] = str(cache_dir)  # (the children's, from their start)
+    try:
+        procs = [ctx.Process(target=_compile_one, args=(locked, start, results))
+                 for _ in range(processes)]  # fmt: skip
+        for p in procs:
+            p.start()
+    finally:
+        if old is None:
+            del os.environ["NUMBA_CACHE_DIR"]
+        else:
+            os.environ["NUMBA_CACHE_DIR"] = old
+    start.set()
+    misses = sum(results.get(timeout=300) for _ in procs)
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    return misses
+
+
+def test_processes_needing_one_kernel_at_once_compile_it_once(tmp_path):
+    # With the compile lock the second process waits for the first and loads its kernel;
+    # numba alone compiles it in both (the reference, so the test can see the difference).
+    assert _compiles_at_once(tmp_path / "locked", locked=True) == 1
+    assert _compiles_at_once(tmp_path / "plain", locked=False) == 2

@@ -16,7 +16,9 @@ a directory named by that key, inside the one numba would have chosen, and stamp
 with it, so a change to any kernel file recompiles every kernel once, and another checkout's
 kernels never load. Every module that compiles kernels imports this one first (tested).
 Saves into those directories hold a file lock (``locked_save``), so that processes compiling
-the same kernels at once do not corrupt them.
+the same kernels at once do not corrupt them, and a kernel is compiled under a lock of its own
+(``locked_compile``), so that a process needing a kernel another is compiling waits for it and
+loads it rather than compiling it again.
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ from pathlib import Path
 from typing import Any
 
 import numba
-from numba.core import caching
+from numba.core import caching, sigutils
+from numba.core.compiler_lock import global_compiler_lock
+from numba.core.dispatcher import Dispatcher
 
 try:
     import fcntl
@@ -136,6 +140,53 @@ def locked_save(self: caching.IndexDataCacheFile, key: Any, data: Any) -> None:
 
 
 caching.IndexDataCacheFile.save = locked_save
+
+
+def _compile_lock_path(dispatcher: Any) -> str | None:
+    # A swarmnav kernel's lock file beside its cache index, else None (not ours, not cached).
+    impl = getattr(getattr(dispatcher, "_cache", None), "_impl", None)
+    cache_file = getattr(dispatcher._cache, "_cache_file", None)
+    if not isinstance(getattr(impl, "locator", None), KernelSourcesLocator) or cache_file is None:
+        return None
+    return os.path.join(cache_file._cache_path, cache_file._index_name + ".compile.lock")
+
+
+_unlocked_compile = getattr(Dispatcher.compile, "__wrapped__", Dispatcher.compile)
+#: The compile locks this process holds (under numba's compiler lock): a kernel compiled again
+#: within its own compilation does not wait for itself.
+_held: set[str] = set()
+
+
+@functools.wraps(_unlocked_compile)
+def locked_compile(self: Dispatcher, sig: Any) -> Any:
+    """numba's ``Dispatcher.compile`` for a swarmnav kernel not yet compiled for ``sig`` in this
+    process, under an exclusive lock of that kernel's cache entry.
+
+    Two processes that need the same kernel on a cold cache (a sweep's workers, the test
+    suite's) would each compile it, a minute or more for the engine's. With the lock the second
+    waits for the first and loads what it saved. Taken inside numba's compiler lock (one
+    compilation at a time in a process), and kernel by kernel down the call graph, which has
+    no cycle: no two processes wait for each other."""
+    path = _compile_lock_path(self) if fcntl is not None else None
+    if path is None:
+        return _unlocked_compile(self, sig)
+    with global_compiler_lock:
+        args, _ = sigutils.normalize_signature(sig)
+        if path in _held or self.overloads.get(tuple(args)) is not None:
+            return _unlocked_compile(self, sig)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            _held.add(path)
+            try:
+                return _unlocked_compile(self, sig)
+            finally:
+                _held.discard(path)
+        finally:
+            os.close(fd)
+
+
+Dispatcher.compile = locked_compile
 
 #: Options of every kernel: cached on disk, and NumPy's error model (a division by zero gives
 #: inf or nan, as in NumPy, and the division carries no exception branch).
