@@ -22,3 +22,17 @@ def test_importing_swarmnav_loads_nothing_heavy():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        check=True)  # fmt: skip
     assert r.stdout.strip() == "[]"
+
+
+def test_both_engines_are_engines_and_say_which_is_fused():
+    from swarmnav.sim.loop import ControlLoop
+    from swarmnav.sim.protocol import Engine, FusedEngine, is_fused
+
+    fused = swarmnav.make("deviation-2groups").engine
+    loop = swarmnav.make("epuck-aggregation").engine  # differential drives: a ControlLoop
+    assert isinstance(loop, ControlLoop)
+    for engine, expected in ((fused, True), (loop, False)):
+        assert isinstance(engine, Engine)
+        assert isinstance(engine, FusedEngine) == expected == is_fused(engine)
+        engine.step()
+        assert engine.step_count == 1

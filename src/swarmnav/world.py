@@ -43,7 +43,6 @@ from swarmnav.scenario import (
     uses_robot_models,
 )
 from swarmnav.sim import batch
-from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import AMBIGUOUS
 from swarmnav.sim.loop import ControlLoop, make_engine, robot_model_loop
 from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
@@ -56,6 +55,7 @@ from swarmnav.sim.observers import (
     series_counts,
 )
 from swarmnav.sim.placement import assign_groups, initial_state
+from swarmnav.sim.protocol import Engine
 from swarmnav.sim.recorder import Recorder, headings_of
 from swarmnav.sim.robots import RobotModel
 from swarmnav.sim.state import SwarmState
@@ -81,7 +81,7 @@ class RunResult:
     obstacles: Any = None  # shapely geometry of the map's obstacles, for figures
 
     @property
-    def sim(self) -> Simulator | ControlLoop:
+    def sim(self) -> Engine:
         """The world's engine at the end of the run."""
         return self.world.engine
 
@@ -127,7 +127,7 @@ class World:
         hook = self._obstacle_term() if self.obstacles is not None else None
         if robots is None:
             state, self.robots_outside = initial_state(scenario)
-            self.engine: Simulator | ControlLoop
+            self.engine: Engine
             if uses_robot_models(scenario):
                 self.engine = robot_model_loop(scenario, state, self.controller, hook)
             else:
@@ -224,7 +224,7 @@ class World:
         sim = self.scenario.simulation
         while made < n and not self.done():
             eng = self.engine
-            fast = (self.compiled and self.obstacles is None and isinstance(eng, Simulator)
+            fast = (self.compiled and self.obstacles is None and eng.fused
                     and eng.wants_compiled())  # fmt: skip
             if not fast:
                 self._step_once()
@@ -268,7 +268,7 @@ class World:
                 self.obstacles, st.positions, st.velocities, st.radius
             )
         self.recorder.maybe_record(eng)
-        if self.compiled and isinstance(eng, Simulator):
+        if self.compiled and eng.fused:
             self._observe_compiled()
         else:
             self._observe()
@@ -355,7 +355,7 @@ class World:
         thread (``sim.batch.Batch.accepts``), no obstacles and no Python hook."""
         eng = self.engine
         return (self.compiled and self.path_found and self.obstacles is None
-                and self._own_robots and isinstance(eng, Simulator)
+                and self._own_robots and eng.fused
                 and batch.Batch.accepts(eng))  # fmt: skip
 
     def _add_to(self, runs: batch.Batch) -> int:
@@ -421,8 +421,8 @@ class World:
             "contacts": eng.contacts,
             "contact_corrections": eng.contact_corrections,
             "unresolved_overlaps": eng.unresolved_overlaps,
-            "safety_changes": getattr(eng, "safety_changes", 0),
-            "safety_unmet": getattr(eng, "safety_unmet", 0),
+            "safety_changes": eng.safety_changes,
+            "safety_unmet": eng.safety_unmet,
             **self.stranded_metrics(),
             # Inside the own group's ellipse; undefined without an abstraction.
             "cohesion": None if uncoordinated else eng.cohesion(),

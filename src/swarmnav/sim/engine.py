@@ -190,6 +190,9 @@ class Simulator:
     is taken back before the next step. ``sim.state.params`` is the controller's.
     """
 
+    #: A ``swarmnav.sim.protocol.FusedEngine``: compiled stretches of steps and observers.
+    fused = True
+
     def __init__(
         self,
         state: SwarmState,

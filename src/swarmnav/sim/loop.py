@@ -36,6 +36,9 @@ class ControlLoop:
     ``min_pair_distance`` and the rest.
     """
 
+    #: A ``swarmnav.sim.protocol.Engine``, not a fused one (every step from Python).
+    fused = False
+
     def __init__(
         self,
         controller: Controller,
