@@ -71,7 +71,7 @@ def test_a_run_the_batch_leaves_undecided_is_run_again_alone(monkeypatch):
 
     def undecided_first(self, cancel=None):
         status = real(self, cancel)
-        return [batch.UNDECIDED, *status[1:]]
+        return [batch.UNDECIDED_COMPLETION, *status[1:]]
 
     monkeypatch.setattr(batch.Batch, "run", undecided_first)
     got = run_worlds([World(s) for s in sc])

@@ -43,13 +43,13 @@ from swarmnav.scenario import (
     uses_robot_models,
 )
 from swarmnav.sim import batch
-from swarmnav.sim.kernels import AMBIGUOUS
+from swarmnav.sim.kernels import UNDECIDED_COMPLETION
 from swarmnav.sim.loop import ControlLoop, make_engine, robot_model_loop
-from swarmnav.sim.observers import AMBIGUOUS as UNDECIDED
 from swarmnav.sim.observers import (
     COMPLETE,
     GOAL_REGION,
     SETTLED,
+    UNDECIDED,
     nearest_in_own_group,
     observe_step,
     series_counts,
@@ -236,7 +236,7 @@ class World:
                 self.completion_step,
             )  # fmt: skip
             made += got
-            if why == AMBIGUOUS:
+            if why == UNDECIDED_COMPLETION:
                 self._decide_completion()
             if got and eng.step_count % sim.record_stride == 0:
                 self.recorder.maybe_record(eng)
@@ -507,7 +507,8 @@ def run_worlds(worlds: list[World], cancel: np.ndarray | None = None) -> list[Ru
 
     The batchable worlds (``World.batchable``) run together, in one compiled call
     (``swarmnav.sim.batch``), and give the same results as alone; the others, and a batched
-    run the compiled loop could not finish (``sim.batch.UNDECIDED``, ``BROKEN``), run alone.
+    run the compiled loop could not finish (``sim.batch.UNDECIDED_COMPLETION``, ``BROKEN``),
+    run alone.
     A batched run keeps no trajectory frames but its first and last (``recording()``); its
     series are whole; its ``wall_time_s`` is its share of the batch's time, by robot-steps.
     ``cancel`` (``Batch.run``'s: an int64 array of one element another thread may set):

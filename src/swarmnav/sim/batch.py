@@ -20,7 +20,7 @@ after round, would give the same results, with every run's arrays out of the cac
 turn.)
 
 What the compiled loop cannot decide, a completion too close to tell in slot order
-(``observers.AMBIGUOUS``) or an ellipse gone invalid, ends the run there with that status: the
+(``observers.UNDECIDED``) or an ellipse gone invalid, ends the run there with that status: the
 caller runs it again alone (it is deterministic), where Python decides or raises.
 """
 
@@ -35,12 +35,12 @@ from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import CHUNK
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.kernels import (
-    AMBIGUOUS,
     COMPLETED,
     INVALID,
     RAN,
     REBUILD,
     STRIDE,
+    UNDECIDED_COMPLETION,
     rebuild_lists,
     run_steps,
 )
@@ -48,8 +48,8 @@ from swarmnav.sim.observers import nearest_in_own_group, series_counts
 
 #: A run's status after ``Batch.run``: made to its end, or left for the caller (see module);
 #: or stopped half-way because the caller asked (``Batch.run``'s ``cancel``).
-DONE, UNDECIDED, BROKEN = RAN, AMBIGUOUS, INVALID
-CANCELLED = max(RAN, REBUILD, STRIDE, COMPLETED, AMBIGUOUS, INVALID) + 1
+DONE, BROKEN = RAN, INVALID
+CANCELLED = max(RAN, REBUILD, STRIDE, COMPLETED, UNDECIDED_COMPLETION, INVALID) + 1
 #: Columns of a run's samples: robots inside their own ellipse, whose nearest neighbour is of
 #: their own group (-1 for a single robot), in their goal region, congested; the mean speed.
 SAMPLE_COLUMNS = ("inside", "nearest_own", "at_goal", "congested", "mean_speed")
@@ -225,7 +225,7 @@ def _run_one(
             fs[0] = 0.0
             ist[3] = 1
             continue
-        if why == AMBIGUOUS or why == INVALID:
+        if why == UNDECIDED_COMPLETION or why == INVALID:
             return why
         if why == STRIDE:
             q = so[r] + taken[r]
@@ -283,7 +283,7 @@ class Batch:
 
     def run(self, cancel: np.ndarray | None = None) -> list[int]:
         """Make every step of every run in one compiled call; returns each run's status:
-        ``DONE``, or ``UNDECIDED`` / ``BROKEN`` for a run to make alone (see the module).
+        ``DONE``, or ``UNDECIDED_COMPLETION`` / ``BROKEN`` for a run to make alone (see the module).
         ``cancel``: an int64 array of one element that another thread may set to stop the
         batch within a stretch of steps (the compiled call holds no GIL): the runs not made to
         their end are ``CANCELLED``, and hold nothing to hand back."""
@@ -375,5 +375,5 @@ class Batch:
         return (None if done < 0 else done), cat["samples"][so[k] : so[k] + taken[k]]
 
 
-__all__ = ["BROKEN", "CANCELLED", "DONE", "MAX_ROBOTS", "SAMPLE_COLUMNS", "UNDECIDED", "Batch",
-           "pairwise_sum"]  # fmt: skip
+__all__ = ["BROKEN", "CANCELLED", "DONE", "MAX_ROBOTS", "SAMPLE_COLUMNS", "UNDECIDED_COMPLETION",
+           "Batch", "pairwise_sum"]  # fmt: skip

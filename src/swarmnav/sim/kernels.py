@@ -28,8 +28,7 @@ from swarmnav.geometry.cells import (
     counting_sort,
     grid_for,
 )
-from swarmnav.sim.observers import AMBIGUOUS as _UNDECIDED
-from swarmnav.sim.observers import COMPLETE, observe_step
+from swarmnav.sim.observers import COMPLETE, UNDECIDED, observe_step
 from swarmnav.sim.physics import resolve_listed
 
 
@@ -180,7 +179,7 @@ def rebuild_lists(
 
 
 #: What ``run_steps`` stopped on.
-RAN, REBUILD, STRIDE, COMPLETED, AMBIGUOUS, INVALID = 0, 1, 2, 3, 4, 5
+RAN, REBUILD, STRIDE, COMPLETED, UNDECIDED_COMPLETION, INVALID = 0, 1, 2, 3, 4, 5
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -196,7 +195,8 @@ def run_steps(
     * ``STRIDE``: the last step made is a multiple of the stride (the caller records and
       samples it; it may also have completed the run);
     * ``COMPLETED``: the last step completed the run and the run stops on completion;
-    * ``AMBIGUOUS``: the last step's completion is too close to tell (the caller decides);
+    * ``UNDECIDED_COMPLETION``: the last step's completion is too close to tell (the caller
+      decides);
     * ``INVALID``: an ellipse is no longer valid (nothing of that step's groups was kept).
 
     ``robots``: the engine's robot arrays; ``lists``: the grid and the Verlet list;
@@ -305,8 +305,8 @@ def run_steps(
             pos, vel, grp, obs_goals, slow, missing, group_done, step, congestion,
             istate[4] < 0, kind, c_speed, c_cohesion, arrived, params, ids, outside, longest,
         )  # fmt: skip
-        if found == _UNDECIDED:
-            return made + 1, AMBIGUOUS
+        if found == UNDECIDED:
+            return made + 1, UNDECIDED_COMPLETION
         if found == COMPLETE:
             istate[4] = step
         if step % stride == 0:

@@ -11,7 +11,7 @@ step), and tests completion:
 
 The mean speed is summed in slot order, where NumPy sums pairwise in robot order: the two
 agree to about ``N`` ulps, so a mean within ``SPEED_MARGIN`` of the threshold is left to the
-caller to decide exactly (``AMBIGUOUS``). Every other test is exact: the same arithmetic as
+caller to decide exactly (``UNDECIDED``). Every other test is exact: the same arithmetic as
 ``swarmnav.geometry.ellipse.contains`` and ``numpy.hypot``.
 """
 
@@ -28,7 +28,7 @@ from swarmnav.geometry.ellipse_kernels import contains_one, goal_frames, in_fram
 #: Completion kinds, as the compiled observer takes them.
 GOAL_REGION, SETTLED = 0, 1
 #: What ``observe_step`` found: not complete, complete, or too close to tell in slot order.
-NOT_COMPLETE, COMPLETE, AMBIGUOUS = 0, 1, 2
+NOT_COMPLETE, COMPLETE, UNDECIDED = 0, 1, 2
 #: A mean speed within this relative distance of the threshold is decided by the caller.
 SPEED_MARGIN = 1e-9
 
@@ -42,7 +42,7 @@ def observe_step(
 
     ``goals (G, 5)``: the goal regions; ``missing (G,)`` scratch; ``group_done (G,)``: each
     group's completion step, -1 until it has one; ``congestion[0]`` accumulates the congested
-    robots. With ``check``, returns ``COMPLETE``, ``NOT_COMPLETE`` or ``AMBIGUOUS``; without,
+    robots. With ``check``, returns ``COMPLETE``, ``NOT_COMPLETE`` or ``UNDECIDED``; without,
     ``NOT_COMPLETE``. ``outside[ids[k]]`` counts the steps robot ``ids[k]`` has been outside
     its own ellipse ``params[grp[k]]`` without a break, ``longest[ids[k]]`` the longest such
     spell (the stranded robots are those whose spell grew past the scenario's time).
@@ -97,7 +97,7 @@ def observe_step(
             return NOT_COMPLETE
     mean = total_speed / n if n else 0.0
     if abs(mean - speed) <= SPEED_MARGIN * speed:
-        return AMBIGUOUS
+        return UNDECIDED
     if not mean < speed:
         return NOT_COMPLETE
     inside = 0
