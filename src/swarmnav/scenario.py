@@ -105,7 +105,7 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class World(Strict):
+class WorldBounds(Strict):
     """The world's bounds (metres), ``xmin`` < ``xmax`` and ``ymin`` < ``ymax``: the figures'
     extent, and where robots may be placed."""
 
@@ -115,7 +115,7 @@ class World(Strict):
     ymax: Coord = 10.0
 
     @model_validator(mode="after")
-    def _ordered(self) -> World:
+    def _ordered(self) -> WorldBounds:
         if not (self.xmin < self.xmax and self.ymin < self.ymax):
             raise ValueError("world bounds need xmin < xmax and ymin < ymax")
         return self
@@ -407,7 +407,7 @@ class Completion(Strict):
     stranded_time: Annotated[float, Field(gt=0, le=LARGE)] = 10.0
 
 
-class Traffic(Strict):
+class TrafficRules(Strict):
     """Several groups among obstacles (docs/multigroup.md).
 
     ``keep_free``: a step that would bring a group's ellipse within its planning margin of an
@@ -444,7 +444,7 @@ class Scenario(Strict):
 
     name: Text  # the scenario's name
     description: Text = ""  # one line on what it shows
-    world: World = World()  # the world's bounds
+    world: WorldBounds = WorldBounds()  # the world's bounds
     method: Method = "coordinated"  # how groups are steered (coordinated: eqs. 5-7)
     map: MapSpec | None = None  # obstacles (none: open space)
     planning: Planning = Planning()  # how planned groups get their path
@@ -454,7 +454,7 @@ class Scenario(Strict):
     noise: Noise = Noise()  # actuation and localisation noise
     sensing: Sensing = Sensing()  # what robots sense of their neighbours
     safety: Safety = Safety()  # the safety layer on the robots' commands
-    traffic: Traffic = Traffic()  # several groups among obstacles
+    traffic: TrafficRules = TrafficRules()  # several groups among obstacles
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:
@@ -508,7 +508,7 @@ _LATER_ROBOT_FIELDS = {k: Robots.model_fields[k].default for k in
                         "offset")}  # fmt: skip
 _LATER_SECTIONS = {"noise": Noise().model_dump(mode="json"),
                    "sensing": Sensing().model_dump(mode="json"),
-                   "traffic": Traffic().model_dump(mode="json")}  # fmt: skip
+                   "traffic": TrafficRules().model_dump(mode="json")}  # fmt: skip
 
 
 def _without_later_defaults(data: dict[str, Any]) -> dict[str, Any]:
