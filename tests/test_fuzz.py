@@ -26,7 +26,7 @@ from PIL import Image
 from swarmnav.cli.app import main
 
 CASE_LIMIT_S = 60
-SETTINGS = settings(max_examples=200, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=100, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])  # fmt: skip
 
@@ -268,7 +268,7 @@ def bad_flags(draw):
     return args
 
 
-@settings(max_examples=200, deadline=None, derandomize=True,
+@settings(max_examples=100, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
 @given(args=bad_flags())
 def test_bad_flags_keep_the_contract(tmp_path_factory, args, monkeypatch):

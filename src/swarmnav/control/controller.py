@@ -99,7 +99,8 @@ class Controller:
             raise ValueError("a controller needs at least one group")
         self.groups = list(groups)
         self.method = method
-        self.engine = engine
+        #: Which form of the laws runs: "numba" (the compiled kernels) or "reference" (NumPy).
+        self.implementation = engine
         self.group_hook = group_hook
         g = self.groups
         uncoordinated = method == "uncoordinated"
@@ -278,7 +279,7 @@ class Controller:
         k_ret = self.k_return
         if sensed is not None:
             u, min_d, gap = robot_control_reference(*args, sensed=sensed, k_return=k_ret)
-        elif self.engine == "reference":
+        elif self.implementation == "reference":
             u, min_d, gap = robot_control_reference(*args, k_return=k_ret)
         else:
             u, min_d, gap = robot_control(*args, serial=len(pos) < SERIAL_COMMANDS_BELOW,
@@ -366,7 +367,7 @@ class Controller:
     def advance(self, dt: float) -> None:
         """Advance every abstraction by ``dt``: the group forces, the PD laws and their limits,
         semi-implicit Euler, then the waypoint rule."""
-        if self.engine == "reference":
+        if self.implementation == "reference":
             self._advance_numpy(dt)
         else:
             self.advance_compiled(dt, self.hook_forces())

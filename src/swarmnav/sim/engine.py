@@ -205,7 +205,7 @@ class Simulator:
             raise ValueError(
                 f"the controller has {controller.n_groups} groups, the state {state.n_groups}"
             )
-        if controller.engine != "numba":
+        if controller.implementation != "numba":
             raise ValueError("the fused engine runs compiled kernels: use a numba controller "
                              "(or ControlLoop for the reference engine)")  # fmt: skip
         self.controller = controller
