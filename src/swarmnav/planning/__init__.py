@@ -11,6 +11,8 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
+    "plan": "facade",
+    "GroupPlan": "facade",
     "MapError": "maps",
     "OccupancyGrid": "maps",
     "PolygonMap": "maps",

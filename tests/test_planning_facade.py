@@ -1,0 +1,49 @@
+"""``swarmnav.planning.plan``: one call gives what the steps it stands for give (shape bounds,
+margin, space, checker, problem, planner), and its path is valid along the whole motion."""
+
+import numpy as np
+import pytest
+
+from swarmnav.planning import GroupPlan, plan
+from swarmnav.planning.group_paths import least_circle, margin_for, shape_limits
+from swarmnav.planning.mapgen import generate_map, sample_pairs
+from swarmnav.planning.motion import path_is_valid
+from swarmnav.planning.planner import make_planner
+from swarmnav.planning.problem import PlanningProblem
+from swarmnav.planning.space import EllipseStateSpace
+from swarmnav.planning.validity import make_checker
+from swarmnav.scenario import Planning
+
+
+@pytest.fixture(scope="module")
+def office():
+    grid = generate_map("office", seed=5).grid()
+    ((start, goal),) = sample_pairs(grid, 1, 0.5, seed=2)
+    return grid, start, goal
+
+
+def test_one_call_equals_the_steps_it_stands_for(office):
+    grid, start, goal = office
+    got = plan(grid, start, goal, robots=10, radius=0.05, time_limit=None, seed=4)
+    assert isinstance(got, GroupPlan) and got.found
+    # The same, step by step (as examples/plan_on_a_map.py did).
+    s = Planning()
+    circle = least_circle(s, 10, 0.05)
+    lo, hi, area = shape_limits(s, 10, 0.05, (circle,))
+    space = EllipseStateSpace(grid.bounds, (lo, hi), (lo, hi), min_area=area)
+    checker = make_checker(space, grid, margin_for(s, 0.05))
+    problem = PlanningProblem([*start, 0.0, circle, circle], [*goal, 0.0, circle, circle])
+    ref = make_planner("prm", space, checker, world=grid, time_limit=None, seed=4).plan(problem)
+    np.testing.assert_array_equal(got.path, ref.configurations)
+    assert got.length == ref.length
+    assert got.centre_length == ref.extra["centre_length_after"] <= got.roadmap_centre_length
+    assert got.semi_axes == (lo, hi) and got.min_area == area
+    assert got.margin == margin_for(s, 0.05)
+    assert path_is_valid(space, checker, got.path, 0.05)
+    assert np.allclose(got.path[0, :2], start) and np.allclose(got.path[-1, :2], goal)
+
+
+def test_a_bad_end_is_refused(office):
+    grid, start, _ = office
+    with pytest.raises(ValueError, match=r"\[x, y\] or \[x, y, theta, s, t\]"):
+        plan(grid, start, [1.0, 2.0, 3.0], robots=4, radius=0.05)
