@@ -11,23 +11,14 @@ controller's safety layer keeps the robots apart.
 import numpy as np
 
 import swarmnav
-from swarmnav.scenario import goal_regions, load_scenario
-from swarmnav.sim.placement import initial_state
 
-scenario, _ = load_scenario("deviation-2groups")
-state, _ = initial_state(scenario)  # the robots where the scenario places them
+scenario, _ = swarmnav.load_scenario("deviation-2groups")
+state, _ = swarmnav.initial_state(scenario)  # the robots where the scenario places them
 controller = swarmnav.Controller.from_scenario(scenario)
 
 pos, vel = state.positions, state.velocities
 group, radius = state.group, state.radius
 dt, top_speed = scenario.simulation.dt, scenario.simulation.max_speed
-goals = goal_regions(scenario)[group]  # each robot's goal region
-
-
-def in_goal(p):
-    e = swarmnav.Ellipse  # every robot against its own group's goal ellipse
-    return np.array([e(*g).contains(q[None])[0] for q, g in zip(p, goals, strict=True)])
-
 
 closest = np.inf
 for step in range(1, scenario.simulation.max_steps + 1):
@@ -41,7 +32,7 @@ for step in range(1, scenario.simulation.max_steps + 1):
     controller.advance(dt)  # the groups' ellipses move on (eqs. 5-7)
     gaps = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos)) * 1e9
     closest = min(closest, gaps.min())
-    if step % 100 == 0 and in_goal(pos).all():
+    if step % 100 == 0 and controller.in_goal(pos, group).all():
         break
 print(f"all {len(pos)} robots in their goal regions after {step} steps")
 print(f"closest two robots came: {closest:.3f} m apart (touching at {2 * radius.max():.1f} m)")

@@ -36,3 +36,22 @@ def test_both_engines_are_engines_and_say_which_is_fused():
         assert isinstance(engine, FusedEngine) == expected == is_fused(engine)
         engine.step()
         assert engine.step_count == 1
+
+
+def test_in_goal_is_each_robot_against_its_own_groups_goal_ellipse():
+    import numpy as np
+
+    from swarmnav.scenario import goal_regions
+
+    scenario, _ = swarmnav.load_scenario("deviation-4groups")
+    controller = swarmnav.Controller.from_scenario(scenario)
+    rng = np.random.default_rng(2)
+    goals = goal_regions(scenario)
+    group = rng.integers(0, len(goals), 400)
+    pos = goals[group, :2] + rng.normal(0, 1.5, (400, 2))  # about half inside
+    brute = [
+        swarmnav.Ellipse(*goals[g]).contains(p[None])[0] for p, g in zip(pos, group, strict=True)
+    ]
+    got = controller.in_goal(pos, group)
+    assert got.tolist() == brute
+    assert 50 < got.sum() < 350

@@ -32,6 +32,7 @@ _EXPORTS = {
     "ScenarioError": "swarmnav.scenario",
     "load_scenario": "swarmnav.scenario",
     "SwarmState": "swarmnav.sim.state",
+    "initial_state": "swarmnav.sim.placement",
     "RobotModel": "swarmnav.sim.robots",
     "DoubleIntegrator": "swarmnav.sim.robots",
 }

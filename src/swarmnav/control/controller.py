@@ -307,6 +307,13 @@ class Controller:
         count = np.bincount(group, weights=inside, minlength=self.n_groups)
         self.coherence = np.where(size > 0, count / np.maximum(size, 1), 1.0)
 
+    def in_goal(self, positions: ArrayLike, group: ArrayLike) -> NDArray[np.bool_]:
+        """For each robot at ``positions`` of groups ``group``, whether it is inside its group's
+        goal region (``goals``: the group's last waypoint, scaled by ``completion.goal_scale``)."""
+        g = self.goals[np.asarray(group, dtype=np.int64)]
+        return contains(np.asarray(positions, dtype=float), g[:, 0], g[:, 1], g[:, 2], g[:, 3],
+                        g[:, 4])  # fmt: skip
+
     def safe_velocities(
         self,
         positions: ArrayLike,
