@@ -39,6 +39,12 @@ markdown_extensions:
   - pymdownx.superfences
 nav:
   - Home: index.md
+  - Tutorials:
+      - The world loop: tutorials/world-loop.md
+      - The controller on your own robots: tutorials/your-robots.md
+      - Planning on a map: tutorials/planning.md
+      - A sweep: tutorials/sweep.md
+      - ROS 2: tutorials/ros2.md
   - Using it:
       - Command line: cli.md
       - Scenario file: scenario.md
