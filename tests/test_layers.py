@@ -8,7 +8,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "swarmnav"
 
 #: Bottom to top. A module may import its own layer and the layers below.
 LAYERS = [
-    ("swarmnav._jit", "swarmnav.io", "swarmnav.scenario"),
+    ("swarmnav._jit", "swarmnav.io", "swarmnav.scenario", "swarmnav.schema_doc"),
     ("swarmnav.geometry",),
     ("swarmnav.control",),
     ("swarmnav.sim",),
