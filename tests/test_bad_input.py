@@ -142,12 +142,17 @@ def test_no_render_into_an_old_folder_leaves_no_file_of_the_old_run(tmp_path):
     f = tmp_path / "s.yaml"
     f.write_text(GOOD)
     out = tmp_path / "out"
-    assert swarmnav("run", str(f), "--out", str(out)).returncode == 0
-    assert (out / "animation.gif").exists()
+    # An old run's folder: every file a rendered run writes (the run itself is
+    # test_cli.test_run_writes_every_output's).
+    out.mkdir()
+    for name in ("animation.gif", "snapshots.png", "metrics.json", "scenario.yaml",
+                 "trajectory.npz"):  # fmt: skip
+        (out / name).write_bytes(b"old")
     assert swarmnav("run", str(f), "--out", str(out), "--no-render", "--seed", "4").returncode == 0
     assert not (out / "animation.gif").exists()
     assert sorted(p.name for p in out.iterdir()) == [
         "metrics.json", "scenario.yaml", "snapshots.png", "trajectory.npz"]  # fmt: skip
+    assert all(p.read_bytes() != b"old" for p in out.iterdir())  # each written by the new run
 
 
 def test_ctrl_c_during_a_run_says_so_and_writes_nothing(tmp_path):

@@ -25,14 +25,15 @@ def _untimed(metrics: dict) -> dict:
     return json.loads(json.dumps(out))  # as metrics.json has them
 
 
-#: Bundled runs too long for `make test` (several planned groups on a map, minutes each): the
-#: acceptance runs (`make acceptance`) take them.
-HEAVY = ("crossroads", "warehouse")
+#: The bundled runs `make test` makes both ways: one of each kind (a settled group, groups that
+#: deviate, a map with a planned group, differential drives, several planned groups on a map);
+#: `make acceptance` makes every other one.
+FAST = ("aggregation", "deviation-2groups", "rooms", "epuck-aggregation", "corridor-swap")
 
 
 @pytest.mark.parametrize(
     "name",
-    [pytest.param(n, marks=pytest.mark.acceptance) if n in HEAVY else n for n in bundled_names()],
+    [n if n in FAST else pytest.param(n, marks=pytest.mark.acceptance) for n in bundled_names()],
 )
 def test_the_five_line_world_loop_gives_the_metrics_of_swarmnav_run(name, tmp_path):
     world = swarmnav.make(name)
