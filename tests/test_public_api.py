@@ -55,3 +55,18 @@ def test_in_goal_is_each_robot_against_its_own_groups_goal_ellipse():
     got = controller.in_goal(pos, group)
     assert got.tolist() == brute
     assert 50 < got.sum() < 350
+
+
+def test_a_bundled_map_scenario_hashes_alike_wherever_swarmnav_is():
+    scenario, _ = swarmnav.load_scenario("rooms")
+    here = scenario.map.grid
+    data = scenario.model_dump(mode="json")
+    data["map"]["grid"] = "/elsewhere/site-packages/swarmnav/data/maps/rooms.yaml"
+    elsewhere = swarmnav.Scenario.model_validate(data)
+    assert here != elsewhere.map.grid
+    assert elsewhere.content_hash() == scenario.content_hash()
+    # A map of one's own counts by its path; another bundled map is another scenario.
+    data["map"]["grid"] = "/my/maps/rooms.yaml"
+    assert swarmnav.Scenario.model_validate(data).content_hash() != scenario.content_hash()
+    data["map"]["grid"] = here.replace("rooms.yaml", "warehouse.yaml")
+    assert swarmnav.Scenario.model_validate(data).content_hash() != scenario.content_hash()

@@ -496,10 +496,23 @@ class Scenario(Strict):
     def content_hash(self) -> str:
         """A stable hash of the resolved content (for result stores). Fields added after the
         hash was defined count only when they differ from their defaults, so that a scenario
-        that does not use them keeps its hash."""
-        blob = json.dumps(_without_later_defaults(self.model_dump(mode="json")),
-                          sort_keys=True).encode()  # fmt: skip
+        that does not use them keeps its hash. A bundled map counts by its name, not by the
+        path it was resolved to, so that a scenario hashes alike wherever swarmnav is."""
+        data = _without_later_defaults(self.model_dump(mode="json"))
+        if data.get("map") and data["map"].get("grid"):
+            data["map"]["grid"] = _bundled_map_name(data["map"]["grid"])
+        blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _bundled_map_name(grid: str) -> str:
+    """``bundled:NAME`` for the path of a bundled map (in any installation's
+    ``swarmnav/data/maps``), else ``grid`` as it is."""
+    path = Path(grid)
+    if path.parts[-4:-1] == ("swarmnav", "data", "maps") and path.suffix == ".yaml":
+        if (DATA_DIR / "maps" / path.name).is_file():
+            return f"bundled:{path.stem}"
+    return grid
 
 
 #: Fields added to the schema later, with their defaults (left out of ``content_hash`` at them).
