@@ -125,7 +125,7 @@ def test_plan_without_a_path_says_so_and_exits_0(tmp_path):
 
 def test_plan_on_a_grid_map_and_a_roadmap_reused(tmp_path):
     rm = tmp_path / "roadmap.npz"
-    args = ["plan", "rooms", "--start", "3,3,0,1,1", "--goal", "16,9,0,1,1", "--min-area", "2",
+    args = ["plan", "map:rooms", "--start", "3,3,0,1,1", "--goal", "16,9,0,1,1", "--min-area", "2",
             "--margin", "0.2", "--vertices", "1500", "--roadmap", str(rm)]  # fmt: skip
     r1 = swarmnav(*args, "--out", str(tmp_path / "a"))
     assert r1.returncode == 0, r1.stderr and rm.exists()

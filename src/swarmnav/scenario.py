@@ -279,11 +279,18 @@ class MapSpec(Strict):
         return self
 
 
+#: The OMPL planners swarmnav offers (``ompl:NAME``; ``planning.ompl_backend``).
+OMPL_PLANNERS = ("PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "BITstar")
+
+
 def check_planner_name(name: str) -> str:
-    """``name`` if it names a planner, ``prm`` or ``ompl:NAME``, else ``ValueError`` saying what
-    is allowed (an unknown OMPL name is found when the planner is made)."""
+    """``name`` if it names a planner, ``prm`` or ``ompl:NAME`` (NAME one of
+    ``OMPL_PLANNERS``), else ``ValueError`` saying what is allowed."""
     if name != "prm" and not (name.startswith("ompl:") and len(name) > 5):
         raise ValueError(f"expected prm or ompl:NAME (e.g. ompl:RRTConnect), got {name!r}")
+    if name.startswith("ompl:") and name[5:] not in OMPL_PLANNERS:
+        raise ValueError(f"unknown OMPL planner {name[5:]!r} (one of "
+                         f"{', '.join(OMPL_PLANNERS)})")  # fmt: skip
     return name
 
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 import warnings
+from collections.abc import Sequence
 from enum import StrEnum
 from pathlib import Path
 from typing import NoReturn
@@ -56,6 +58,16 @@ def fail(message: str, code: int = 2) -> NoReturn:
     raise typer.Exit(code)
 
 
+def _can_create_in(folder: Path) -> bool:
+    # Whether a folder can be made in ``folder``, by making one and removing it: the
+    # permission bits say yes for root in /proc, /sys or on a read-only file system.
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".swarmnav-probe-", dir=folder))
+    except OSError:
+        return False
+    return True
+
+
 def _writable_place(path: Path, option: str) -> None:
     # The nearest existing ancestor of ``path`` must be a folder we may write into.
     probe = path
@@ -65,21 +77,29 @@ def _writable_place(path: Path, option: str) -> None:
         probe = probe.parent
     if probe.exists() and not probe.is_dir():
         fail(f"{option}: {path}: {probe} is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
+    if not os.access(probe, os.W_OK | os.X_OK) or not _can_create_in(probe):
         fail(f"{option}: {path}: cannot write in {probe}")
 
 
-def check_out_dir(name: str | Path, option: str = "--out") -> Path:
+def check_out_dir(name: str | Path, option: str = "--out", files: Sequence[str] = ()) -> Path:
     """``name`` as an output folder, checked before any work: not empty, not a file, and
-    creatable or writable; a problem exits with a one-line error naming ``option``."""
+    creatable or writable, and none of the ``files`` the command will write in it a folder; a
+    problem exits with a one-line error naming ``option``."""
     if not str(name).strip():
         fail(f"{option}: give a folder, not an empty name")
     path = Path(name)
     if path.exists() and not path.is_dir():
         fail(f"{option}: {path}: is a file, not a folder")
     if path.is_dir():
-        if not os.access(path, os.W_OK | os.X_OK):
+        if not os.access(path, os.W_OK | os.X_OK) or not _can_create_in(path):
             fail(f"{option}: {path}: cannot write in this folder")
+        for f in files:
+            target = path / f
+            if target.is_dir():
+                fail(f"{option}: {target}: is a folder, not a file")
+            for parent in target.relative_to(path).parents:
+                if (path / parent).exists() and not (path / parent).is_dir():
+                    fail(f"{option}: {path / parent}: is a file, not a folder")
         return path
     _writable_place(path, option)
     return path

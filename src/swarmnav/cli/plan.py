@@ -10,11 +10,12 @@ import numpy as np
 import typer
 import yaml
 
-from swarmnav.cli.app import app, check_out_dir, check_out_file, fail
+from swarmnav.cli.app import app, check_out_dir, check_out_file, fail, say
 from swarmnav.scenario import (
     MAX_EXTENT,
     MAX_VERTICES,
     ScenarioError,
+    bundled_names,
     check_planner_name,
     load_scenario,
 )
@@ -38,14 +39,23 @@ def _config(text: str | None, option: str) -> list[float] | None:
 
 
 def _is_ros_map(spec: str) -> Path | None:
+    """The map file ``spec`` names: a ROS map YAML file, ``map:NAME`` (a bundled map), or a
+    bundled map's bare name unless a bundled scenario has that name too (the scenario wins:
+    it carries the map and more); None for a scenario."""
     from swarmnav.planning.maps import bundled_map_path
 
     path = Path(spec)
     if not path.exists():
+        explicit = spec.startswith("map:")
+        name = spec[4:] if explicit else spec
+        if not explicit and name in bundled_names():
+            return None
         try:
-            bundled = bundled_map_path(spec)
+            bundled = bundled_map_path(name)
         except Exception:
             return None
+        if explicit and not bundled.exists():
+            fail(f"{spec}: no bundled map of that name")
         return bundled if bundled.exists() else None
     if path.suffix.lower() not in (".yaml", ".yml"):
         return None
@@ -54,6 +64,18 @@ def _is_ros_map(spec: str) -> Path | None:
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return None
     return path if isinstance(data, dict) and "image" in data else None
+
+
+def _both_bundled(spec: str) -> bool:
+    # A bare name that is a bundled scenario and a bundled map.
+    from swarmnav.planning.maps import bundled_map_path
+
+    if Path(spec).exists() or spec not in bundled_names():
+        return False
+    try:
+        return bundled_map_path(spec).exists()
+    except Exception:
+        return False
 
 
 #: The largest saved roadmap read back (a million vertices with their edges is about 400 MB).
@@ -140,6 +162,8 @@ def plan(
         fail(f"--min-area: must be in [0, {MAX_EXTENT**2:g}], got {min_area}")
 
     ros = _is_ros_map(scenario_or_map)
+    if ros is None and _both_bundled(scenario_or_map):
+        say(f"{scenario_or_map}: the bundled scenario (map:{scenario_or_map} is the bundled map)")
     if ros is not None:
         try:
             world = load_occupancy_grid(ros)

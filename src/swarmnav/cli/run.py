@@ -66,9 +66,9 @@ def run(
     method: Annotated[Method | None, typer.Option(help="Override the method.")] = None,
 ) -> None:
     """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures."""
-    from swarmnav.experiments.runner import write_results
+    from swarmnav.experiments.runner import RESULT_FILES, write_results
 
-    out = check_out_dir(out_dir)
+    out = check_out_dir(out_dir, files=RESULT_FILES)
     result = run_result(scenario, seed, steps, None if method is None else method.value)
     write_results(result, out, render=not no_render)
     say(summary_line(result.metrics))
@@ -87,10 +87,9 @@ def compare(
 ) -> None:
     """Run a scenario with several methods; snapshots side by side (paper Figs. 6 and 7) and
     speed, coherence and cohesion over time."""
-    from swarmnav.experiments.runner import write_results
+    from swarmnav.experiments.runner import RESULT_FILES, write_results
     from swarmnav.viz.figures import save_comparison, save_series_comparison
 
-    out = check_out_dir(out_dir)
     names = [m.strip() for m in methods.split(",") if m.strip()]
     if not names:
         fail("--methods: give at least one method")
@@ -98,6 +97,9 @@ def compare(
     for m in names:
         if m not in known:
             fail(f"--methods: unknown method {m!r} (one of {', '.join(known)})")
+    files = ["snapshots_side_by_side.png", "speed_cohesion.png",
+             *(f"{m}/{f}" for m in names for f in RESULT_FILES)]  # fmt: skip
+    out = check_out_dir(out_dir, files=files)
     results = {}
     for m in names:
         results[m] = run_result(scenario, seed, steps, m)

@@ -34,9 +34,16 @@ def scenario_map(scenario: Scenario, source: str = "<scenario>") -> Map | None:
         return None
     if spec.grid is not None:
         try:
-            return load_occupancy_grid(spec.grid)
+            grid = load_occupancy_grid(spec.grid)
         except MapError as exc:
             raise ScenarioError(source, "map.grid", str(exc)) from None
+        xmin, ymin, xmax, ymax = grid.bounds
+        robot = 2.0 * max(g.robots.radius for g in scenario.groups)
+        if min(xmax - xmin, ymax - ymin) < robot:
+            raise ScenarioError(source, "map.grid", f"{spec.grid}: the map, {xmax - xmin:.3g} x "
+                                f"{ymax - ymin:.3g} m, is smaller than a robot ({robot:g} m "
+                                "across): check its resolution")  # fmt: skip
+        return grid
     w = scenario.world
     try:
         return PolygonMap((w.xmin, w.ymin, w.xmax, w.ymax), [list(p) for p in spec.obstacles])
@@ -164,6 +171,14 @@ def plan_scenario(
     report: dict[str, dict] = {}
     if world is None or not any(g.plan for g in scenario.groups):
         return scenario, report
+    for k, g in enumerate(scenario.groups):
+        # Every planned group's space first: bounds that cannot hold are the file's error.
+        if g.plan:
+            try:
+                group_space(scenario, g, world)
+            except ValueError as exc:
+                field = "planning.min_area" if "min_area" in str(exc) else "planning.shape_bounds"
+                raise ScenarioError(source, field, f"groups[{k}] ({g.name}): {exc}") from None
     data = scenario.model_dump(mode="json")
     for k, g in enumerate(scenario.groups):
         if not g.plan:

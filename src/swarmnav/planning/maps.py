@@ -175,6 +175,8 @@ class OccupancyGrid:
 # -- ROS map_server loading -------------------------------------------------------------------
 
 _REQUIRED = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
+#: The finest resolution a map file may have (metres per cell): finer is a unit mistake.
+MIN_RESOLUTION = 1e-6
 
 
 def _number(file: Path, data: Mapping[str, Any], key: str) -> float:
@@ -243,6 +245,9 @@ def load_occupancy_grid(path: str | Path) -> OccupancyGrid:
     resolution = _number(file, data, "resolution")
     if resolution <= 0:
         raise MapError(file, "resolution", f"must be positive, got {resolution}")
+    if resolution < MIN_RESOLUTION:
+        raise MapError(file, "resolution", f"{resolution:g} m: cells smaller than a micrometre "
+                       "(a map's resolution is metres per cell)")  # fmt: skip
     origin = data["origin"]
     if (
         not isinstance(origin, Sequence)

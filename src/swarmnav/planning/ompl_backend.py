@@ -31,9 +31,10 @@ from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.simplify import simplify_path
 from swarmnav.planning.space import EllipseStateSpace, unwrap_thetas
 from swarmnav.planning.validity import ValidityChecker
+from swarmnav.scenario import OMPL_PLANNERS
 
-#: Planners offered, by lower-case name.
-PLANNERS = ("PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "BITstar")
+#: Planners offered (the schema's list, which a scenario file is checked against).
+PLANNERS = OMPL_PLANNERS
 #: Asymptotically optimal planners: they get an objective and use all of ``time_limit``.
 _OPTIMISING = {"PRMstar", "RRTstar", "BITstar"}
 

@@ -57,7 +57,9 @@ class EllipseStateSpace:
         if not (math.isfinite(min_area) and min_area >= 0.0):
             raise ValueError(f"min_area must be >= 0, got {min_area}")
         if min_area > math.pi * sb[1] * tb[1]:
-            raise ValueError("min_area exceeds the largest ellipse the shape bounds allow")
+            raise ValueError(f"min_area {min_area:g} exceeds the largest ellipse the shape bounds "
+                             f"allow (pi x {sb[1]:g} x {tb[1]:g} = "
+                             f"{math.pi * sb[1] * tb[1]:.4g})")  # fmt: skip
         if weights is None:
             weights = (1.0, max(sb[1], tb[1]), 1.0)
         w = tuple(float(v) for v in weights)
