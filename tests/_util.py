@@ -93,3 +93,21 @@ def rclpy_or_skip():
         return load_rclpy()
     except RosUnavailable as exc:
         pytest.skip(f"rclpy cannot be imported: {exc}")
+
+
+def swarmnav_here(*args: str) -> subprocess.CompletedProcess:
+    """The command line in this process (no interpreter to start, kernels already loaded): a
+    ``CompletedProcess`` with the exit status and what it wrote, as ``swarmnav`` gives."""
+    import contextlib
+    import io
+
+    from swarmnav.cli.app import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main(list(args))
+            code = 0
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return subprocess.CompletedProcess(["swarmnav", *args], code, out.getvalue(), err.getvalue())

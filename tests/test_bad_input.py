@@ -10,7 +10,9 @@ import time
 
 import pytest
 
-from _util import GOOD, one_line_error, swarmnav
+from _util import GOOD, one_line_error
+from _util import swarmnav as swarmnav_process
+from _util import swarmnav_here as swarmnav
 
 GRID = "image: {image}\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\n" \
        "free_thresh: 0.2\n"  # fmt: skip
@@ -117,7 +119,7 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path):
     ],
 )  # fmt: skip
 def test_bad_options_and_usage_are_one_line_without_a_usage_box(tmp_path, args, starts):
-    r = swarmnav(*args, cwd=tmp_path)
+    r = swarmnav_process(*args, cwd=tmp_path)
     one_line_error(r, starts)
     assert "Usage" not in r.stderr and "╭" not in r.stderr
 

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from _util import one_line_error, swarmnav
+from _util import one_line_error
+from _util import swarmnav_here as swarmnav
 from swarmnav.planning.maps import bundled_map_path
 
 PLANNED = """\
