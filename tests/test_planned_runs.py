@@ -2,14 +2,13 @@
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
+from _util import swarmnav_here
 from swarmnav.control.obstacles import (
     ObstacleField,
     obstacle_repulsion,
@@ -101,8 +100,8 @@ def test_corridor_run_has_no_contacts_and_stays_cohesive():
 
 
 def swarmnav(*args):
-    return subprocess.run([sys.executable, "-m", "swarmnav.cli", *args], capture_output=True,
-                          text=True, check=False)  # fmt: skip
+    # The command line in this process: these tests check what plan writes and says.
+    return swarmnav_here(*args)
 
 
 def test_plan_command_writes_the_path_and_the_figure(tmp_path):
