@@ -51,3 +51,28 @@ def test_the_readme_is_a_front_door():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert len(readme.encode()) < 15_000
     assert "make demo" in readme and "make test" in readme
+
+
+def _scenario_blocks() -> list[tuple[str, str]]:
+    import re
+
+    out = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for block in re.findall(r"```yaml\n(.*?)```", page.read_text(encoding="utf-8"), re.S):
+            if block.startswith("name:") and "\ngroups:" in block:
+                out.append((page.relative_to(ROOT).as_posix(), block))
+    return out
+
+
+def test_every_scenario_in_the_docs_loads_and_places_its_robots(tmp_path):
+    import swarmnav
+
+    blocks = _scenario_blocks()
+    assert {page for page, _ in blocks} >= {"README.md", "docs/scenario.md"}
+    for k, (page, text) in enumerate(blocks):
+        f = tmp_path / f"{k}.yaml"
+        f.write_text(text)
+        scenario, _ = swarmnav.load_scenario(f)
+        state, outside = swarmnav.initial_state(scenario)  # raises if it cannot place them
+        assert len(state.positions) == sum(g.robots.count for g in scenario.groups), page
+        assert outside == 0, page
