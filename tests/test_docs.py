@@ -76,3 +76,37 @@ def test_every_scenario_in_the_docs_loads_and_places_its_robots(tmp_path):
         state, outside = swarmnav.initial_state(scenario)  # raises if it cannot place them
         assert len(state.positions) == sum(g.robots.count for g in scenario.groups), page
         assert outside == 0, page
+
+
+#: The modules of the API reference (docs/reference.md).
+REFERENCE = ["swarmnav.world", "swarmnav.scenario", "swarmnav.control.controller",
+             "swarmnav.control.safety", "swarmnav.geometry.ellipse", "swarmnav.sim.robots",
+             "swarmnav.sim.state", "swarmnav.sim.protocol", "swarmnav.planning.facade"]  # fmt: skip
+
+
+def test_every_public_name_of_the_reference_has_a_docstring():
+    import importlib
+    import inspect
+
+    missing = []
+    for name in REFERENCE:
+        module = importlib.import_module(name)
+        assert module.__doc__, name
+        assert f"::: {name}" in (ROOT / "docs" / "reference.md").read_text(encoding="utf-8")
+        for attr, obj in vars(module).items():
+            if attr.startswith("_") or getattr(obj, "__module__", None) != name:
+                continue
+            target = getattr(obj, "py_func", obj)  # a compiled kernel: its Python function
+            if not (inspect.isclass(target) or inspect.isfunction(target)):
+                continue
+            if not inspect.getdoc(target):
+                missing.append(f"{name}.{attr}")
+            if inspect.isclass(target):
+                for member, value in vars(target).items():
+                    if member.startswith("_"):
+                        continue
+                    if (inspect.isfunction(value) or isinstance(value, property)) and not (
+                        value.__doc__
+                    ):
+                        missing.append(f"{name}.{attr}.{member}")
+    assert missing == []

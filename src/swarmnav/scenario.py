@@ -596,6 +596,7 @@ def bundled_names() -> list[str]:
 
 
 def bundled_path(name: str) -> Path:
+    """The file of the bundled scenario ``name``."""
     return DATA_DIR / "scenarios" / f"{name}.yaml"
 
 

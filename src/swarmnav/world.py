@@ -192,10 +192,12 @@ class World:
 
     @property
     def step_count(self) -> int:
+        """Steps made so far."""
         return self.engine.step_count
 
     @property
     def dt(self) -> float:
+        """The time step (seconds)."""
         return self.scenario.simulation.dt
 
     def done(self) -> bool:

@@ -200,6 +200,7 @@ class Controller:
     # -- parameters ----------------------------------------------------------------------------
     @property
     def n_groups(self) -> int:
+        """How many groups."""
         return len(self.groups)
 
     @property

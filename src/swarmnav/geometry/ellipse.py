@@ -162,10 +162,12 @@ class Ellipse:
 
     @property
     def centre(self) -> FloatArray:
+        """``(x, y)``."""
         return np.array([self.x, self.y])
 
     @property
     def area(self) -> float:
+        """``pi s t``."""
         return math.pi * self.s * self.t
 
     @property

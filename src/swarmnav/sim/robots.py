@@ -84,6 +84,7 @@ class DoubleIntegrator:
 
     @property
     def positions(self) -> FloatArray:
+        """The robots' positions, ``(N, 2)`` (assign to move them)."""
         return self._positions
 
     @positions.setter
@@ -92,6 +93,7 @@ class DoubleIntegrator:
 
     @property
     def velocities(self) -> FloatArray:
+        """The robots' velocities, ``(N, 2)``."""
         return self._velocities
 
     @velocities.setter
@@ -100,6 +102,7 @@ class DoubleIntegrator:
 
     @property
     def radius(self) -> FloatArray:
+        """The robots' radii, ``(N,)``."""
         return self._radius
 
     def apply(self, commands: ArrayLike, dt: float) -> None:

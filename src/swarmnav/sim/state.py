@@ -30,10 +30,12 @@ class SwarmState:
 
     @property
     def n_robots(self) -> int:
+        """How many robots."""
         return len(self.positions)
 
     @property
     def n_groups(self) -> int:
+        """How many groups."""
         return len(self.params)
 
     @property
@@ -64,6 +66,7 @@ class StateView(SwarmState):
 
     @property
     def n_robots(self) -> int:
+        """How many robots."""
         return self._owner.n_robots
 
 
