@@ -48,8 +48,10 @@ def field_comments(model: type[BaseModel]) -> dict[str, str]:
             end = no
             while end < len(lines) and lines[end - 1].rstrip().endswith("("):
                 end += 1
-            words = [comments[k] for k in range(no, end + 2) if k in comments and k <= end + 1
-                     and (k <= end or lines[k - 1].strip().startswith(")"))]  # fmt: skip
+            # ... and its closing parenthesis on a line of its own.
+            if end < len(lines) and lines[end].strip().startswith(")"):
+                end += 1
+            words = [comments[k] for k in range(no, end + 1) if k in comments]
             above = []
             k = no - 1
             while k in comments and lines[k - 1].lstrip().startswith("#"):
