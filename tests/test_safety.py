@@ -215,3 +215,46 @@ def test_a_pair_closes_below_two_radii_only_where_a_robot_could_not_meet_its_con
 def _gaps(pos: np.ndarray, r: float) -> np.ndarray:
     diff = pos[:, None] - pos[None]
     return np.hypot(diff[..., 0], diff[..., 1]) - 2 * r + np.eye(len(pos)) * 9
+
+
+def test_loose_pairs_are_met_although_they_are_not_stored():
+    # With an acceleration limit most pairs are loose (their slack is at least LOOSE_FRACTION of
+    # max_accel dt): not stored, but summed up by the smallest slack. Every robot the filter
+    # says met its constraints meets the half-plane (S2) of every pair, checked here pair by
+    # pair from pair_bound, stored or not.
+    rng = np.random.default_rng(11)
+    n, r, dt, max_accel, reach = 80, 0.1, 0.05, 4.0, 0.6
+    side = math.ceil(math.sqrt(n))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n]
+    n_loose = n_tight = 0
+    for _ in range(20):
+        pos = grid * 0.3 + rng.uniform(-0.04, 0.04, (n, 2))
+        vel = rng.uniform(-0.4, 0.4, (n, 2))
+        # Preferred velocities anywhere a step can reach, so that some change by more than
+        # their loose slack.
+        ang = rng.uniform(0, 2 * np.pi, n)
+        dv = max_accel * dt * np.sqrt(rng.uniform(0, 1, n))
+        want = vel + np.stack([np.cos(ang), np.sin(ang)], 1) * dv[:, None]
+        new, unmet, _ = safe_velocities(pos, vel, np.full(n, r), want, dt, reach=reach,
+                                        brake=max_accel, max_accel=max_accel)  # fmt: skip
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx, dy = pos[i] - pos[j]
+                d = math.hypot(dx, dy)
+                if d >= reach:
+                    continue
+                nx, ny, bi = pair_bound(dx, dy, d, *vel[i], *vel[j], 2 * r, 0.2, max_accel,
+                                        dt, 0.0)  # fmt: skip
+                _, _, bj = pair_bound(-dx, -dy, d, *vel[j], *vel[i], 2 * r, 0.2, max_accel,
+                                      dt, 0.0)  # fmt: skip
+                slack = nx * vel[i, 0] + ny * vel[i, 1] - bi
+                loose = 0.25 * max_accel * dt <= slack < max_accel * dt
+                n_loose += loose
+                n_tight += slack < 0.25 * max_accel * dt
+                if not unmet[i]:
+                    assert nx * new[i, 0] + ny * new[i, 1] >= bi - 1e-6
+                if not unmet[j]:
+                    assert -nx * new[j, 0] - ny * new[j, 1] >= bj - 1e-6
+        # Never further than a step can reach.
+        assert np.all(np.hypot(*(new - vel).T) <= max_accel * dt + 1e-9)
+    assert n_loose > 100 and n_tight > 100, (n_loose, n_tight)

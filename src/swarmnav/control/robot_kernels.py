@@ -23,7 +23,9 @@ from swarmnav.control.safety import (
     MAX_CONSTRAINTS,
     VIOLATION_TOL,
     allowed_closing_speed,
+    loosely_bound,
     safe_velocity,
+    slack_bounds,
     velocity_domain,
 )
 from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
@@ -143,7 +145,7 @@ def _grad_u_batch(m, sc, bits):  # pragma: no cover - compiled
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _batch_scratch():  # pragma: no cover - compiled
     # The scratch of _own_terms_batch, one per task: (idx, sc, ox, oy).
-    return (np.empty((3, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
+    return (np.empty((4, GRAD_BATCH), dtype=np.int64), np.empty((_GRAD_ROWS, GRAD_BATCH)),
             np.empty(GRAD_BATCH), np.empty(GRAD_BATCH))  # fmt: skip
 
 
@@ -152,11 +154,12 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
     # Eq. 4's terms of robots b0 .. b1 - 1 alone (b1 - b0 <= GRAD_BATCH), each against its own
     # group's ellipse: ox, oy[k - b0] = -k1 grad U - k2 v (+ the return term outside the
     # ellipse); sc[16, k - b0] = 1.0 where the robot is with its group (group_table's column
-    # 17); idx (3,
-    # GRAD_BATCH) and sc are scratch. table columns: see group_table. Most robots of a large
-    # group are inside or outside the band where U is not negligible (NEGLIGIBLE_ARG) and skip
-    # grad U altogether.
+    # 17); idx (4, GRAD_BATCH) and sc are scratch. table columns: see group_table. Most robots
+    # of a large group are inside or outside the band where U is not negligible
+    # (NEGLIGIBLE_ARG) and skip grad U altogether; the few beyond the band are listed for the
+    # return term (idx[3]), so that it costs nothing to the others.
     m = 0
+    m_far = 0
     for k in range(b0, b1):
         g = grp[k]
         dx = pos[k, 0] - table[g, 0]
@@ -171,18 +174,17 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         t = table[g, 5] + table[g, 17]
         st = s * t
         sc[16, k - b0] = 1.0 if lx * lx * t * t + ly * ly * s * s < st * st else 0.0
-        # The return term beyond the band (U negligible there): k_return towards the centre.
-        far = (table[g, 16] > 0.0) & (table[g, 7] != 0.0) & (r2 > table[g, 12])
-        w = -table[g, 16] / math.sqrt(r2) if far else 0.0
-        sc[14, k - b0] = w * dx
-        sc[15, k - b0] = w * dy
-        # Gathered without a branch: which robots need grad U is unpredictable.
+        # Gathered without a branch: which robots need grad U, or the return term beyond the
+        # band (U negligible there), is unpredictable.
         idx[0, m] = k - b0
         idx[1, m] = g
         sc[0, m] = lx
         sc[1, m] = ly
-        need = (table[g, 7] != 0.0) & (r2 > 0.0) & (r2 >= table[g, 11]) & (r2 <= table[g, 12])
+        live = table[g, 7] != 0.0
+        need = live & (r2 > 0.0) & (r2 >= table[g, 11]) & (r2 <= table[g, 12])
         m += 1 if need else 0
+        idx[3, m_far] = k - b0
+        m_far += 1 if live & (table[g, 16] > 0.0) & (r2 > table[g, 12]) else 0
         ox[k - b0] = 0.0
         oy[k - b0] = 0.0
     for q in range(m):
@@ -197,6 +199,8 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         i = idx[0, q]
         ox[i] = sc[7, q]
         oy[i] = sc[8, q]
+        sc[14, q] = 0.0
+        sc[15, q] = 0.0
         k_ret = table[idx[1, q], 16]
         if sc[10, q] > 0.0 and k_ret > 0.0:
             # Outside its own ellipse a robot is drawn back (the return term, instead of eq.
@@ -216,14 +220,30 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
                 ry += f * oy[i]
             ox[i] = 0.0
             oy[i] = 0.0
-            sc[14, i] = rx
-            sc[15, i] = ry
+            sc[14, q] = rx
+            sc[15, q] = ry
     for k in range(b0, b1):
         g = grp[k]
         k1 = table[g, 7]
         k2 = table[g, 8]
-        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0] + sc[14, k - b0]
-        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1] + sc[15, k - b0]
+        ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0]
+        oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
+    for q in range(m):
+        i = idx[0, q]
+        ox[i] += sc[14, q]
+        oy[i] += sc[15, q]
+    for q in range(m_far):
+        # Beyond the band: k_return towards the centre.
+        i = idx[3, q]
+        k = b0 + i
+        g = grp[k]
+        dx = pos[k, 0] - table[g, 0]
+        dy = pos[k, 1] - table[g, 1]
+        lx = table[g, 2] * dx + table[g, 3] * dy
+        ly = -table[g, 3] * dx + table[g, 2] * dy
+        w = -table[g, 16] / math.sqrt(lx * lx + ly * ly)
+        ox[i] += w * dx
+        oy[i] += w * dy
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -282,19 +302,20 @@ def pair_forces(
     no_vel = np.zeros((1, 2))
     no_cons = np.zeros((1, MAX_CONSTRAINTS, 3), dtype=np.float32)
     no_count = np.zeros(1, dtype=np.uint8)
+    no_loose = np.zeros(1)
     for parity in (0, 1):
         pairs(
             pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
             cells.start, cells.nx, cells.ny, verlet.offsets, verlet.row_end, verlet.partners,
-            table, reach * reach, acc, best2, row_gap, parity, no_vel, no_cons, no_count, 1.0,
-            0.0,
+            table, reach * reach, acc, best2, row_gap, parity, no_vel, no_cons, no_count,
+            no_loose, 1.0, 0.0, 0.0,
         )  # fmt: skip
     return float(row_gap.min(initial=np.inf))
 
 
 def listed_pair_forces(
     pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc, best2, row_gap,
-    parity, vel, cons, ncons, dt, max_speed,
+    parity, vel, cons, ncons, loose, dt, max_speed, max_accel,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Sum of F_r over a Verlet list (``geometry.cells.VerletList``) of robots stored sorted
     by cell, each pair within the largest delta (``cut2`` its square) once, its force added to
@@ -310,8 +331,11 @@ def listed_pair_forces(
     With the safety layer on for both robots' groups (``table`` column 13), each pair within
     delta also gives each robot its half of the pair's constraint (``control.safety``, (S2),
     from the velocities ``vel`` at the start of the step), added to ``cons[k, :ncons[k]]``
-    unless it cannot bind a velocity of at most ``max_speed``.
+    if it is tight; a loose one only lowers ``loose[k]`` to its slack, and one that no
+    velocity within ``max_accel dt`` of ``vel[k]`` (or of at most ``max_speed``) can violate
+    is left out (``control.safety.LOOSE_FRACTION``).
     """
+    never, loose_from = slack_bounds(dt, max_accel)
     # The gathered pairs of every row, each row in its own range of partners' indices (from
     # q0, the row's first; the rows' ranges do not overlap): one allocation serves them all.
     near = np.empty((2, partners.shape[0]), dtype=np.int32)
@@ -360,48 +384,60 @@ def listed_pair_forces(
                 uy = dy * inv
                 gap_s = d - (ri + rj + table[gi, 15] + table[gj, 15])
                 w = allowed_closing_speed(gap_s, rate, min(table[gi, 14], table[gj, 14]), dt)
-                mean = 0.5 * (ux * (vel[k, 0] + vel[kk, 0]) + uy * (vel[k, 1] + vel[kk, 1]))
-                bi = mean - 0.5 * w
-                bj = -mean - 0.5 * w
-                # A bound that no velocity within max_speed violates is left out.
-                if max_speed <= 0.0 or bi > -max_speed:
-                    c = ncons[k]
-                    if c < MAX_CONSTRAINTS:
-                        cons[k, c, 0] = ux
-                        cons[k, c, 1] = uy
-                        cons[k, c, 2] = bi
-                        ncons[k] = c + 1
-                    else:
-                        # Full: replace the least binding bound (smallest b) if this one binds more.
-                        if c < 255:
+                # The pair's slack n . v_i - b_i (the same for j): a pair that no reachable
+                # velocity can bring to its bound is left out, a loose one is summed up by
+                # its slack (control.safety: LOOSE_FRACTION), a tight one stored.
+                slack = 0.5 * (ux * (vel[k, 0] - vel[kk, 0]) + uy * (vel[k, 1] - vel[kk, 1]) + w)
+                if slack >= never:
+                    pass
+                elif slack >= loose_from:
+                    loose[k] = min(loose[k], slack)
+                    loose[kk] = min(loose[kk], slack)
+                else:
+                    mean = 0.5 * (ux * (vel[k, 0] + vel[kk, 0]) + uy * (vel[k, 1] + vel[kk, 1]))
+                    bi = mean - 0.5 * w
+                    bj = -mean - 0.5 * w
+                    # A bound that no velocity within max_speed violates is left out.
+                    if max_speed <= 0.0 or bi > -max_speed:
+                        c = ncons[k]
+                        if c < MAX_CONSTRAINTS:
+                            cons[k, c, 0] = ux
+                            cons[k, c, 1] = uy
+                            cons[k, c, 2] = bi
                             ncons[k] = c + 1
-                        low = 0
-                        for q in range(1, MAX_CONSTRAINTS):
-                            if cons[k, q, 2] < cons[k, low, 2]:
-                                low = q
-                        if bi > cons[k, low, 2]:
-                            cons[k, low, 0] = ux
-                            cons[k, low, 1] = uy
-                            cons[k, low, 2] = bi
-                if max_speed <= 0.0 or bj > -max_speed:
-                    c = ncons[kk]
-                    if c < MAX_CONSTRAINTS:
-                        cons[kk, c, 0] = -ux
-                        cons[kk, c, 1] = -uy
-                        cons[kk, c, 2] = bj
-                        ncons[kk] = c + 1
-                    else:
-                        # Full: replace the least binding bound (smallest b) if this one binds more.
-                        if c < 255:
+                        else:
+                            # Full: the least binding bound (smallest b) goes if this
+                            # one binds more.
+                            if c < 255:
+                                ncons[k] = c + 1
+                            low = 0
+                            for q in range(1, MAX_CONSTRAINTS):
+                                if cons[k, q, 2] < cons[k, low, 2]:
+                                    low = q
+                            if bi > cons[k, low, 2]:
+                                cons[k, low, 0] = ux
+                                cons[k, low, 1] = uy
+                                cons[k, low, 2] = bi
+                    if max_speed <= 0.0 or bj > -max_speed:
+                        c = ncons[kk]
+                        if c < MAX_CONSTRAINTS:
+                            cons[kk, c, 0] = -ux
+                            cons[kk, c, 1] = -uy
+                            cons[kk, c, 2] = bj
                             ncons[kk] = c + 1
-                        low = 0
-                        for q in range(1, MAX_CONSTRAINTS):
-                            if cons[kk, q, 2] < cons[kk, low, 2]:
-                                low = q
-                        if bj > cons[kk, low, 2]:
-                            cons[kk, low, 0] = -ux
-                            cons[kk, low, 1] = -uy
-                            cons[kk, low, 2] = bj
+                        else:
+                            # Full: the least binding bound (smallest b) goes if this
+                            # one binds more.
+                            if c < 255:
+                                ncons[kk] = c + 1
+                            low = 0
+                            for q in range(1, MAX_CONSTRAINTS):
+                                if cons[kk, q, 2] < cons[kk, low, 2]:
+                                    low = q
+                            if bj > cons[kk, low, 2]:
+                                cons[kk, low, 0] = -ux
+                                cons[kk, low, 1] = -uy
+                                cons[kk, low, 2] = bj
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).
@@ -486,7 +522,7 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
 
 def control_step(
     pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
-    r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, inside,
+    r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, loose, inside,
 ):  # fmt: skip  # pragma: no cover - compiled
     """The simulator's pass after the pair passes: the rest of eq. 4 and the integration, in
     place, robot by robot (slot ``k`` is robot ``ids[k]``).
@@ -505,8 +541,10 @@ def control_step(
     wall's thickness of its ellipse).
 
     The safety layer (``control.safety``): a robot with constraints (``ncons[k] > 0``, from the
-    pair passes; reset as they are read) takes the velocity nearest to its limited one that
-    meets them, within the velocities it can reach this step.
+    pair passes; reset as they are read) or whose velocity would change by more than
+    ``loose[k]`` (its loose pairs' smallest slack) takes the velocity nearest to its limited one
+    that meets them, within the velocities it can reach this step and within ``loose[k]`` of its
+    velocity.
     """
     n = pos.shape[0]
     n_groups = inside.shape[1]
@@ -539,8 +577,13 @@ def control_step(
                 vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
                 m = ncons[k]
                 ncons[k] = 0
+                lo = loose[k]
+                loose[k] = np.inf
+                ex = vx - vel[k, 0]
+                ey = vy - vel[k, 1]
+                within = ex * ex + ey * ey <= lo * lo
                 # Most robots' velocities meet their constraints: tested here, without a call.
-                met = m <= MAX_CONSTRAINTS
+                met = within and m <= MAX_CONSTRAINTS
                 for q in range(min(m, MAX_CONSTRAINTS)):
                     if cons[k, q, 0] * vx + cons[k, q, 1] * vy < cons[k, q, 2] - VIOLATION_TOL:
                         met = False
@@ -548,6 +591,7 @@ def control_step(
                 if not met:
                     cx, cy, radius = velocity_domain(vel[k, 0], vel[k, 1], vx, vy, dt,
                                                      max_speed, max_accel)  # fmt: skip
+                    cx, cy, radius = loosely_bound(vel[k, 0], vel[k, 1], cx, cy, radius, lo)
                     sx, sy, met = safe_velocity(cons, k, min(m, MAX_CONSTRAINTS), cx, cy,
                                                 radius, vx, vy)  # fmt: skip
                     met = met and m <= MAX_CONSTRAINTS

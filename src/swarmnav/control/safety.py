@@ -37,6 +37,18 @@ domain have no common point, the constraints are relaxed together by the smalles
 makes them feasible (bisection), and the contact pass of the simulator catches what is left
 (counted as ``contact_corrections``).
 
+Most pairs never come near their bound. A pair's *slack* ``s = n . v_i - b_i`` (the same for
+``j``) says how much robot ``i``'s velocity must change, at least, to violate its half: a robot
+whose velocity changes by less than ``s`` meets it (Cauchy-Schwarz). A pair with
+``s >= max_accel dt`` cannot be violated by a reachable velocity and is dropped; a *loose* pair,
+``s >= LOOSE_FRACTION max_accel dt``, is not stored but summed up by its slack. A robot whose
+velocity would change by more than its smallest loose slack, or that has to solve its linear
+program, takes its new velocity within that distance of its old one (a smaller disc, which
+meets every loose half-plane); its *tight* pairs are the only half-planes it stores. This
+changes nothing for a robot that meets its constraints, and holds back, a little, one that
+speeds up near a neighbour; it spares the storing of most constraints. Without an acceleration
+limit every pair is stored.
+
 It is decentralised (each robot needs its neighbours' positions and velocities within
 ``delta``) and costs nothing for a robot whose preferred velocity already satisfies its
 constraints; the engine gathers the constraints in its pair pass and solves them in its
@@ -66,6 +78,20 @@ MAX_CONSTRAINTS = 8
 VIOLATION_TOL = 1e-12
 #: Bisection steps of the relaxation when the constraints are infeasible.
 RELAX_STEPS = 48
+#: A pair whose slack is at least this fraction of ``max_accel dt`` is loose: not stored, but
+#: summed up by its slack (see the module's text).
+LOOSE_FRACTION = 0.25
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def slack_bounds(dt, max_accel):  # pragma: no cover - compiled
+    """``(never, loose_from)``: a pair whose slack is at least ``never`` cannot bind a
+    reachable velocity, one with at least ``loose_from`` is loose (both ``inf`` without an
+    acceleration limit: then every pair is tight)."""
+    if max_accel > 0.0:
+        reach = max_accel * dt
+        return reach, LOOSE_FRACTION * reach
+    return np.inf, np.inf
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -228,6 +254,16 @@ def velocity_domain(vx, vy, px, py, dt, max_speed, max_accel):  # pragma: no cov
     return px, py, 1e6
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def loosely_bound(vx, vy, cx, cy, radius, loose):  # pragma: no cover - compiled
+    """The velocity domain ``(cx, cy, radius)`` narrowed to the disc of radius ``loose`` about
+    the robot's velocity ``(vx, vy)`` when that is the smaller (its loose pairs' bound; it is
+    inside the domain of ``velocity_domain`` when there is an acceleration limit)."""
+    if loose < radius:
+        return vx, vy, loose
+    return cx, cy, radius
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency, max_speed,
                    max_accel, out, infeasible):  # fmt: skip  # pragma: no cover - compiled
@@ -237,6 +273,8 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
     # The engine's types (one compiled signature of the solver: see swarmnav._jit).
     cons = np.empty((n, MAX_CONSTRAINTS, 3), dtype=np.float32)
     count = np.zeros(n, dtype=np.uint8)
+    loose = np.full(n, np.inf)
+    never, loose_from = slack_bounds(dt, max_accel)
     for q in range(pairs.shape[0]):
         i = pairs[q, 0]
         j = pairs[q, 1]
@@ -252,6 +290,14 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
                                 a, dt, latency)  # fmt: skip
         _, _, bj = pair_bound(-dx, -dy, d, vel[j, 0], vel[j, 1], vel[i, 0], vel[i, 1], safe, r,
                               a, dt, latency)  # fmt: skip
+        # The pair's slack, the same for both robots (up to rounding: the smaller is taken).
+        slack = min(nx * vel[i, 0] + ny * vel[i, 1] - bi, -nx * vel[j, 0] - ny * vel[j, 1] - bj)
+        if slack >= never:
+            continue
+        if slack >= loose_from:
+            loose[i] = min(loose[i], slack)
+            loose[j] = min(loose[j], slack)
+            continue
         # A half-plane that no velocity of at most max_speed violates is left out.
         if max_speed <= 0.0 or bi > -max_speed:
             add_constraint(cons, count, i, nx, ny, bi, MAX_CONSTRAINTS)
@@ -265,9 +311,14 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
         out[i, 1] = py
         infeasible[i] = False
         m = count[i]
-        if m == 0:
+        ex = px - vel[i, 0]
+        ey = py - vel[i, 1]
+        within = ex * ex + ey * ey <= loose[i] * loose[i]
+        if m == 0 and within:
             continue
         cx, cy, radius = velocity_domain(vel[i, 0], vel[i, 1], px, py, dt, max_speed, max_accel)
+        # (The solution too must stay within the loose pairs' bound.)
+        cx, cy, radius = loosely_bound(vel[i, 0], vel[i, 1], cx, cy, radius, loose[i])
         x, y, ok = safe_velocity(cons, i, min(m, MAX_CONSTRAINTS), cx, cy, radius, px, py)
         if x != px or y != py:
             constrained += 1

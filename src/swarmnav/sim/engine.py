@@ -304,6 +304,7 @@ class Simulator:
         on = bool(np.any(self.controller.safety_rate > 0))
         self._cons = np.zeros((n if on else 1, MAX_CONSTRAINTS, 3), dtype=np.float32)
         self._ncons = np.zeros(n, dtype=np.uint8)
+        self._loose = np.full(n, np.inf)  # each slot's smallest loose slack (control.safety)
         self._inside = np.zeros((n_chunks(n), self.controller.n_groups), dtype=np.int64)
         self._group_size = np.bincount(c.grp, minlength=self.controller.n_groups)
         self._row_gap = np.zeros(1)
@@ -438,7 +439,7 @@ class Simulator:
         }
         scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
                    self._dvel, self._extra, self._extra_goal, self._chunks,
-                   self._row_gap, self._cons, self._ncons, self._inside]  # fmt: skip
+                   self._row_gap, self._cons, self._ncons, self._loose, self._inside]  # fmt: skip
         out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes
@@ -513,7 +514,7 @@ class Simulator:
             k.pairs(
                 c.pos, c.grp, c.rad, start, nx, ny, v.offsets, v.row_end, v.partners, table,
                 self._cut2, self._acc, self._best2, row_gap, parity, c.vel, self._cons,
-                self._ncons, self.dt, self.max_speed,
+                self._ncons, self._loose, self.dt, self.max_speed, self.max_accel,
             )  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
@@ -521,7 +522,7 @@ class Simulator:
             c.pos, c.vel, c.grp, c.rad, c.ids, self._acc, self._best2, table, extra,
             has_extra, self.dt, self.max_speed, self.max_accel, self._r_max, d_bound,
             self._pos_built, self._flag, self._chunks, CHUNK, self._cons, self._ncons,
-            self._inside,
+            self._loose, self._inside,
         )  # fmt: skip
         kernels.coherence_into(self._inside, self._group_size, self.controller.coherence)
         t0 = self._lap("control", t0)
@@ -639,7 +640,8 @@ class Simulator:
                   False)  # fmt: skip
         scratch = (self._pos_built, self._acc, self._best2, self._flag, self._chunks,
                    self._row_gap, self._lst2, self._dpos, self._dvel, self._hit,
-                   extra, self._cons, self._ncons, self._inside, self._group_size)  # fmt: skip
+                   extra, self._cons, self._ncons, self._loose, self._inside,
+                   self._group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
         self._fresh.difference_update(("positions", "velocities"))
         self._handed.difference_update(("positions", "velocities"))

@@ -212,7 +212,7 @@ def run_steps(
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
     (pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra, cons,
-     ncons, inside, group_size) = scratch  # fmt: skip
+     ncons, loose, inside, group_size) = scratch  # fmt: skip
     dt, max_speed, max_accel, r_max, cut2, half_skin, sweeps, stride, stop, chunk, yes, no = limits
     (
         table,
@@ -262,11 +262,12 @@ def run_steps(
         for parity in (0, 1):
             listed_pair_forces_serial(
                 pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc,
-                best2, row_gap, parity, vel, cons, ncons, dt, max_speed,
+                best2, row_gap, parity, vel, cons, ncons, loose, dt, max_speed, max_accel,
             )  # fmt: skip
         control_step_serial(
             pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
-            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, inside,
+            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, loose,
+            inside,
         )  # fmt: skip
         coherence_into(inside, group_size, coherence)
         if n:
