@@ -13,11 +13,14 @@ from swarmnav.control.obstacles import (
     ObstacleField,
     obstacle_repulsion,
     resolve_obstacle_contacts,
+    wall_contacts,
+    wall_forces,
 )
 from swarmnav.experiments.runner import run_scenario
 from swarmnav.planning.group_paths import (
     densify,
     group_space,
+    obstacle_polygons,
     plan_group,
     plan_margin,
     scenario_map,
@@ -28,22 +31,33 @@ from swarmnav.scenario import load_scenario
 
 
 def test_obstacle_distances_match_shapely(rng):
-    polys = [box(0, 0, 2, 1), Polygon([(4, 0), (6, 0.5), (5, 3)]), box(1, 3, 3, 3.5)]
-    field = ObstacleField(polys)
-    pts = rng.uniform(-1, 7, (2000, 2))
+    polys = [box(0, 0, 2, 1), Polygon([(4, 0), (6, 0.5), (5, 3)]), box(1, 3, 3, 3.5),
+             box(-3, 5, 3, 9).difference(box(1.5, 6, 2.5, 8))]  # fmt: skip
+    reach = 0.7
+    field = ObstacleField(polys, reach)
+    pts = rng.uniform(-4, 7, (4000, 2))
     dist, normal, inside = field.nearest(pts)
     union = shapely.union_all(polys)
     ref = shapely.distance(shapely.points(pts), union.boundary)
-    np.testing.assert_allclose(dist, ref, atol=1e-12)
-    np.testing.assert_array_equal(inside, shapely.contains_xy(union, pts[:, 0], pts[:, 1]))
+    ref_inside = shapely.contains_xy(union, pts[:, 0], pts[:, 1])
+    # Exact within reach and anywhere inside (however deep: box(-3, 5, 3, 9) is 4 m thick);
+    # beyond reach outside, inf.
+    known = ref_inside | (ref <= reach)
+    assert 0 < known.sum() < len(pts) and (ref_inside & (ref > 2 * reach)).any()
+    np.testing.assert_array_equal(np.isfinite(dist), known)
+    np.testing.assert_allclose(dist[known], ref[known], atol=1e-12)
+    np.testing.assert_array_equal(inside, ref_inside)
     # Stepping along the normal moves away from the obstacles (outside) or out of them (inside).
-    out = ~inside & (dist > 1e-3)
+    out = known & ~inside & (dist > 1e-3)
     stepped = shapely.distance(shapely.points(pts[out] + 1e-4 * normal[out]), union)
     assert np.all(stepped > ref[out])
+    deep = inside & (dist > 1e-3)
+    nearer = shapely.distance(shapely.points(pts[deep] + 1e-4 * normal[deep]), union.boundary)
+    assert np.all(nearer < ref[deep])
 
 
 def test_obstacle_repulsion_and_contacts():
-    field = ObstacleField([box(0, 0, 1, 10)])
+    field = ObstacleField([box(0, 0, 1, 10)], 0.6)
     pos = np.array([[1.3, 5.0], [1.1, 5.0], [3.0, 5.0]])
     f = obstacle_repulsion(field, pos, np.full(3, 0.2), np.full(3, 0.6), np.full(3, 0.01))
     assert f[0, 0] > 0 and f[1, 0] > f[0, 0] and f[2, 0] == 0  # pushes away, stronger nearer
@@ -54,6 +68,31 @@ def test_obstacle_repulsion_and_contacts():
     assert pos[1, 0] == pytest.approx(1.2, abs=1e-5)
     np.testing.assert_allclose(vel[1], [0.0, 0.0])  # its speed into the wall cancelled
     np.testing.assert_allclose(vel[0], [-1.0, 0.3])
+
+
+@pytest.mark.parametrize("name", ["warehouse", "rooms"])
+def test_the_compiled_wall_terms_equal_the_numpy_ones_on_a_map(name, rng):
+    # The engine's kernels against obstacle_repulsion and resolve_obstacle_contacts, on a
+    # bundled map (an occupancy grid: its cells' union), robots strewn everywhere.
+    sc, _ = load_scenario(name)
+    polys = obstacle_polygons(scenario_map(sc, name))
+    field = ObstacleField(polys, 0.5)
+    xmin, ymin, xmax, ymax = shapely.union_all(polys).bounds
+    n = 5000
+    pos = rng.uniform([xmin, ymin], [xmax, ymax], (n, 2))
+    vel = rng.normal(0, 0.5, (n, 2))
+    rad = rng.uniform(0.05, 0.3, n)
+    ref = obstacle_repulsion(field, pos, rad, np.full(n, 0.5), np.full(n, 0.01))
+    acc = np.ones((n, 2))
+    wall_forces(pos, rad, field.walls, 0.5, 0.01, acc)
+    np.testing.assert_allclose(acc - 1.0, ref, rtol=1e-12, atol=1e-12)
+    assert np.count_nonzero(ref[:, 0]) > n // 10
+    p_ref, v_ref = pos.copy(), vel.copy()
+    hits_ref = resolve_obstacle_contacts(field, p_ref, v_ref, rad)
+    hits = wall_contacts(pos, vel, rad, field.walls)
+    assert hits == hits_ref > n // 10
+    np.testing.assert_allclose(pos, p_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(vel, v_ref, rtol=0, atol=1e-12)
 
 
 def test_densified_waypoints_stay_on_the_path():

@@ -31,7 +31,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmnav.control.controller import Controller
-from swarmnav.control.obstacles import ObstacleField, obstacle_repulsion, resolve_obstacle_contacts
+from swarmnav.control.obstacles import (
+    ObstacleField,
+    WallTerms,
+    obstacle_repulsion,
+    resolve_obstacle_contacts,
+)
 from swarmnav.geometry.ellipse import contains
 from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
 from swarmnav.planning.traffic import Traffic
@@ -116,7 +121,10 @@ class World:
         if self.map is not None:
             scenario, self.plans = plan_scenario(scenario, source, self.map)
             polygons = obstacle_polygons(self.map)
-            found = ObstacleField(polygons)
+            # Exact distances wherever the walls repel a robot or one may touch them.
+            reach = max(scenario.planning.obstacle_delta,
+                        max((g.robots.radius for g in scenario.groups), default=0.0))  # fmt: skip
+            found = ObstacleField(polygons, reach)
             self.obstacles = None if found.empty else found
         self.path_found = all(p["found"] for p in self.plans.values())
         if not self.path_found:
@@ -125,11 +133,19 @@ class World:
         self.scenario = scenario
         self.controller = Controller.from_scenario(scenario)
         hook = self._obstacle_term() if self.obstacles is not None else None
+        #: Whether the engine keeps the robots off the obstacles itself (compiled).
+        self._walls_in_engine = False
         if robots is None:
             state, self.robots_outside = initial_state(scenario)
             self.engine: Engine
             if uses_robot_models(scenario):
                 self.engine = robot_model_loop(scenario, state, self.controller, hook)
+            elif hook is not None and scenario.simulation.engine == "numba":
+                p = scenario.planning
+                walls = WallTerms(self.obstacles.walls, p.obstacle_delta, p.obstacle_k_rep)
+                self.engine = make_engine(state, self.controller, scenario.simulation,
+                                          walls=walls)  # fmt: skip
+                self._walls_in_engine = True
             else:
                 self.engine = make_engine(state, self.controller, scenario.simulation,
                                           robot_hook=hook)  # fmt: skip
@@ -264,7 +280,7 @@ class World:
         eng.step()
         if self.traffic is not None:
             self.traffic.after_step(eng.step_count)
-        if self.obstacles is not None and self._own_robots:
+        if self.obstacles is not None and self._own_robots and not self._walls_in_engine:
             st = eng.state
             self.obstacle_contacts += resolve_obstacle_contacts(
                 self.obstacles, st.positions, st.velocities, st.radius
@@ -436,7 +452,8 @@ class World:
             "group_completion_steps": dict(zip(names, self.group_done, strict=True)),
             "congestion": self.congestion,
             "min_intergroup_gap": None if math.isinf(gap) else gap,
-            "robot_obstacle_contacts": self.obstacle_contacts,
+            "robot_obstacle_contacts": self.obstacle_contacts
+            + getattr(self.engine, "obstacle_contacts", 0),
             **(
                 {}
                 if self.traffic is None

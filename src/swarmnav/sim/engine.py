@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmnav.control.controller import Controller
+from swarmnav.control.obstacles import WallTerms, wall_contacts, wall_forces
 from swarmnav.control.robot_kernels import (
     CHUNK_COLUMNS,
     control_step,
@@ -200,6 +201,7 @@ class Simulator:
         simulation: Simulation | None = None,
         robot_hook: Callable[[Simulator], FloatArray] | None = None,
         parallel: bool | None = None,
+        walls: WallTerms | None = None,
     ) -> None:
         if controller.n_groups != state.n_groups:
             raise ValueError(
@@ -216,6 +218,11 @@ class Simulator:
         self.max_accel = float(cfg.max_accel)
         self.contact_sweeps = physics.CONTACT_SWEEPS
         self.robot_hook = robot_hook
+        #: The map's obstacles (``control.obstacles.WallTerms``): their repulsion is added to
+        #: eq. 4 and their contact pass follows the robots' own, both compiled.
+        self.walls = walls
+        #: Robot-steps a robot's disc had to be moved out of an obstacle.
+        self.obstacle_contacts = 0
         self.step_count = 0
         # Accumulated measurements.
         self.rebuilds = 0  # of the cell and Verlet lists
@@ -516,6 +523,9 @@ class Simulator:
                 self._cut2, self._acc, self._best2, row_gap, parity, c.vel, self._cons,
                 self._ncons, self._loose, self.dt, self.max_speed, self.max_accel,
             )  # fmt: skip
+        if self.walls is not None:
+            wall_forces(c.pos, c.rad, self.walls.walls, self.walls.delta, self.walls.k_rep,
+                        self._acc)  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
         k.control(
@@ -558,12 +568,18 @@ class Simulator:
                 self._list_valid = False
             elif contacts:
                 self._far = k.max_distance(c.pos, self._pos_built)
+        if self.walls is not None:
+            hits = wall_contacts(c.pos, c.vel, c.rad, self.walls.walls)
+            self.obstacle_contacts += hits
+            if hits and self._list_valid:
+                self._far = k.max_distance(c.pos, self._pos_built)
         self._lap("contacts", t0)
 
     # -- many steps at once ------------------------------------------------------------------
     def can_run_compiled(self) -> bool:
-        """Whether ``run_compiled`` applies: no Python hook."""
-        return self.robot_hook is None and self.controller.group_hook is None
+        """Whether ``run_compiled`` applies: no Python hook, no obstacles."""
+        return (self.robot_hook is None and self.controller.group_hook is None
+                and self.walls is None)  # fmt: skip
 
     def wants_compiled(self) -> bool:
         """Whether the next steps are best made by ``run_compiled`` (one thread) rather than by

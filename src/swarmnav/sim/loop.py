@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmnav.control.controller import Controller
+from swarmnav.control.obstacles import WallTerms
 from swarmnav.scenario import Scenario, Simulation
 from swarmnav.sim.differential import robots_for_scenario
 from swarmnav.sim.engine import Simulator, cohesion, min_pair_distance
@@ -191,12 +192,15 @@ def make_engine(
     controller: Controller,
     simulation: Simulation | None = None,
     robot_hook: Callable | None = None,
+    walls: WallTerms | None = None,
 ) -> Simulator | ControlLoop:
     """The engine ``simulation.engine`` names for ``state`` and ``controller``: the fused
-    ``Simulator`` (``"numba"``), or ``ControlLoop`` over a reference ``DoubleIntegrator``."""
+    ``Simulator`` (``"numba"``), or ``ControlLoop`` over a reference ``DoubleIntegrator``.
+    ``walls``: the map's obstacles, for the fused engine only (give the others a
+    ``robot_hook``)."""
     sim = simulation or Simulation()
     if sim.engine == "numba":
-        return Simulator(state, controller, sim, robot_hook=robot_hook)
+        return Simulator(state, controller, sim, robot_hook=robot_hook, walls=walls)
     controller.params = np.array(state.params, dtype=float)
     controller.rates = np.array(state.rates, dtype=float)
     robots = DoubleIntegrator(state.positions, state.velocities, state.radius, sim.max_speed,
