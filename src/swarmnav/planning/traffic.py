@@ -263,6 +263,8 @@ class Traffic:
         free = EllipseStateSpace(world.bounds, (1e-9, MAX_EXTENT), (1e-9, MAX_EXTENT))
         by_margin = {m: make_checker(free, world, m) for m in set(self.margins.tolist())}
         self.checkers = [by_margin[m] for m in self.margins.tolist()]
+        self._by_checker = [(ck, [g for g, m in enumerate(self.margins.tolist()) if m == key])
+                            for key, ck in by_margin.items()]  # fmt: skip
         self.clearance = Clearance(world, polygons)
         self.stats = TrafficStats(min_clearance=[math.inf] * len(groups))
         self.rng = np.random.default_rng([scenario.simulation.seed, 16])
@@ -335,11 +337,26 @@ class Traffic:
             self.measure(c.params)
         self.watch(step)
 
+    def _needs_filter(self, p1: FloatArray) -> NDArray[np.bool_]:
+        """The groups whose new ellipse may fail the filter: not clear of the map (the
+        checkers' batch test, the same exact test as ``is_valid_one``), or whose bounding
+        circle meets another group's (only those can overlap it at all)."""
+        g = len(p1)
+        bad = np.zeros(g, dtype=bool)
+        for checker, members in self._by_checker:
+            bad[members] = ~checker.is_valid(p1[members])
+        r = np.maximum(p1[:, 3], p1[:, 4])
+        d = np.hypot(p1[:, None, 0] - p1[None, :, 0], p1[:, None, 1] - p1[None, :, 1])
+        # (A little wider than squeezes' own test: a hypot a rounding off cannot hide a pair.)
+        meet = d < (r[:, None] + r[None, :]) * (1 + 1e-9) + 1e-12
+        meet[np.arange(g), np.arange(g)] = False
+        return bad | meet.any(axis=1)
+
     def keep_clear(self) -> None:
         """The free-space filter on every group (module docstring)."""
         c = self.controller
         p0, p1 = self._prev, c.params
-        for g in range(c.n_groups):
+        for g in self._needs_filter(p1).nonzero()[0].tolist():
             free = self.checkers[g].is_valid_one
 
             def ok(q: FloatArray, g: int = g, free: Any = free) -> bool:
