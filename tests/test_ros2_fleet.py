@@ -330,7 +330,8 @@ def _run(case: Case, spec: str, tmp_path: Path, monkeypatch) -> dict:
                     xy, closest = fleet.robots.xy.copy(), float(fleet.robots.min_dist.min())
                     fwd, turn = fleet.robots.speeds
                     driving = fleet.first_drive
-                if not math.isfinite(driving):
+                # (The first drive command may come before an ellipse's first outline.)
+                if not math.isfinite(driving) or len(outlines) < len(goals):
                     continue
                 err = max(_goal_errors(outlines, goals))
                 inside = sum(bool(shapely.contains_xy(shapely.Polygon(outlines[int(g)]), *p))

@@ -53,14 +53,18 @@ def test_the_five_line_world_loop_gives_the_metrics_of_swarmnav_run(name, tmp_pa
 
 
 @pytest.mark.parametrize(
-    ("name", "method"),
-    [("deviation-2groups", "coordinated"), ("deviation-2groups", "uncoordinated"),
-     ("aggregation", None), ("circle-6groups", "abstraction-only")],
+    ("name", "method", "steps"),
+    [("deviation-2groups", "coordinated", None), ("deviation-2groups", "uncoordinated", None),
+     ("aggregation", None, None), ("circle-6groups", "abstraction-only", 1500),
+     # On maps: the walls, and the traffic rules' quiet steps, compiled; in corridor-swap's
+     # and crossroads' first steps the rules act too (deadlocks, yields, corrections).
+     ("rooms", None, None), ("corridor-swap", "coordinated", 3000),
+     ("crossroads", "coordinated", 4000)],
 )  # fmt: skip
-def test_compiled_stretches_of_steps_equal_steps_from_python(name, method):
+def test_compiled_stretches_of_steps_equal_steps_from_python(name, method, steps):
     # world.run() makes whole stretches of steps and their observers in compiled code; with
     # compiled off, every step and its observers (NumPy) are made from Python. Same bits.
-    over = {"max_steps": 1500} if method == "abstraction-only" else {}
+    over = {"max_steps": steps} if steps else {}
     runs = []
     for compiled in (True, False):
         world = swarmnav.make(name, method=method, **over)
@@ -69,6 +73,8 @@ def test_compiled_stretches_of_steps_equal_steps_from_python(name, method):
     a, b = runs
     assert _untimed(a.metrics) == _untimed(b.metrics)
     assert a.series == b.series and len(a.series["time"]) > 10
+    if name in ("corridor-swap", "crossroads"):
+        assert a.metrics["deadlocks_detected"] + a.metrics["free_space_corrections"] > 0
     for key in a.recording:
         np.testing.assert_array_equal(a.recording[key], b.recording[key])
 

@@ -48,7 +48,7 @@ from swarmnav.scenario import (
     uses_robot_models,
 )
 from swarmnav.sim import batch
-from swarmnav.sim.kernels import UNDECIDED_COMPLETION
+from swarmnav.sim.kernels import TRAFFIC, UNDECIDED_COMPLETION
 from swarmnav.sim.loop import ControlLoop, make_engine, robot_model_loop
 from swarmnav.sim.observers import (
     COMPLETE,
@@ -242,8 +242,12 @@ class World:
         sim = self.scenario.simulation
         while made < n and not self.done():
             eng = self.engine
-            fast = (self.compiled and self.obstacles is None and eng.fused
-                    and eng.wants_compiled())  # fmt: skip
+            fast = self.compiled and eng.fused and eng.wants_compiled()
+            watch = None
+            if fast and self.traffic is not None:
+                # The traffic rules' quiet steps are compiled too (sim.watch).
+                watch = self.traffic.quiet_watch()
+                fast = watch is not None
             if not fast:
                 self._step_once()
                 made += 1
@@ -251,14 +255,23 @@ class World:
             todo = min(n - made, sim.max_steps - eng.step_count)
             got, why, self.completion_step = eng.run_compiled(
                 todo, self._observer, sim.record_stride, sim.stop_on_completion,
-                self.completion_step,
+                self.completion_step, watch,
             )  # fmt: skip
             made += got
+            if why == TRAFFIC:
+                # The step made needs the rules: as _step_once goes on after the engine's step.
+                self.traffic._prev = watch.before.copy()
+                self.traffic.after_step(eng.step_count)
+                self.recorder.maybe_record(eng)
+                self._observe_compiled()
+                continue
             if why == UNDECIDED_COMPLETION:
                 self._decide_completion()
             if got and eng.step_count % sim.record_stride == 0:
                 self.recorder.maybe_record(eng)
                 self._sample_compiled()
+                if self.traffic is not None:
+                    self.traffic.measure(self.controller.params)
         self.wall_time_s += time.perf_counter() - t0
         return made
 

@@ -64,6 +64,10 @@ class WallTerms(NamedTuple):
     k_rep: float
 
 
+#: No obstacles, in the compiled loop's types (its ``walls`` when there are none).
+NO_WALLS = WallTerms(wall_grid(shapely.Polygon(), 1.0), 1.0, 0.0)
+
+
 def obstacle_repulsion(
     field: ObstacleField,
     positions: FloatArray,

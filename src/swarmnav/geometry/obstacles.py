@@ -586,3 +586,49 @@ def ellipse_grid_collide(
             c, prefix, float(origin[0]), float(origin[1]), float(resolution), float(margin), out
         )
     return out
+
+
+@nb.njit(cache=True, inline="always")
+def config_fits(c: np.ndarray, i: int, p: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """The cheap part of a configuration's validity: row ``i`` of ``c`` ``(M, 5)`` finite,
+    within the shape bounds and area, and its ``margin``-offset inside the world bounds; ``p``
+    = ``[s_lo, s_hi, t_lo, t_hi, min_area, xmin, ymin, xmax, ymax, margin]``."""
+    x, y, th, s, t = c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4]
+    finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(th)
+    if not (finite and math.isfinite(s) and math.isfinite(t)):
+        return False
+    if not (p[0] <= s <= p[1] and p[2] <= t <= p[3] and math.pi * s * t >= p[4]):
+        return False
+    co = math.cos(th)
+    si = math.sin(th)
+    hx = math.hypot(s * co, t * si) + p[9]
+    hy = math.hypot(s * si, t * co) + p[9]
+    return x - hx >= p[5] and x + hx <= p[7] and y - hy >= p[6] and y + hy <= p[8]
+
+
+@nb.njit(cache=True, inline="always")
+def config_clear_of_polygons(c, i, p, verts, starts, boxes):  # pragma: no cover - compiled
+    """Whether row ``i`` of ``c`` is valid (``config_fits``) and more than ``p[9]`` from every
+    polygon of a ``PolygonSet``'s arrays."""
+    if not config_fits(c, i, p):
+        return False
+    return not polygon_collides_one(c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], verts, starts,
+                                    boxes, p[9])  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def config_clear_of_grid(c, i, p, prefix, clear, ox, oy, res):  # pragma: no cover - compiled
+    """Whether row ``i`` of ``c`` is valid (``config_fits``) and more than ``p[9]`` from every
+    occupied cell of a grid (``occupancy_prefix``; ``clear``: a lower bound on each cell's
+    clearance, which spares the exact test far from every obstacle)."""
+    if not config_fits(c, i, p):
+        return False
+    rows, cols = clear.shape
+    r = math.floor((c[i, 1] - oy) / res)
+    k = math.floor((c[i, 0] - ox) / res)
+    # Far from every obstacle: the disc of radius max(s, t) + margin around the centre is free,
+    # so is the ellipse's offset; no need for the exact test.
+    if 0 <= r < rows and 0 <= k < cols and clear[r, k] > max(c[i, 3], c[i, 4]) + p[9]:
+        return True
+    return not grid_collides_one(c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], prefix, ox, oy,
+                                 res, p[9])  # fmt: skip

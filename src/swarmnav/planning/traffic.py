@@ -60,8 +60,9 @@ from swarmnav.planning.group_paths import (
 from swarmnav.planning.maps import Map, OccupancyGrid, PolygonMap
 from swarmnav.planning.problem import PlanningProblem
 from swarmnav.planning.space import EllipseStateSpace
-from swarmnav.planning.validity import make_checker
+from swarmnav.planning.validity import GridValidityChecker, make_checker
 from swarmnav.scenario import MAX_EXTENT, Scenario
+from swarmnav.sim.watch import GRID_MAP, POLYGON_MAP, TrafficWatch
 
 FloatArray = NDArray[np.float64]
 
@@ -322,6 +323,35 @@ class Traffic:
         self.best[g] = self.remaining()[g]
         self.since[g] = self._step
 
+    # -- compiled stretches ------------------------------------------------------------------
+    def quiet_watch(self) -> TrafficWatch | None:
+        """The record of what the fused engine's compiled loop checks after each step
+        (``sim.watch``): None when no step can be quiet now (a group backing off, waiting or
+        stuck: those steps are Python's)."""
+        if np.any(self.mode != GO) or np.any(self.stuck):
+            return None
+        c = self.controller
+        tails = np.zeros(c.waypoints.shape[:2])
+        for g, t in enumerate(self._tails):
+            tails[g, : len(t)] = t
+        checks = np.array([ck._params for ck in self.checkers])
+        first = self.checkers[0]
+        if isinstance(first, GridValidityChecker):
+            kind, grid = GRID_MAP, first.map
+            prefix, clear = first._prefix, first._clear
+            origin, res = np.asarray(grid.origin, dtype=np.float64), float(grid.resolution)
+            verts, starts, boxes = np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros((0, 4))
+        else:
+            kind, p = POLYGON_MAP, first._polys
+            verts, starts, boxes = p.verts, p.starts, p.boxes
+            prefix, clear = np.zeros((1, 1), dtype=np.int32), np.zeros((1, 1))
+            origin, res = np.zeros(2), 1.0
+        tr = self.config
+        return TrafficWatch(True, bool(self.keep_free), kind, checks, verts, starts, boxes,
+                            prefix, clear, origin, res, tails, self.best, self.since, self.mode,
+                            self.stuck, float(tr.progress), round(tr.deadlock_time / self.dt),
+                            np.zeros((c.n_groups, 5)))  # fmt: skip
+
     # -- a step --------------------------------------------------------------------------------
     def before_step(self) -> None:
         """Keep the ellipses as they are before the step."""
@@ -413,7 +443,7 @@ class Traffic:
         c, tr, st = self.controller, self.config, self.stats
         rem = self.remaining()
         gained = rem <= self.best - tr.progress
-        self.best = np.where(gained, rem, self.best)
+        self.best[:] = np.where(gained, rem, self.best)  # (in place: the watch shares it)
         self.since[gained] = step
         going = self.mode == GO
         done = (self.stuck & going & (gained | c.arrived)).nonzero()[0]

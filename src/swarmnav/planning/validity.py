@@ -21,6 +21,8 @@ from scipy import ndimage
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.geometry.obstacles import (
     PolygonSet,
+    config_clear_of_grid,
+    config_clear_of_polygons,
     grid_collides_one,
     occupancy_prefix,
     polygon_collides_one,
@@ -38,34 +40,13 @@ class ValidityChecker(Protocol):
     def is_valid(self, configs: ArrayLike) -> BoolArray: ...
 
 
-@nb.njit(cache=True, inline="always")
-def _cheap_ok(c: np.ndarray, i: int, p: np.ndarray) -> bool:
-    # p = [s_lo, s_hi, t_lo, t_hi, min_area, xmin, ymin, xmax, ymax, margin]
-    x, y, th, s, t = c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4]
-    finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(th)
-    if not (finite and math.isfinite(s) and math.isfinite(t)):
-        return False
-    if not (p[0] <= s <= p[1] and p[2] <= t <= p[3] and math.pi * s * t >= p[4]):
-        return False
-    co = math.cos(th)
-    si = math.sin(th)
-    hx = math.hypot(s * co, t * si) + p[9]
-    hy = math.hypot(s * si, t * co) + p[9]
-    return x - hx >= p[5] and x + hx <= p[7] and y - hy >= p[6] and y + hy <= p[8]
-
-
 @nb.njit(cache=True)
 def _valid_polygons(
     c: np.ndarray, p: np.ndarray, verts: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
     out: np.ndarray,
 ) -> None:  # fmt: skip
     for i in range(c.shape[0]):
-        if not _cheap_ok(c, i, p):
-            out[i] = False
-            continue
-        out[i] = not polygon_collides_one(
-            c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], verts, starts, boxes, p[9]
-        )
+        out[i] = config_clear_of_polygons(c, i, p, verts, starts, boxes)
 
 
 @nb.njit(cache=True)
@@ -73,21 +54,8 @@ def _valid_grid(
     c: np.ndarray, p: np.ndarray, prefix: np.ndarray, clear: np.ndarray, ox: float, oy: float,
     res: float, out: np.ndarray,
 ) -> None:  # fmt: skip
-    rows, cols = clear.shape
     for i in range(c.shape[0]):
-        if not _cheap_ok(c, i, p):
-            out[i] = False
-            continue
-        # Far from every obstacle: the disc of radius max(s, t) + margin around the centre is
-        # free, so is the ellipse's offset; no need for the exact test.
-        r = math.floor((c[i, 1] - oy) / res)
-        k = math.floor((c[i, 0] - ox) / res)
-        if 0 <= r < rows and 0 <= k < cols and clear[r, k] > max(c[i, 3], c[i, 4]) + p[9]:
-            out[i] = True
-            continue
-        out[i] = not grid_collides_one(
-            c[i, 0], c[i, 1], c[i, 2], c[i, 3], c[i, 4], prefix, ox, oy, res, p[9]
-        )
+        out[i] = config_clear_of_grid(c, i, p, prefix, clear, ox, oy, res)
 
 
 class _BaseChecker:

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
+from swarmnav.control.obstacles import NO_WALLS
 from swarmnav.control.robot_kernels import CHUNK_COLUMNS
 from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import CHUNK
@@ -45,6 +46,7 @@ from swarmnav.sim.kernels import (
     run_steps,
 )
 from swarmnav.sim.observers import nearest_in_own_group, series_counts
+from swarmnav.sim.watch import no_watch
 
 #: A run's status after ``Batch.run``: made to its end, or left for the caller (see module);
 #: or stopped half-way because the caller asked (``Batch.run``'s ``cancel``).
@@ -145,7 +147,7 @@ def _sample(pos, vel, grp, ids, goals, slow, params, speed, out):  # pragma: no 
 @numba.njit(cache=True, error_model="numpy")
 def _run_one(
     r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken, cancel,
+    samples, taken, cancel, off,
 ):  # fmt: skip  # pragma: no cover - compiled
     # Run r of the batch to its completion or max_steps, on views of its rows (see Batch.run);
     # CANCELLED as soon as cancel[0] is set (looked at every stretch of steps).
@@ -215,7 +217,7 @@ def _run_one(
         lists = (start, cell, order, nx, ny, size, verlet[0], verlet[3], verlet[1])
         scratch = scratch[:5] + (row_gap,) + scratch[6:]  # noqa: RUF005 (numba)
         _, why = run_steps(max_steps - ist[0], robots, lists, scratch, limits, fs, ist, groups,
-                           goal_terms, observer)  # fmt: skip
+                           goal_terms, observer, off[0], off[1])  # fmt: skip
         if why == REBUILD:
             start, row_gap, grid, verlet, _ = rebuild_lists(
                 robots, (pos_built, dvel, lst2, best2), cell, order, start, row_gap, verlet,
@@ -242,12 +244,13 @@ def _run_one(
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def _run_all(
     ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken, status, cancel,
+    samples, taken, status, cancel, off,
 ):  # fmt: skip  # pragma: no cover - compiled
+    # off: (walls, watch) for runs without obstacles or traffic rules (a batch has none).
     for r in range(ro.shape[0] - 1):
         status[r] = CANCELLED if cancel[0] else _run_one(
             r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate,
-            congestion, samples, taken, cancel,
+            congestion, samples, taken, cancel, off,
         )  # fmt: skip
 
 
@@ -301,7 +304,7 @@ class Batch:
                              for p in packed])  # fmt: skip
         nr = len(packed)
         fstate = np.tile([0.0, np.inf, np.inf], (nr, 1))
-        istate = np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0], dtype=np.int64), (nr, 1))
+        istate = np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0, 0], dtype=np.int64), (nr, 1))
         taken = np.zeros(nr, dtype=np.int64)
         status = np.zeros(nr, dtype=np.int64)
         args = (
@@ -312,7 +315,7 @@ class Batch:
             tuple(cat[k] for k in _GROUP_VECTORS), (cat["n_wp"], cat["idx"], cat["group_done"]),
             cat["arrived"], cat["run_floats"].reshape(nr, -1).T.copy(),
             cat["run_ints"].reshape(nr, -1).T.copy(), fstate, istate, cat["congestion"],
-            cat["samples"], taken, status, cancel,
+            cat["samples"], taken, status, cancel, ((False, NO_WALLS), no_watch(1)),
         )  # fmt: skip
         _run_all(*args)
         self._result = (ro, go, so, cat, fstate, istate, taken)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmnav.control.controller import Controller
+from swarmnav.control.obstacles import NO_WALLS as _NO_WALLS
 from swarmnav.control.obstacles import WallTerms, wall_contacts, wall_forces
 from swarmnav.control.robot_kernels import (
     CHUNK_COLUMNS,
@@ -50,6 +51,7 @@ from swarmnav.geometry.ellipse import contains
 from swarmnav.scenario import Simulation
 from swarmnav.sim import kernels, physics
 from swarmnav.sim.state import ROBOT_FIELDS, SLOT, StateView, SwarmState
+from swarmnav.sim.watch import TrafficWatch, no_watch
 
 FloatArray = NDArray[np.float64]
 
@@ -577,9 +579,8 @@ class Simulator:
 
     # -- many steps at once ------------------------------------------------------------------
     def can_run_compiled(self) -> bool:
-        """Whether ``run_compiled`` applies: no Python hook, no obstacles."""
-        return (self.robot_hook is None and self.controller.group_hook is None
-                and self.walls is None)  # fmt: skip
+        """Whether ``run_compiled`` applies: no Python hook."""
+        return self.robot_hook is None and self.controller.group_hook is None
 
     def wants_compiled(self) -> bool:
         """Whether the next steps are best made by ``run_compiled`` (one thread) rather than by
@@ -595,9 +596,11 @@ class Simulator:
         stride: int,
         stop: bool,
         completion_step: int | None,
+        watch: TrafficWatch | None = None,
     ) -> tuple[int, int, int | None]:
         """Up to ``n`` steps in compiled loops (``sim.kernels.run_steps``), the lists rebuilt
         between them as needed; returns ``(steps made, why it stopped, completion step)``.
+        ``watch``: the traffic rules' quiet steps (``sim.watch``), if there are any rules.
 
         ``observer``: ``sim.observers.observe_step``'s arguments (goal regions, congestion
         speed, scratch, each group's completion step, the congestion count, the completion
@@ -613,6 +616,9 @@ class Simulator:
         self._k = _SERIAL  # a rebuild between the loops runs on one thread too
         robots, scratch, limits, groups, goal_terms = self.compiled_args(stride, stop)
         params, rates = groups[1], groups[2]
+        walls = (True, self.walls) if self.walls is not None else (False, _NO_WALLS)
+        if watch is None:
+            watch = no_watch(self.controller.n_groups)
         done = -1 if completion_step is None else int(completion_step)
         made, status = 0, kernels.RAN
         while made < n:
@@ -620,7 +626,7 @@ class Simulator:
             got, status = kernels.run_steps(n - made, robots, self.compiled_lists(),
                                             (*scratch[:5], self._row_gap, *scratch[6:]),
                                             limits, fstate, istate, groups, goal_terms,
-                                            observer)  # fmt: skip
+                                            observer, walls, watch)  # fmt: skip
             made += got
             done = self.take_counters(fstate, istate)
             if status != kernels.REBUILD:
@@ -696,15 +702,15 @@ class Simulator:
         fstate = np.array([self._far, self.min_pair_distance, self.min_intergroup_gap])
         istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
                            int(self._list_valid), done, self.contact_corrections,
-                           self.safety_changes, self.safety_unmet], dtype=np.int64)  # fmt: skip
+                           self.safety_changes, self.safety_unmet, self.obstacle_contacts],
+                          dtype=np.int64)  # fmt: skip
         return fstate, istate
 
     def take_counters(self, fstate: np.ndarray, istate: np.ndarray) -> int:
         """Take back ``kernels.run_steps``' counters; returns the completion step (or -1)."""
         self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
-        self.contact_corrections, self.safety_changes, self.safety_unmet = (
-            int(x) for x in istate[5:8]
-        )
+        (self.contact_corrections, self.safety_changes, self.safety_unmet,
+         self.obstacle_contacts) = (int(x) for x in istate[5:9])  # fmt: skip
         self._list_valid = bool(istate[3])
         self._far = float(fstate[0])
         self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])

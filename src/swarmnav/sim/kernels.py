@@ -14,6 +14,7 @@ import numpy as np
 
 from swarmnav._jit import parallel_kernel, serial_kernel
 from swarmnav.control.abstraction_kernels import advance_groups
+from swarmnav.control.obstacles import wall_contacts, wall_forces
 from swarmnav.control.robot_kernels import (
     control_step_serial,
     ellipse_columns,
@@ -30,6 +31,7 @@ from swarmnav.geometry.cells import (
 )
 from swarmnav.sim.observers import COMPLETE, UNDECIDED, observe_step
 from swarmnav.sim.physics import resolve_listed
+from swarmnav.sim.watch import quiet_step
 
 
 def gather(src, idx, out):  # pragma: no cover - compiled
@@ -179,12 +181,13 @@ def rebuild_lists(
 
 
 #: What ``run_steps`` stopped on.
-RAN, REBUILD, STRIDE, COMPLETED, UNDECIDED_COMPLETION, INVALID = 0, 1, 2, 3, 4, 5
+RAN, REBUILD, STRIDE, COMPLETED, UNDECIDED_COMPLETION, INVALID, TRAFFIC = 0, 1, 2, 3, 4, 5, 6
 
 
 @numba.njit(cache=True, error_model="numpy")
 def run_steps(
     n_steps, robots, lists, scratch, limits, fstate, istate, groups, goal_terms, observer,
+    walls, watch,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Up to ``n_steps`` whole steps of the fused engine, serial, with no Python between them:
     the steps of ``Simulator.step`` and ``World``'s observers, in their order, on the serial
@@ -197,7 +200,9 @@ def run_steps(
     * ``COMPLETED``: the last step completed the run and the run stops on completion;
     * ``UNDECIDED_COMPLETION``: the last step's completion is too close to tell (the caller
       decides);
-    * ``INVALID``: an ellipse is no longer valid (nothing of that step's groups was kept).
+    * ``INVALID``: an ellipse is no longer valid (nothing of that step's groups was kept);
+    * ``TRAFFIC``: the last step needs the traffic rules in Python (``sim.watch``): its
+      observers have not run (the caller runs the rules, then them).
 
     ``robots``: the engine's robot arrays; ``lists``: the grid and the Verlet list;
     ``scratch``: the engine's scratch; ``limits``: scalars (the last three, ``CHUNK``, True and
@@ -205,9 +210,10 @@ def run_steps(
     types their Python callers give, not for literals: one compilation each in the cache);
     ``fstate`` (far, min pair distance, min intergroup gap) and ``istate`` (step, contacts,
     unresolved overlaps, lists valid, completion step or -1, contact corrections, safety
-    changes, safety unmet) are read and written; ``groups``:
+    changes, safety unmet, obstacle contacts) are read and written; ``groups``:
     ``advance_groups``'s arguments; ``goal_terms``: the uncoordinated attraction;
-    ``observer``: ``observe_step``'s.
+    ``observer``: ``observe_step``'s; ``walls``: ``(on, control.obstacles.WallTerms)``;
+    ``watch``: a ``sim.watch.TrafficWatch``.
     """
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
@@ -249,6 +255,7 @@ def run_steps(
     seeking, goals, gain = goal_terms
     (obs_goals, slow, missing, group_done, congestion, kind, c_speed, c_cohesion, outside,
      longest) = observer  # fmt: skip
+    has_walls, wall_terms = walls
     start = start_all[: nx * ny + 1]
     row_gap = row_gap_all[:ny]
     d_bound = max_speed * dt * (1.0 + 1e-9) if max_speed > 0 else np.inf
@@ -264,6 +271,8 @@ def run_steps(
                 pos, grp, rad, start, nx, ny, offsets, row_end, partners, table, cut2, acc,
                 best2, row_gap, parity, vel, cons, ncons, loose, dt, max_speed, max_accel,
             )  # fmt: skip
+        if has_walls:
+            wall_forces(pos, rad, wall_terms.walls, wall_terms.delta, wall_terms.k_rep, acc)
         control_step_serial(
             pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
             max_accel, r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, loose,
@@ -291,6 +300,13 @@ def run_steps(
                     istate[3] = 0
                 elif contacts:
                     fstate[0] = max_distance_serial(pos, pos_built)
+            if has_walls:
+                hits = wall_contacts(pos, vel, rad, wall_terms.walls)
+                istate[8] += hits
+                if hits and istate[3] != 0:
+                    fstate[0] = max_distance_serial(pos, pos_built)
+        if watch.on:
+            watch.before[:] = params
         if not advance_groups(
             params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3,
             congestion_on, dev, kp, kd, g_max_accel, g_max_group_accel, g_max_speed, max_ang,
@@ -302,6 +318,8 @@ def run_steps(
         rates[:] = r_out
         istate[0] += 1
         step = istate[0]
+        if not quiet_step(watch, params, wp, n_wp, idx, arrived, step):
+            return made + 1, TRAFFIC
         found = observe_step(
             pos, vel, grp, obs_goals, slow, missing, group_done, step, congestion,
             istate[4] < 0, kind, c_speed, c_cohesion, arrived, params, ids, outside, longest,
