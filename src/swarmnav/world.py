@@ -38,7 +38,12 @@ from swarmnav.control.obstacles import (
     resolve_obstacle_contacts,
 )
 from swarmnav.geometry.ellipse import contains
-from swarmnav.planning.group_paths import obstacle_polygons, plan_scenario, scenario_map
+from swarmnav.planning.group_paths import (
+    obstacle_polygons,
+    obstacle_union,
+    plan_scenario,
+    scenario_map,
+)
 from swarmnav.planning.traffic import Traffic
 from swarmnav.scenario import (
     OverrideError,
@@ -124,7 +129,7 @@ class World:
             # Exact distances wherever the walls repel a robot or one may touch them.
             reach = max(scenario.planning.obstacle_delta,
                         max((g.robots.radius for g in scenario.groups), default=0.0))  # fmt: skip
-            found = ObstacleField(polygons, reach)
+            found = ObstacleField(obstacle_union(self.map), reach)
             self.obstacles = None if found.empty else found
         self.path_found = all(p["found"] for p in self.plans.values())
         if not self.path_found:

@@ -77,11 +77,10 @@ def _rings(geom: BaseGeometry) -> list[np.ndarray]:
 
 
 def wall_grid(geom: BaseGeometry, reach: float) -> WallGrid:
-    """The ``WallGrid`` of the obstacles ``geom`` (polygons; their union is taken) for points
-    within ``reach`` (> 0) of their boundary."""
+    """The ``WallGrid`` of the obstacles ``geom`` (polygons whose interiors do not overlap: a
+    union) for points within ``reach`` (> 0) of their boundary."""
     if not reach > 0:
         raise ValueError(f"reach must be > 0, got {reach}")
-    geom = shapely.union_all(shapely.get_parts(geom)) if not geom.is_empty else geom
     segs, outward, start_n, end_n = [], [], [], []
     for xy in _rings(geom):
         a, b = xy[:-1], xy[1:]

@@ -15,6 +15,8 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
 
 from swarmnav.planning.maps import Map, MapError, PolygonMap, load_occupancy_grid
 from swarmnav.planning.planner import Planner, make_planner
@@ -49,6 +51,15 @@ def scenario_map(scenario: Scenario, source: str = "<scenario>") -> Map | None:
         return PolygonMap((w.xmin, w.ymin, w.xmax, w.ymax), [list(p) for p in spec.obstacles])
     except ValueError as exc:
         raise ScenarioError(source, "map.obstacles", str(exc)) from None
+
+
+def obstacle_union(world: Map | None) -> BaseGeometry:
+    """The union of the map's obstacles, one shapely geometry (empty without a map)."""
+    if world is None:
+        return shapely.Polygon()
+    if isinstance(world, PolygonMap):
+        return shapely.union_all(world.shapely_obstacles())
+    return world.obstacle_union()
 
 
 def obstacle_polygons(world: Map | None) -> list:

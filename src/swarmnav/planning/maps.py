@@ -18,9 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image, UnidentifiedImageError
-from shapely.geometry import Polygon, box
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.validation import explain_validity
 
 from swarmnav.io import InputError, atomic_save, atomic_write_text, load_yaml, read_text
@@ -153,14 +155,16 @@ class OccupancyGrid:
         return (ox, oy, ox + w * self.resolution, oy + h * self.resolution)
 
     def cell_boxes(self) -> list[Polygon]:
-        """The occupied cells as shapely squares (for tests and plots; slow for big grids)."""
+        """The occupied cells as shapely squares."""
         r = self.resolution
         ox, oy = self.origin
         ii, jj = np.nonzero(self.occupied)
-        return [
-            box(ox + j * r, oy + i * r, ox + (j + 1) * r, oy + (i + 1) * r)
-            for i, j in zip(ii.tolist(), jj.tolist(), strict=True)
-        ]
+        return list(shapely.box(ox + jj * r, oy + ii * r, ox + (jj + 1) * r, oy + (ii + 1) * r))
+
+    def obstacle_union(self) -> BaseGeometry:
+        """The union of the occupied cells, one geometry (the cells tile the plane without
+        overlapping, so their coverage union: much faster than a general union)."""
+        return shapely.coverage_union_all(np.array(self.cell_boxes(), dtype=object))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> OccupancyGrid:
