@@ -26,6 +26,7 @@ from swarmnav.control.safety import (
     loosely_bound,
     safe_velocity,
     slack_bounds,
+    stored_slack,
     velocity_domain,
 )
 from swarmnav.geometry.cells import CHUNK, CellList, VerletList, build_cell_list, n_chunks
@@ -302,7 +303,7 @@ def pair_forces(
     no_vel = np.zeros((1, 2))
     no_cons = np.zeros((1, MAX_CONSTRAINTS, 3), dtype=np.float32)
     no_count = np.zeros(1, dtype=np.uint8)
-    no_loose = np.zeros(1)
+    no_loose = np.zeros(1, dtype=np.float32)
     for parity in (0, 1):
         pairs(
             pos, np.ascontiguousarray(group[order]), np.ascontiguousarray(radius[order]),
@@ -391,8 +392,9 @@ def listed_pair_forces(
                 if slack >= never:
                     pass
                 elif slack >= loose_from:
-                    loose[k] = min(loose[k], slack)
-                    loose[kk] = min(loose[kk], slack)
+                    kept = stored_slack(slack)
+                    loose[k] = min(loose[k], kept)
+                    loose[kk] = min(loose[kk], kept)
                 else:
                     mean = 0.5 * (ux * (vel[k, 0] + vel[kk, 0]) + uy * (vel[k, 1] + vel[kk, 1]))
                     bi = mean - 0.5 * w
@@ -577,7 +579,7 @@ def control_step(
                 vx, vy = limited_velocity(vel[k, 0], vel[k, 1], ux, uy, dt, max_speed, max_accel)
                 m = ncons[k]
                 ncons[k] = 0
-                lo = loose[k]
+                lo = np.float64(loose[k])
                 loose[k] = np.inf
                 ex = vx - vel[k, 0]
                 ey = vy - vel[k, 1]

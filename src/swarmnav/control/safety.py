@@ -84,6 +84,13 @@ LOOSE_FRACTION = 0.25
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def stored_slack(slack):  # pragma: no cover - compiled
+    """A loose pair's slack (> 0) as it is stored: float32, rounded down (a robot held within
+    it meets the pair's half-plane), 4 bytes a robot."""
+    return np.float32(slack * (1.0 - 2.0**-23))
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def slack_bounds(dt, max_accel):  # pragma: no cover - compiled
     """``(never, loose_from)``: a pair whose slack is at least ``never`` cannot bind a
     reachable velocity, one with at least ``loose_from`` is loose (both ``inf`` without an
@@ -273,7 +280,7 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
     # The engine's types (one compiled signature of the solver: see swarmnav._jit).
     cons = np.empty((n, MAX_CONSTRAINTS, 3), dtype=np.float32)
     count = np.zeros(n, dtype=np.uint8)
-    loose = np.full(n, np.inf)
+    loose = np.full(n, np.inf, dtype=np.float32)
     never, loose_from = slack_bounds(dt, max_accel)
     for q in range(pairs.shape[0]):
         i = pairs[q, 0]
@@ -295,8 +302,9 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
         if slack >= never:
             continue
         if slack >= loose_from:
-            loose[i] = min(loose[i], slack)
-            loose[j] = min(loose[j], slack)
+            kept = stored_slack(slack)
+            loose[i] = min(loose[i], kept)
+            loose[j] = min(loose[j], kept)
             continue
         # A half-plane that no velocity of at most max_speed violates is left out.
         if max_speed <= 0.0 or bi > -max_speed:
@@ -313,12 +321,13 @@ def _filter_listed(pairs, pos, vel, rad, margin, rate, brake, pref, dt, latency,
         m = count[i]
         ex = px - vel[i, 0]
         ey = py - vel[i, 1]
-        within = ex * ex + ey * ey <= loose[i] * loose[i]
+        lo = np.float64(loose[i])
+        within = ex * ex + ey * ey <= lo * lo
         if m == 0 and within:
             continue
         cx, cy, radius = velocity_domain(vel[i, 0], vel[i, 1], px, py, dt, max_speed, max_accel)
         # (The solution too must stay within the loose pairs' bound.)
-        cx, cy, radius = loosely_bound(vel[i, 0], vel[i, 1], cx, cy, radius, loose[i])
+        cx, cy, radius = loosely_bound(vel[i, 0], vel[i, 1], cx, cy, radius, lo)
         x, y, ok = safe_velocity(cons, i, min(m, MAX_CONSTRAINTS), cx, cy, radius, px, py)
         if x != px or y != py:
             constrained += 1

@@ -202,7 +202,8 @@ def _run_one(
                np.zeros((nc, CHUNK_COLUMNS)), np.zeros(1), lst2, np.zeros((n, 2)), dvel,
                np.zeros(n, dtype=np.bool_), extra,
                np.zeros((n, MAX_CONSTRAINTS, 3), dtype=np.float32), np.zeros(n, dtype=np.uint8),
-               np.full(n, np.inf), np.zeros((nc, ng), dtype=np.int64), group_size)  # fmt: skip
+               np.full(n, np.inf, dtype=np.float32), np.zeros((nc, ng), dtype=np.int64),
+               group_size)  # fmt: skip
     verlet = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int32),
               np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
               np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 4.0)  # fmt: skip

@@ -313,7 +313,8 @@ class Simulator:
         on = bool(np.any(self.controller.safety_rate > 0))
         self._cons = np.zeros((n if on else 1, MAX_CONSTRAINTS, 3), dtype=np.float32)
         self._ncons = np.zeros(n, dtype=np.uint8)
-        self._loose = np.full(n, np.inf)  # each slot's smallest loose slack (control.safety)
+        # Each slot's smallest loose slack (control.safety.stored_slack).
+        self._loose = np.full(n, np.inf, dtype=np.float32)
         self._inside = np.zeros((n_chunks(n), self.controller.n_groups), dtype=np.int64)
         self._group_size = np.bincount(c.grp, minlength=self.controller.n_groups)
         self._row_gap = np.zeros(1)
