@@ -1,13 +1,14 @@
-"""``swarmnav bench`` and ``swarmnav bench-plan``: figures, one JSON object per line."""
+"""``swarmnav bench``, ``bench-plan`` and ``bench-groups``: figures, one JSON object per line."""
 
 from __future__ import annotations
 
 import json
+import sys
 from typing import Annotated
 
 import typer
 
-from swarmnav.cli.app import Comparison, Engine, Method, app, fail, int_list
+from swarmnav.cli.app import Comparison, Engine, Method, app, check_out_dir, fail, int_list
 from swarmnav.scenario import ScenarioError, load_scenario
 
 
@@ -162,3 +163,79 @@ def bench_plan(
         for row in bench_map(map_spec, robots, radius, pairs, names, time_limit, seed, map_seed):
             row["busy"] = busy
             print(json.dumps(row), flush=True)
+
+
+def int_ranges(text: str, option: str, minimum: int = 0) -> list[int]:
+    """Integers given as ``0-9``, ``1,3,5`` or both (``0-4,7``) for ``option``, in order and
+    without repeats; a bad one exits with a one-line error naming the option."""
+    out: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        lo, dash, hi = part.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if dash else a
+        except ValueError:
+            fail(f"{option}: {part!r}: expected N or N-M (integers), comma-separated")
+        if a < minimum or b < a:
+            fail(f"{option}: {part!r}: expected N-M with {minimum} <= N <= M")
+        if b - a > 10_000:
+            fail(f"{option}: {part!r}: more than 10,000 values")
+        out += [v for v in range(a, b + 1) if v not in out]
+    return out
+
+
+@app.command("bench-groups")
+def bench_groups(
+    map_kinds: Annotated[
+        str, typer.Option("--map", help="Generated map kinds, comma-separated.")
+    ] = "office,warehouse,pillars",
+    map_seed: Annotated[
+        str, typer.Option(help="Map seeds: 1, 1-3 or 1,4 (the bundled maps are seed 0).")
+    ] = "1",
+    groups: Annotated[str, typer.Option(help="Numbers of groups, comma-separated.")] = "2,4,8",
+    seeds: Annotated[str, typer.Option(help="Seeds of the groups' places: 0-9 or 0,3.")] = "0-2",
+    method: Annotated[
+        list[Method] | None,
+        typer.Option(help="Methods (repeat the option); default coordinated and abstraction-only."),
+    ] = None,
+    steps: Annotated[int, typer.Option(help="Step budget of a run.", min=1)] = 30_000,
+    out: Annotated[str, typer.Option(help="Folder of runs.jsonl, summary.json and maps/.")] = (
+        "results/bench-groups"
+    ),
+    workers: Annotated[
+        int | None, typer.Option(help="Processes (default: one per core).", min=1)
+    ] = None,
+) -> None:
+    """Many groups on generated maps: one JSON line per run, then one per (map, groups,
+    method) with success rate, makespan against its lower bound, contacts, stranded robots
+    and deadlocks. Runs already in --out are not made again."""
+    import os
+
+    from swarmnav.experiments.group_bench import METHODS, plan_runs, run_bench
+    from swarmnav.planning.mapgen import MAP_KINDS
+
+    kinds = [k.strip() for k in map_kinds.split(",") if k.strip()]
+    for k in kinds or [""]:
+        if k not in MAP_KINDS:
+            fail(f"--map: {k!r}: expected {', '.join(MAP_KINDS)} (comma-separated)")
+    map_seeds = int_ranges(map_seed, "--map-seed")
+    counts = int_list([groups], "--groups", 1)
+    if max(counts) > 64:
+        fail(f"--groups: at most 64 groups, got {max(counts)}")
+    seed_list = int_ranges(seeds, "--seeds")
+    methods = [m.value for m in method] if method else list(METHODS)
+    if "uncoordinated" in methods:
+        fail("--method: uncoordinated groups ignore the map; give coordinated or abstraction-only")
+    if steps > 10**7:
+        fail(f"--steps: at most 10,000,000, got {steps}")
+    folder = check_out_dir(out, files=("runs.jsonl", "summary.json"))
+    (folder / "maps").mkdir(parents=True, exist_ok=True)
+    try:
+        runs = plan_runs(kinds, map_seeds, counts, seed_list, methods, steps, folder / "maps")
+    except ValueError as exc:
+        fail(f"--groups: {exc}")
+    summary = run_bench(runs, folder, workers or os.cpu_count() or 1,
+                        lambda line: print(json.dumps(line), flush=True))  # fmt: skip
+    for row in summary:
+        print(json.dumps({"summary": True, **row}), flush=True)
+    print(f"results: {folder / 'runs.jsonl'} and {folder / 'summary.json'}", file=sys.stderr)

@@ -98,6 +98,17 @@ def _check_room(
         )
 
 
+def least_placement_circle(count: int, radius: float, clearance: float, kind: str = "normal",
+                           room: float = 1.25) -> float:  # fmt: skip
+    """The radius of the smallest circular ellipse in which ``place_robots`` places ``count``
+    robots of ``radius`` at ``clearance`` apart (``kind``), with ``room`` times the area its
+    check asks for."""
+    spacing = 2.0 * radius + clearance
+    coverage = LATTICE_COVERAGE if kind == "grid" else RANDOM_COVERAGE
+    need = room * count * math.pi * (spacing / 2.0) ** 2 / coverage
+    return math.sqrt(need / math.pi) - spacing / 2.0 + radius
+
+
 def place_robots(
     rng: np.random.Generator,
     count: int,
