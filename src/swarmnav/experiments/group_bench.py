@@ -29,11 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from swarmnav.io import atomic_write_text
 from swarmnav.planning.group_paths import least_circle, margin_for, shape_limits
-from swarmnav.planning.mapgen import MAP_KINDS, clearance_map, generate_map
+from swarmnav.planning.mapgen import MAP_KINDS, generate_map, usable_centres
 from swarmnav.planning.maps import OccupancyGrid
 from swarmnav.scenario import Distribution, Planning, Scenario
 from swarmnav.sim.placement import least_placement_circle
@@ -79,17 +78,7 @@ def place_groups(grid: OccupancyGrid, groups: int, clearance: float, erosion: fl
     from every obstacle: all ``2 G`` discs of that radius disjoint (by ``DISC_GAP`` of it),
     each group's start and goal in one 4-connected part of the cells ``erosion`` clear and at
     least ``FAR_SHARE`` of the free space's diagonal apart (or less, see ``SHRINK``)."""
-    clear = clearance_map(grid)
-    eroded = ~grid.occupied & (clear >= erosion)
-    labels, _ = ndimage.label(eroded)
-    ok = eroded & (clear >= clearance)
-    ii, jj = np.nonzero(ok)
-    if ii.size == 0:
-        raise ValueError(f"no cell of the map has clearance {clearance:g} m")
-    xmin, ymin, _, _ = grid.bounds
-    r = grid.resolution
-    xy = np.column_stack([xmin + (jj + 0.5) * r, ymin + (ii + 0.5) * r])
-    lab = labels[ii, jj]
+    xy, lab = usable_centres(grid, clearance, erosion)
     span = xy.max(axis=0) - xy.min(axis=0)
     need = FAR_SHARE * math.hypot(*span)
     apart = 2 * clearance * (1 + DISC_GAP)

@@ -556,6 +556,25 @@ def _cell_of(grid: OccupancyGrid, xy: ArrayLike, name: str) -> tuple[int, int]:
     return i, j
 
 
+def usable_centres(grid: OccupancyGrid, clearance: float,
+                   erosion: float) -> tuple[NDArray[np.float64], NDArray[np.int32]]:  # fmt: skip
+    """The centres ``(K, 2)`` of the free cells whose distance to every occupied cell square
+    (and to the outside of the grid) is at least ``clearance`` (``clearance_map``), and the
+    label of each in the 4-connected components of the cells at least ``erosion`` clear.
+    Raises ``ValueError`` if there is none."""
+    clear = clearance_map(grid)
+    eroded = ~grid.occupied & (clear >= erosion)
+    labels, _ = ndimage.label(eroded)
+    ok = eroded & (clear >= clearance)
+    ii, jj = np.nonzero(ok)
+    if ii.size == 0:
+        raise ValueError(f"no cell has clearance {clearance:g} (erosion {erosion:g})")
+    xmin, ymin, _, _ = grid.bounds
+    r = grid.resolution
+    xy = np.column_stack([xmin + (jj + 0.5) * r, ymin + (ii + 0.5) * r])
+    return xy, labels[ii, jj]
+
+
 def sample_pairs(grid: OccupancyGrid, n: int, clearance: float, seed: int = 0,
                  min_distance: float | None = None,
                  erosion: float | None = None) -> NDArray[np.float64]:  # fmt: skip
@@ -574,16 +593,7 @@ def sample_pairs(grid: OccupancyGrid, n: int, clearance: float, seed: int = 0,
     xmin, ymin, xmax, ymax = grid.bounds
     if min_distance is None:
         min_distance = math.hypot(xmax - xmin, ymax - ymin) / 3.0
-    clear = clearance_map(grid)
-    eroded = ~grid.occupied & (clear >= erosion)
-    labels, _ = ndimage.label(eroded)
-    ok = eroded & (clear >= clearance)
-    ii, jj = np.nonzero(ok)
-    if ii.size == 0:
-        raise ValueError(f"no cell has clearance {clearance} (erosion {erosion})")
-    r = grid.resolution
-    xy = np.column_stack([xmin + (jj + 0.5) * r, ymin + (ii + 0.5) * r])
-    lab = labels[ii, jj]
+    xy, lab = usable_centres(grid, clearance, erosion)
     order = np.argsort(lab, kind="stable")
     bounds = np.searchsorted(lab[order], np.arange(lab.max() + 2))
     rng = np.random.default_rng(seed)
