@@ -67,7 +67,12 @@ def path_states(setup: MapBenchSetup, configs: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["office", "warehouse", "pillars"])
+@pytest.mark.parametrize(
+    "kind",
+    # (The two longest kinds run in make acceptance; make test plans on the pillars.)
+    [pytest.param("office", marks=pytest.mark.acceptance),
+     pytest.param("warehouse", marks=pytest.mark.acceptance), "pillars"],
+)  # fmt: skip
 def test_generated_maps_twenty_pairs_all_found_and_valid(kind):
     grid = generate_map(kind, seed=0).grid()
     ref = ShapelyGrid(grid)
