@@ -79,6 +79,9 @@ def place_groups(grid: OccupancyGrid, groups: int, clearance: float, erosion: fl
     each group's start and goal in one 4-connected part of the cells ``erosion`` clear and at
     least ``FAR_SHARE`` of the free space's diagonal apart (or less, see ``SHRINK``)."""
     xy, lab = usable_centres(grid, clearance, erosion)
+    # Each component's cells, in index order (a start's candidate goals are in its own).
+    order = np.argsort(lab, kind="stable")
+    first = np.searchsorted(lab[order], np.arange(lab.max() + 2))
     span = xy.max(axis=0) - xy.min(axis=0)
     need = FAR_SHARE * math.hypot(*span)
     apart = 2 * clearance * (1 + DISC_GAP)
@@ -92,7 +95,8 @@ def place_groups(grid: OccupancyGrid, groups: int, clearance: float, erosion: fl
             s = int(rng.integers(len(xy)))
             if chosen and np.min(np.hypot(*(np.array(chosen) - xy[s]).T)) < apart:
                 continue
-            cand = np.flatnonzero((lab == lab[s]) & (np.hypot(*(xy - xy[s]).T) >= need))
+            members = order[first[lab[s]] : first[lab[s] + 1]]
+            cand = members[np.hypot(*(xy[members] - xy[s]).T) >= need]
             if not cand.size:
                 continue
             g = int(cand[rng.integers(cand.size)])
