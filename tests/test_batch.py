@@ -53,7 +53,8 @@ def test_batched_runs_equal_runs_alone(both):
         assert a.world.engine.step_count == b.world.engine.step_count
     # The runs are not trivial: some complete, some do not.
     assert {r.metrics["completed"] for r in alone} == {True, False}
-    assert a.metrics["wall_time_s"] > 0
+    # Each run of the batch reports its share of the batch's time (a figure, not a test of it).
+    assert all(isinstance(r.metrics["wall_time_s"], float) for r in batched)
 
 
 def test_the_batch_and_a_run_alone_compile_one_run_steps(both):

@@ -22,6 +22,7 @@ from swarmnav.control.robot import GAP_FLOOR, NEGLIGIBLE_ARG
 from swarmnav.control.safety import (
     MAX_CONSTRAINTS,
     VIOLATION_TOL,
+    add_constraint,
     allowed_closing_speed,
     loosely_bound,
     safe_velocity,
@@ -407,19 +408,8 @@ def listed_pair_forces(
                             cons[k, c, 1] = uy
                             cons[k, c, 2] = bi
                             ncons[k] = c + 1
-                        else:
-                            # Full: the least binding bound (smallest b) goes if this
-                            # one binds more.
-                            if c < 255:
-                                ncons[k] = c + 1
-                            low = 0
-                            for q in range(1, MAX_CONSTRAINTS):
-                                if cons[k, q, 2] < cons[k, low, 2]:
-                                    low = q
-                            if bi > cons[k, low, 2]:
-                                cons[k, low, 0] = ux
-                                cons[k, low, 1] = uy
-                                cons[k, low, 2] = bi
+                        else:  # full (rare): the least binding one may go (add_constraint)
+                            add_constraint(cons, ncons, k, ux, uy, bi, MAX_CONSTRAINTS)
                     if max_speed <= 0.0 or bj > -max_speed:
                         c = ncons[kk]
                         if c < MAX_CONSTRAINTS:
@@ -427,19 +417,8 @@ def listed_pair_forces(
                             cons[kk, c, 1] = -uy
                             cons[kk, c, 2] = bj
                             ncons[kk] = c + 1
-                        else:
-                            # Full: the least binding bound (smallest b) goes if this
-                            # one binds more.
-                            if c < 255:
-                                ncons[kk] = c + 1
-                            low = 0
-                            for q in range(1, MAX_CONSTRAINTS):
-                                if cons[kk, q, 2] < cons[kk, low, 2]:
-                                    low = q
-                            if bj > cons[kk, low, 2]:
-                                cons[kk, low, 0] = -ux
-                                cons[kk, low, 1] = -uy
-                                cons[kk, low, 2] = bj
+                        else:  # full (rare): the least binding one may go (add_constraint)
+                            add_constraint(cons, ncons, kk, -ux, -uy, bj, MAX_CONSTRAINTS)
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,8 +19,29 @@ from swarmnav.planning.maps import Map
 from swarmnav.planning.planner import make_planner
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace
-from swarmnav.planning.validity import make_checker
+from swarmnav.planning.validity import ValidityChecker, make_checker
 from swarmnav.scenario import Planning
+
+
+class GroupSetup(NamedTuple):
+    """What a group of robots plans with on a map (``group_setup``): the smallest circle that
+    holds it (its start and goal when only centres are given), its 5-D space, its margin and
+    the validity checker of that margin."""
+
+    circle: float
+    space: EllipseStateSpace
+    margin: float
+    checker: ValidityChecker
+
+
+def group_setup(world: Map, robots: int, radius: float, settings: Planning) -> GroupSetup:
+    """The ``GroupSetup`` of ``robots`` robots of ``radius`` on ``world``: the shape bounds
+    and margin a scenario's planned group gets from ``settings`` (``group_paths``)."""
+    circle = least_circle(settings, robots, radius)
+    lo, hi, min_area = shape_limits(settings, robots, radius, (circle,))
+    space = EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=min_area)
+    margin = margin_for(settings, radius)
+    return GroupSetup(circle, space, margin, make_checker(space, world, margin))
 
 
 @dataclass(frozen=True)
@@ -75,11 +96,7 @@ def plan(
     group). ``planner``: ``prm`` or ``ompl:NAME``; ``settings``: a scenario's ``planning``
     section (margin, packing density, vertices, ...; defaults as in a scenario)."""
     settings = settings or Planning()
-    circle = least_circle(settings, robots, radius)
-    lo, hi, min_area = shape_limits(settings, robots, radius, (circle,))
-    margin = margin_for(settings, radius)
-    space = EllipseStateSpace(world.bounds, (lo, hi), (lo, hi), min_area=min_area)
-    checker = make_checker(space, world, margin)
+    circle, space, margin, checker = group_setup(world, robots, radius, settings)
     problem = PlanningProblem(_ellipse(start, circle), _ellipse(goal, circle))
     solver = make_planner(planner, space, checker, vertices=settings.vertices, k=settings.k,
                           resolution=settings.resolution, time_limit=time_limit, seed=seed,
@@ -92,6 +109,7 @@ def plan(
         planning_time_s=result.planning_time_s, first_solution_s=result.first_solution_s,
         centre_length=extra.get("centre_length_after"),
         roadmap_centre_length=extra.get("centre_length_before"), margin=margin,
-        semi_axes=(float(lo), float(hi)), min_area=float(min_area), message=result.message,
+        semi_axes=(float(space.s_bounds[0]), float(space.s_bounds[1])),
+        min_area=float(space.min_area), message=result.message,
         result=result, roadmap=getattr(solver, "roadmap", None),
     )  # fmt: skip

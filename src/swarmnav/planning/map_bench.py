@@ -23,15 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from swarmnav.planning.group_paths import least_circle, margin_for, shape_limits
+from swarmnav.planning.facade import group_setup
 from swarmnav.planning.mapgen import MAP_KINDS, generate_map, geodesic_lower_bound, sample_pairs
 from swarmnav.planning.maps import OccupancyGrid, load_occupancy_grid
 from swarmnav.planning.motion import path_is_valid
 from swarmnav.planning.planner import make_planner
 from swarmnav.planning.problem import PlanningProblem
 from swarmnav.planning.sampling import smallest_semi_axis
-from swarmnav.planning.space import EllipseStateSpace
-from swarmnav.planning.validity import make_checker
 from swarmnav.scenario import Planning
 
 #: The planners compared by default: this project's PRM, and OMPL's RRT-Connect with OMPL's
@@ -70,11 +68,9 @@ class MapBenchSetup:
         self.planning = planning or Planning()
         self.robots = robots
         self.radius = radius
-        self.circle = least_circle(self.planning, robots, radius)
-        lo, hi, min_area = shape_limits(self.planning, robots, radius, (self.circle,))
-        self.space = EllipseStateSpace(grid.bounds, (lo, hi), (lo, hi), min_area=min_area)
-        self.margin = margin_for(self.planning, radius)
-        self.checker = make_checker(self.space, grid, self.margin)
+        self.circle, self.space, self.margin, self.checker = group_setup(
+            grid, robots, radius, self.planning
+        )
         #: The centre of any valid ellipse is at least this far from every obstacle.
         self.erosion = self.margin + smallest_semi_axis(self.space)
 

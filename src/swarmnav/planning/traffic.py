@@ -334,15 +334,15 @@ class Traffic:
         tails = np.zeros(c.waypoints.shape[:2])
         for g, t in enumerate(self._tails):
             tails[g, : len(t)] = t
-        checks = np.array([ck._params for ck in self.checkers])
+        checks = np.array([ck.params for ck in self.checkers])
         first = self.checkers[0]
         if isinstance(first, GridValidityChecker):
             kind, grid = GRID_MAP, first.map
-            prefix, clear = first._prefix, first._clear
+            prefix, clear = first.grid_arrays
             origin, res = np.asarray(grid.origin, dtype=np.float64), float(grid.resolution)
             verts, starts, boxes = np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros((0, 4))
         else:
-            kind, p = POLYGON_MAP, first._polys
+            kind, p = POLYGON_MAP, first.polygons
             verts, starts, boxes = p.verts, p.starts, p.boxes
             prefix, clear = np.zeros((1, 1), dtype=np.int32), np.zeros((1, 1))
             origin, res = np.zeros(2), 1.0

@@ -76,6 +76,11 @@ class _BaseChecker:
             dtype=np.float64,
         )
 
+    @property
+    def params(self) -> NDArray[np.float64]:
+        """The compiled test's parameters (``geometry.obstacles.config_fits``'s ``p``)."""
+        return self._params
+
     def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
         raise NotImplementedError
 
@@ -130,6 +135,11 @@ class PolygonValidityChecker(_BaseChecker):
         self.map = world
         self._polys = PolygonSet(world.obstacles)
 
+    @property
+    def polygons(self) -> PolygonSet:
+        """The map's obstacles as the compiled test reads them."""
+        return self._polys
+
     def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
         p = self._polys
         _valid_polygons(configs, self._params, p.verts, p.starts, p.boxes, out)
@@ -148,6 +158,12 @@ class GridValidityChecker(_BaseChecker):
         self.map = world
         self._prefix = occupancy_prefix(world.occupied)
         self._clear = clearance_lower_bound(world)
+
+    @property
+    def grid_arrays(self) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+        """``(occupancy_prefix, clearance_lower_bound)`` of the map, as the compiled test
+        reads them."""
+        return self._prefix, self._clear
 
     def _kernel(self, configs: NDArray[np.float64], out: BoolArray) -> None:
         g = self.map

@@ -87,8 +87,7 @@ def _check_room(
     if not areas:
         return  # a normal spread without an ellipse is unbounded
     room = min(areas)
-    coverage = LATTICE_COVERAGE if kind == "grid" else RANDOM_COVERAGE
-    need = count * math.pi * (spacing / 2.0) ** 2 / coverage
+    need = _needed_area(count, spacing, kind)
     if need > room:
         where = "the ellipse" if room == areas[0] and inside is not None else "the region"
         raise PlacementError(
@@ -98,14 +97,20 @@ def _check_room(
         )
 
 
+def _needed_area(count: int, spacing: float, kind: str) -> float:
+    # The area ``count`` discs of diameter ``spacing`` need when placed by ``kind``.
+    coverage = LATTICE_COVERAGE if kind == "grid" else RANDOM_COVERAGE
+    return count * math.pi * (spacing / 2.0) ** 2 / coverage
+
+
 def least_placement_circle(count: int, radius: float, clearance: float, kind: str = "normal",
                            room: float = 1.25) -> float:  # fmt: skip
     """The radius of the smallest circular ellipse in which ``place_robots`` places ``count``
     robots of ``radius`` at ``clearance`` apart (``kind``), with ``room`` times the area its
     check asks for."""
     spacing = 2.0 * radius + clearance
-    coverage = LATTICE_COVERAGE if kind == "grid" else RANDOM_COVERAGE
-    need = room * count * math.pi * (spacing / 2.0) ** 2 / coverage
+    need = room * _needed_area(count, spacing, kind)
+    # The inverse of _check_room's room: pi (c - radius + spacing / 2)^2 for a circle c.
     return math.sqrt(need / math.pi) - spacing / 2.0 + radius
 
 
