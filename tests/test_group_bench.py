@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+import swarmnav as sn
 from _util import one_line_error, swarmnav_here
 from swarmnav.experiments import group_bench as gb
 from swarmnav.planning.group_paths import margin_for
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import make_checker
-from swarmnav.scenario import Planning
+from swarmnav.scenario import Planning, Scenario
 
 
 @pytest.mark.parametrize("kind", ["office", "warehouse", "pillars"])
@@ -108,3 +109,27 @@ def test_bench_groups_writes_each_run_and_resumes(tmp_path):
 def test_bench_groups_rejects_bad_input_before_any_run(args, starts, tmp_path):
     one_line_error(swarmnav_here("bench-groups", *args, "--out", str(tmp_path / "o")), starts)
     assert not (tmp_path / "o").exists()
+
+
+def test_groups_sharing_a_corridor_are_ordered_in_time(tmp_path):
+    """Office map seed 1, seed 0: one group's goal lies in the corridor the other must take
+    to its own. Alone, the reactive rules never get the second through (a deadlock at the
+    door, 65 replans in 30,000 steps); scheduled, the group that parks there comes second
+    and both arrive with no deadlock, about as late as the slower would alone."""
+    p = gb.make_problem("office", 1, 2, 0)
+    yaml_path = tmp_path / "office-1.yaml"
+    gb.generate_map("office", 1, gb.RESOLUTION).write(yaml_path)
+    sc = gb.scenario_for(p, yaml_path, "coordinated", 6000)
+    world = sn.make(sc)
+    sch = world.traffic.schedule
+    assert sch is not None and sch.order == [0, 1]
+    m = world.run().metrics
+    assert m["completed"] and m["deadlocks_detected"] == 0 and m["schedule_dropped"] == 0
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
+    alone = [sn.make(gb.scenario_for(p, yaml_path, "alone", 6000, alone=k)).run().metrics
+             for k in range(2)]  # fmt: skip
+    assert m["completion_step"] <= 1.1 * max(a["completion_step"] for a in alone)
+    data = sc.model_dump(mode="json")
+    data["traffic"]["schedule"] = False
+    off = sn.make(Scenario.model_validate(data)).run().metrics
+    assert not off["completed"] and off["deadlocks_detected"] >= 1

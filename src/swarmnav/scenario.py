@@ -425,7 +425,9 @@ class TrafficRules(Strict):
     the others' paths, waits there until they have passed (at most ``wait_timeout`` seconds),
     then replans to its goal; at most ``max_resolutions`` times a run. Those replans grow a
     PRM of at most ``replan_vertices`` vertices, with no time limit, so that a run repeats
-    bit for bit on a busy machine."""
+    bit for bit on a busy machine. With ``schedule``, the groups' paths are first ordered in
+    time (prioritised planning on their footprints): a group holds where its path meets
+    another's until that one has passed; a deadlock drops the schedule."""
 
     keep_free: bool | None = None  # keep ellipses clear of obstacles (none: with a map and groups)
     # Seconds without progress: a deadlock.
@@ -439,6 +441,8 @@ class TrafficRules(Strict):
     neighbour_gap: Annotated[float, Field(ge=0, le=LARGE)] = 1.0  # jam: ellipses this close
     # The replans' PRM size.
     replan_vertices: Annotated[int, Field(ge=10, le=MAX_VERTICES, strict=True)] = 8000
+    # Order the groups' paths in time before they start (planning.schedule).
+    schedule: bool = True
 
 
 #: How groups are steered (docs/cli.md, "Methods").

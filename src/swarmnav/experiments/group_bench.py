@@ -14,7 +14,8 @@ Every run is one JSON line in ``runs.jsonl`` (appended as it finishes: a benchma
 started again runs only what is missing); ``summary.json`` (written atomically) has, per map
 kind, number of groups and method: the success rate, the makespan and its ratio to the lower
 bound, the sum of the groups' completion steps, contacts, stranded robots, deadlocks detected
-and resolved, and wall time.
+and resolved, how many runs were scheduled (``planning.schedule``) and how many schedules a
+deadlock dropped, and wall time.
 """
 
 from __future__ import annotations
@@ -200,7 +201,8 @@ def plan_runs(kinds: Sequence[str], map_seeds: Sequence[int], groups: Sequence[i
 RUN_FIELDS = ("completed", "completion_step", "steps", "group_completion_steps", "contacts",
               "contact_corrections", "stranded_robots", "robot_obstacle_contacts",
               "deadlocks_detected", "deadlocks_resolved", "yields", "replans",
-              "free_space_corrections", "wall_time_s")  # fmt: skip
+              "free_space_corrections", "scheduled", "schedule_dropped",
+              "wall_time_s")  # fmt: skip
 
 
 def run_line(run: BenchRun, metrics: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
@@ -266,6 +268,8 @@ def summarise(lines: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
             "robot_obstacle_contacts": sum(x["robot_obstacle_contacts"] or 0 for x in xs),
             "deadlocks_detected": sum(x["deadlocks_detected"] or 0 for x in xs),
             "deadlocks_resolved": sum(x["deadlocks_resolved"] or 0 for x in xs),
+            "scheduled": sum(bool(x.get("scheduled")) for x in xs),
+            "schedules_dropped": sum(x.get("schedule_dropped") or 0 for x in xs),
             "wall_time_s": round(sum(x["wall_time_s"] or 0.0 for x in xs), 1),
             "planning_time_s": round(sum(x.get("planning_time_s") or 0.0 for x in xs), 1),
         })  # fmt: skip

@@ -59,6 +59,12 @@ from swarmnav.planning.group_paths import (
 )
 from swarmnav.planning.maps import Map, OccupancyGrid, PolygonMap
 from swarmnav.planning.problem import PlanningProblem
+from swarmnav.planning.schedule import (
+    Schedules,
+    allowed_states,
+    prioritised_schedules,
+    wake_states,
+)
 from swarmnav.planning.space import EllipseStateSpace
 from swarmnav.planning.validity import GridValidityChecker, make_checker
 from swarmnav.scenario import MAX_EXTENT, Scenario
@@ -86,6 +92,8 @@ BLOCKER_GROWTH = 0.2
 RETREAT = 1.5
 
 GO, TO_REFUGE, WAITING = 0, 1, 2
+#: ``Traffic.wake`` of a group no held group waits for.
+NO_WAKE = np.iinfo(np.int64).max // 2
 
 
 def support(e: FloatArray, ux: float, uy: float) -> float:
@@ -221,6 +229,8 @@ class TrafficStats:
     replans: int = 0
     failed_replans: int = 0
     plans_ruled_out: int = 0
+    scheduled: bool = False  # the groups' paths were ordered in time (planning.schedule)
+    schedule_dropped: int = 0  # ... and a deadlock dropped that order
     min_clearance: list[float] = field(default_factory=list)
 
     def to_dict(self, margins: FloatArray) -> dict[str, Any]:
@@ -235,6 +245,8 @@ class TrafficStats:
             "replans": self.replans,
             "failed_replans": self.failed_replans,
             "plans_ruled_out": self.plans_ruled_out,
+            "scheduled": self.scheduled,
+            "schedule_dropped": self.schedule_dropped,
             "min_ellipse_clearance": [None if math.isinf(c) else c for c in self.min_clearance],
             "ellipse_margins": [float(m) for m in margins],
             "max_margin_shortfall": float(max(0.0, -min(slack, default=0.0))),
@@ -290,6 +302,15 @@ class Traffic:
         self.since = np.zeros(g, dtype=np.int64)
         self._prev = c.params.copy()
         self.measure(c.params)
+        # The schedule (planning.schedule): each group's whole path, and the state index at
+        # which each group lets a held one go on.
+        self.full_waypoints = c.n_waypoints.copy()
+        self.wake = np.full(g, NO_WAKE, dtype=np.int64)
+        self.schedule: Schedules | None = None
+        if tr.schedule and g > 1:
+            self.schedule = prioritised_schedules(*self.footprints())
+            self.stats.scheduled = self.schedule is not None
+            self.follow_schedule()
 
     # -- paths ---------------------------------------------------------------------------------
     def _tail(self, g: int) -> FloatArray:
@@ -317,11 +338,61 @@ class Traffic:
 
     def set_path(self, g: int, configs: FloatArray) -> None:
         """Follow a new path (densified), with the progress measure restarted."""
+        self.drop_schedule()  # (its states were those of the old path)
         wps = densify(np.asarray(configs, dtype=float), self.scenario.planning.waypoint_spacing)
         self.controller.set_path(g, wps)
+        self.full_waypoints[g] = self.controller.n_waypoints[g]
         self._tails[g] = self._tail(g)
         self.best[g] = self.remaining()[g]
         self.since[g] = self._step
+
+    # -- the schedule --------------------------------------------------------------------------
+    def footprints(self) -> tuple[list[FloatArray], list[int]]:
+        """Each group's path as ``planning.schedule`` sees it: ``(N_g, 3)``, each waypoint's
+        centre and bounding radius grown by the group's robots' radius (they stand out of the
+        ellipse); and how many waypoints a state covers behind its own: the controller passes
+        a waypoint from ``pass_factor`` times its position tolerance away."""
+        c = self.controller
+        spacing = self.scenario.planning.waypoint_spacing
+        discs, behind = [], []
+        for g, grp in enumerate(self.scenario.groups):
+            w = c.waypoints[g, : c.n_waypoints[g]]
+            r = np.maximum(w[:, 3], w[:, 4]) + grp.robots.radius
+            discs.append(np.column_stack((w[:, :2], r)))
+            lag = c.position_tol[g] * c.pass_factor[g]
+            behind.append(1 + math.ceil(lag / spacing - 1e-9))
+        return discs, behind
+
+    def follow_schedule(self) -> None:
+        """Hold each group at the last state the schedule lets it enter now (its waypoints
+        cut short there; it stops at that waypoint as at a goal), release those that may go
+        on, and set ``wake``."""
+        sch, c = self.schedule, self.controller
+        if sch is None:
+            return
+        allowed = allowed_states(sch.needs, c.waypoint_index)
+        for g in range(c.n_groups):
+            n = int(allowed[g]) + 1
+            if n > c.n_waypoints[g] and c.arrived[g]:  # it was held, and stopped: go on
+                c.arrived[g] = False
+                c.n_waypoints[g] = n
+                # Its wait was no deadlock: progress is measured from now.
+                self.best[g] = self.remaining()[g]
+                self.since[g] = self._step
+            c.n_waypoints[g] = n
+        self.wake[:] = wake_states(sch.needs, allowed, c.waypoint_index)
+
+    def drop_schedule(self) -> None:
+        """Back to the reactive rules alone: every group's whole path, nobody held."""
+        if self.schedule is None:
+            return
+        c = self.controller
+        held = c.n_waypoints < self.full_waypoints
+        c.arrived[held] = False
+        c.n_waypoints[:] = self.full_waypoints
+        self.wake[:] = NO_WAKE
+        self.schedule = None
+        self.stats.schedule_dropped += 1
 
     # -- compiled stretches ------------------------------------------------------------------
     def quiet_watch(self) -> TrafficWatch | None:
@@ -350,7 +421,7 @@ class Traffic:
         return TrafficWatch(True, bool(self.keep_free), kind, checks, verts, starts, boxes,
                             prefix, clear, origin, res, tails, self.best, self.since, self.mode,
                             self.stuck, float(tr.progress), round(tr.deadlock_time / self.dt),
-                            np.zeros((c.n_groups, 5)))  # fmt: skip
+                            np.zeros((c.n_groups, 5)), self.wake)  # fmt: skip
 
     # -- a step --------------------------------------------------------------------------------
     def before_step(self) -> None:
@@ -365,6 +436,8 @@ class Traffic:
             self.keep_clear()
         if step % self.scenario.simulation.record_stride == 0:
             self.measure(c.params)
+        if self.schedule is not None and (c.waypoint_index >= self.wake).any():
+            self.follow_schedule()
         self.watch(step)
 
     def _needs_filter(self, p1: FloatArray) -> NDArray[np.bool_]:
@@ -462,6 +535,8 @@ class Traffic:
             if self.mode[g] == TO_REFUGE:  # backed off as far as it could
                 self.mode[g], self.wait_since[g] = WAITING, step
                 continue
+            # A group stuck although scheduled: the schedule did not hold, the rules take over.
+            self.drop_schedule()
             # One deadlock until it is resolved, however many attempts it takes.
             st.deadlocks_detected += int(not self.stuck[g])
             self.stuck[g] = True

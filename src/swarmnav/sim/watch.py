@@ -37,7 +37,8 @@ class TrafficWatch(NamedTuple):
     ``p``, its margin last); the map's polygons (``verts``, ``starts``, ``boxes``) or grid
     (``prefix``, ``clear``, ``origin``, ``resolution``), by ``kind``. ``tails[g, w]``: the centre
     path length from waypoint ``w`` of ``g`` to its last. ``before``: the ellipses before the
-    step (the loop keeps it, for the filter in Python).
+    step (the loop keeps it, for the filter in Python). ``wake[g]``: the waypoint index at which
+    group ``g`` lets a group held by the schedule go on (``planning.schedule``).
     """
 
     on: bool
@@ -59,6 +60,7 @@ class TrafficWatch(NamedTuple):
     progress: float
     window: int
     before: FloatArray
+    wake: NDArray[np.int64]
 
 
 def no_watch(n_groups: int) -> TrafficWatch:
@@ -69,7 +71,7 @@ def no_watch(n_groups: int) -> TrafficWatch:
                         np.zeros((1, 1), dtype=np.int32), np.zeros((1, 1)), np.zeros(2), 1.0,
                         np.zeros((g, 1)), np.zeros(g), np.zeros(g, dtype=np.int64),
                         np.zeros(g, dtype=np.int64), np.zeros(g, dtype=np.bool_), 0.0, 1,
-                        np.zeros((g, 5)))  # fmt: skip
+                        np.zeros((g, 5)), np.zeros(g, dtype=np.int64))  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -84,6 +86,8 @@ def quiet_step(
     g_n = params.shape[0]
     for g in range(g_n):
         if watch.mode[g] != GOING or watch.stuck[g]:
+            return False
+        if waypoint_index[g] >= watch.wake[g]:  # a held group may go on
             return False
     if watch.keep_free:
         for g in range(g_n):

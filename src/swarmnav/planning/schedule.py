@@ -1,0 +1,207 @@
+"""Several groups' paths ordered in time: prioritised planning on their footprints.
+
+Each group follows its own planned path. Where two paths share a narrow place (a corridor, a
+door), eqs. 5-7 cannot make room, and the reactive rules (``planning.traffic``) find out only
+once the groups are stuck. Here the groups are planned together, as multi-agent path finding
+does in warehouses, but in time only: each group keeps its path, and a *schedule* says when it
+may move along it.
+
+* **States and footprints.** A group whose controller heads for waypoint ``w`` is in state
+  ``w``: its ellipse is on its path before ``w``, and no further behind than the controller's
+  distance for passing a waypoint (``behind`` waypoints). The state's footprint is those
+  waypoints' bounding discs, each grown by the robots' radius (they stand out of the
+  ellipse). Two states conflict when their footprints meet.
+* **Prioritised search.** In priority order, each group gets the earliest schedule (one state
+  a tick; a tick is the time to cover ``spacing`` at the group's top speed) that never
+  conflicts with the schedules of the groups before it, where they are at each tick, and at
+  their goal for good once they are there (``earliest_schedule``: a search over state and
+  tick, moving on or waiting). A group whose search fails is moved to the front and the
+  search starts again (``prioritised_schedules``).
+* **Executed as an order, not a clock.** The schedules' times are not kept: groups move as
+  fast as their controllers do. What is kept is their order (``precedences``): for each
+  state of a group, how far each other group must have gone (its state index) before it may
+  enter it: past every state of it that conflicts and came earlier. A group holds at the last
+  state it may enter. The order is the schedules', so no group ever waits for one that is
+  waiting for it; conflicting states are never held at once, whatever the speeds.
+
+This departs from the paper, which plans each group alone and leaves the rest to eqs. 5-7.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+def state_conflicts(discs_a: FloatArray, discs_b: FloatArray, behind: int = 1) -> BoolArray:
+    """``(Na, Nb)``: which states of path ``a`` conflict with which of path ``b``.
+
+    ``discs_*`` are ``(N, 3)``: each waypoint's centre and footprint radius. State ``w`` covers
+    the discs of waypoints ``w - behind`` to ``w`` (fewer near the start)."""
+    d = np.hypot(discs_a[:, None, 0] - discs_b[None, :, 0],
+                 discs_a[:, None, 1] - discs_b[None, :, 1])  # fmt: skip
+    out = d < discs_a[:, None, 2] + discs_b[None, :, 2]
+    for axis in (0, 1):
+        # A running OR over the last ``behind + 1`` waypoints, along each path in turn.
+        acc = out.copy()
+        for k in range(1, behind + 1):
+            if axis == 0:
+                acc[k:] |= out[:-k]
+            else:
+                acc[:, k:] |= out[:, :-k]
+        out = acc
+    return out
+
+
+def earliest_schedule(blocked: BoolArray) -> IntArray | None:
+    """The earliest way along a path of ``N`` states, given ``blocked`` ``(T, N)``: the states
+    each tick forbids. Starting in state 0 at tick 0, each tick the group waits or moves on by
+    one; it arrives at the last state at the first tick from which that state stays free to
+    the horizon ``T`` (the rows after ``T`` are taken to be row ``T - 1``).
+
+    Returns the state at each tick up to its arrival, ``(t_arrive + 1,)``, or None."""
+    t_n, n = blocked.shape
+    if blocked[0, 0]:
+        return None
+    free_after = np.logical_not(np.logical_or.accumulate(blocked[::-1, n - 1])[::-1])
+    reach = np.zeros((t_n, n), dtype=bool)
+    reach[0, 0] = True
+    arrive = 0 if (n == 1 and free_after[0]) else -1
+    for t in range(1, t_n if arrive < 0 else 0):
+        r = reach[t - 1].copy()
+        r[1:] |= reach[t - 1, :-1]
+        r &= ~blocked[t]
+        if not r.any():
+            return None
+        reach[t] = r
+        if r[n - 1] and free_after[t]:
+            arrive = t
+            break
+    if arrive < 0:
+        return None
+    states = np.empty(arrive + 1, dtype=np.int64)
+    w = n - 1
+    for t in range(arrive, -1, -1):
+        states[t] = w
+        # Moved on as late as it could: waits where it can, early on.
+        if t and not reach[t - 1, w]:
+            w -= 1
+    return states
+
+
+@dataclass(frozen=True)
+class Schedules:
+    """Prioritised schedules of several groups (module docstring).
+
+    ``order``: the priority order found; ``states[g]``: group ``g``'s state at each tick until
+    it arrives; ``needs[g]``: ``(N_g, G)``, the state index each other group must have passed
+    (be beyond) before ``g`` may enter each of its states (-1: none)."""
+
+    order: list[int]
+    states: list[IntArray]
+    needs: list[IntArray]
+    restarts: int
+
+
+def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | None = None,
+                          max_restarts: int | None = None,
+                          order: Sequence[int] | None = None) -> Schedules | None:  # fmt: skip
+    """Schedules for the groups whose paths' footprints are ``discs[g]`` ``(N_g, 3)`` (each
+    state covering ``behind[g]`` waypoints back, default 1: ``state_conflicts``), in priority
+    ``order`` (default: as given); a group whose search fails goes to the front, at most
+    ``max_restarts`` times (default: twice the number of groups). None if none is found."""
+    g_n = len(discs)
+    back = [1] * g_n if behind is None else list(behind)
+    conflicts = [[state_conflicts(discs[a], discs[b], max(back[a], back[b])) if a != b else None
+                  for b in range(g_n)] for a in range(g_n)]  # fmt: skip
+    lengths = [len(d) for d in discs]
+    horizon = sum(lengths) + max(lengths) + 1
+    prio = list(range(g_n)) if order is None else list(order)
+    limit = 2 * g_n if max_restarts is None else max_restarts
+    for restart in range(limit + 1):
+        states: dict[int, IntArray] = {}
+        failed = None
+        for g in prio:
+            blocked = np.zeros((horizon, lengths[g]), dtype=bool)
+            for h, sh in states.items():
+                at = np.full(horizon, sh[-1])
+                at[: len(sh)] = sh
+                blocked |= conflicts[g][h][:, at].T
+            got = earliest_schedule(blocked)
+            if got is None:
+                failed = g
+                break
+            states[g] = got
+        if failed is None:
+            ordered = [states[g] for g in range(g_n)]
+            return Schedules(prio, ordered, precedences(ordered, conflicts), restart)
+        prio.remove(failed)
+        prio.insert(0, failed)
+    return None
+
+
+def precedences(states: Sequence[IntArray], conflicts: Sequence[Sequence[BoolArray | None]]
+                ) -> list[IntArray]:  # fmt: skip
+    """``needs[g]`` of ``Schedules`` from the schedules' ``states`` and the paths' state
+    ``conflicts[g][h]``: for each state ``w`` of ``g`` and group ``h``, the last state of ``h``
+    that conflicts with ``w`` and that ``h`` leaves before ``g`` enters ``w``."""
+    g_n = len(states)
+    first, last = [], []
+    for s in states:
+        n = int(s[-1]) + 1
+        t = np.arange(len(s))
+        a = np.full(n, np.iinfo(np.int64).max)
+        np.minimum.at(a, s, t)
+        d = np.full(n, -1)
+        np.maximum.at(d, s, t)
+        d[n - 1] = np.iinfo(np.int64).max  # at its goal for good
+        first.append(a)
+        last.append(d)
+    needs = []
+    for g in range(g_n):
+        need = np.full((len(first[g]), g_n), -1, dtype=np.int64)
+        for h in range(g_n):
+            if h == g:
+                continue
+            before = conflicts[g][h] & (last[h][None, :] < first[g][:, None])
+            idx = np.where(before, np.arange(before.shape[1])[None, :], -1)
+            need[:, h] = idx.max(axis=1, initial=-1)
+        needs.append(need)
+    return needs
+
+
+def allowed_states(needs: Sequence[IntArray], index: IntArray) -> IntArray:
+    """Each group's last state it may enter now, given every group's state ``index``: the
+    states up to it need no more of the others than they have passed."""
+    out = np.empty(len(needs), dtype=np.int64)
+    for g, need in enumerate(needs):
+        ok = (need < index[None, :]).all(axis=1)
+        ok[: index[g] + 1] = True  # where it is, and behind, it already was
+        bad = np.flatnonzero(~ok)
+        out[g] = (bad[0] - 1) if len(bad) else len(need) - 1
+    return out
+
+
+def wake_states(needs: Sequence[IntArray], allowed: IntArray, index: IntArray) -> IntArray:
+    """For each group, the state index at which it lets a held group go on, given the states
+    ``allowed`` now and every group's state ``index`` (a very large number: none)."""
+    g_n = len(needs)
+    wake = np.full(g_n, np.iinfo(np.int64).max // 2, dtype=np.int64)
+    for g, need in enumerate(needs):
+        nxt = int(allowed[g]) + 1
+        if nxt < len(need):
+            row = need[nxt]
+            for h in np.flatnonzero(row >= index).tolist():  # (the needs not yet met)
+                wake[h] = min(wake[h], int(row[h]) + 1)
+    return wake
+
+
+__all__ = ["Schedules", "allowed_states", "earliest_schedule", "precedences",
+           "prioritised_schedules", "state_conflicts", "wake_states"]  # fmt: skip
