@@ -16,7 +16,10 @@ may move along it.
   conflicts with the schedules of the groups before it, where they are at each tick, and at
   their goal for good once they are there (``earliest_schedule``: a search over state and
   tick, moving on or waiting). A group whose search fails is moved to the front and the
-  search starts again (``prioritised_schedules``).
+  search starts again (``prioritised_schedules``). Where no order works on the paths as they
+  are (two groups swapping ends of a corridor, each parking on the other's way), a group
+  whose search fails may take a detour: a path by way of a refuge off the paths of the groups
+  before it, where it can wait for them to pass (the caller plans it).
 * **Executed as an order, not a clock.** The schedules' times are not kept: groups move as
   fast as their controllers do. What is kept is their order (``precedences``): for each
   state of a group, how far each other group must have gone (its state index) before it may
@@ -29,7 +32,7 @@ This departs from the paper, which plans each group alone and leaves the rest to
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,49 +105,90 @@ class Schedules:
 
     ``order``: the priority order found; ``states[g]``: group ``g``'s state at each tick until
     it arrives; ``needs[g]``: ``(N_g, G)``, the state index each other group must have passed
-    (be beyond) before ``g`` may enter each of its states (-1: none)."""
+    (be beyond) before ``g`` may enter each of its states (-1: none); ``restarts``: how many
+    orders were tried before; ``detoured``: the groups whose path a detour replaced."""
 
     order: list[int]
     states: list[IntArray]
     needs: list[IntArray]
     restarts: int
+    detoured: list[int]
+
+
+#: ``detour(g, before)``: the footprint discs of another path for group ``g``, one that keeps
+#: out of the way of the groups ``before`` it (a wait somewhere off their paths), or None.
+Detour = Callable[[int, list[int]], FloatArray | None]
 
 
 def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | None = None,
-                          max_restarts: int | None = None,
-                          order: Sequence[int] | None = None) -> Schedules | None:  # fmt: skip
+                          max_restarts: int | None = None, order: Sequence[int] | None = None,
+                          detour: Detour | None = None,
+                          max_detours: int | None = None) -> Schedules | None:  # fmt: skip
     """Schedules for the groups whose paths' footprints are ``discs[g]`` ``(N_g, 3)`` (each
     state covering ``behind[g]`` waypoints back, default 1: ``state_conflicts``), in priority
     ``order`` (default: as given); a group whose search fails goes to the front, at most
-    ``max_restarts`` times (default: twice the number of groups). None if none is found."""
-    g_n = len(discs)
+    ``max_restarts`` times (default: twice the number of groups). If every order fails, they
+    are tried again with ``detour``: a group whose search fails asks it for another path (at
+    most ``max_detours`` times in all, default one a group) before it goes to the front.
+    None if no schedule is found."""
+    paths = list(discs)
+    g_n = len(paths)
     back = [1] * g_n if behind is None else list(behind)
-    conflicts = [[state_conflicts(discs[a], discs[b], max(back[a], back[b])) if a != b else None
-                  for b in range(g_n)] for a in range(g_n)]  # fmt: skip
-    lengths = [len(d) for d in discs]
-    horizon = sum(lengths) + max(lengths) + 1
-    prio = list(range(g_n)) if order is None else list(order)
+
+    def pair(a: int, b: int) -> BoolArray:
+        return state_conflicts(paths[a], paths[b], max(back[a], back[b]))
+
+    conflicts: list[list[BoolArray | None]] = [
+        [pair(a, b) if a != b else None for b in range(g_n)] for a in range(g_n)
+    ]
     limit = 2 * g_n if max_restarts is None else max_restarts
-    for restart in range(limit + 1):
-        states: dict[int, IntArray] = {}
-        failed = None
-        for g in prio:
-            blocked = np.zeros((horizon, lengths[g]), dtype=bool)
-            for h, sh in states.items():
-                at = np.full(horizon, sh[-1])
-                at[: len(sh)] = sh
-                blocked |= conflicts[g][h][:, at].T
-            got = earliest_schedule(blocked)
-            if got is None:
-                failed = g
-                break
-            states[g] = got
-        if failed is None:
-            ordered = [states[g] for g in range(g_n)]
-            return Schedules(prio, ordered, precedences(ordered, conflicts), restart)
-        prio.remove(failed)
-        prio.insert(0, failed)
+    detours_left = g_n if max_detours is None else max_detours
+    detoured: set[int] = set()
+    for with_detours in (False, True) if detour is not None else (False,):
+        prio = list(range(g_n)) if order is None else list(order)
+        for restart in range(limit + 1):
+            states: dict[int, IntArray] = {}
+            failed = None
+            for g in prio:
+                got = _search(g, states, conflicts, paths)
+                if got is None and with_detours and detours_left > 0:
+                    assert detour is not None
+                    detours_left -= 1
+                    other = detour(g, list(states))
+                    if other is not None:
+                        paths[g] = other
+                        detoured.add(g)
+                        for h in range(g_n):
+                            if h != g:
+                                conflicts[g][h], conflicts[h][g] = pair(g, h), pair(h, g)
+                        got = _search(g, states, conflicts, paths)
+                if got is None:
+                    failed = g
+                    break
+                states[g] = got
+            if failed is None:
+                ordered = [states[g] for g in range(g_n)]
+                return Schedules(prio, ordered, precedences(ordered, conflicts), restart,
+                                 sorted(detoured))  # fmt: skip
+            prio.remove(failed)
+            prio.insert(0, failed)
     return None
+
+
+def _search(g: int, states: dict[int, IntArray], conflicts: list[list[BoolArray | None]],
+            paths: Sequence[FloatArray]) -> IntArray | None:  # fmt: skip
+    # Group g's earliest schedule around those already ``states``: where each is at each
+    # tick, then at its goal for good. The horizon is long enough for g to wait for them all.
+    lengths = [len(p) for p in paths]
+    horizon = sum(lengths) + max(lengths) + 1
+    blocked = np.zeros((horizon, lengths[g]), dtype=bool)
+    for h, sh in states.items():
+        at = np.full(horizon, sh[-1])
+        at[: len(sh)] = sh
+        c = conflicts[g][h]
+        assert c is not None
+        blocked |= c[:, at].T
+    return earliest_schedule(blocked)
 
 
 def precedences(states: Sequence[IntArray], conflicts: Sequence[Sequence[BoolArray | None]]
@@ -203,5 +247,5 @@ def wake_states(needs: Sequence[IntArray], allowed: IntArray, index: IntArray) -
     return wake
 
 
-__all__ = ["Schedules", "allowed_states", "earliest_schedule", "precedences",
+__all__ = ["Detour", "Schedules", "allowed_states", "earliest_schedule", "precedences",
            "prioritised_schedules", "state_conflicts", "wake_states"]  # fmt: skip

@@ -230,6 +230,7 @@ class TrafficStats:
     failed_replans: int = 0
     plans_ruled_out: int = 0
     scheduled: bool = False  # the groups' paths were ordered in time (planning.schedule)
+    detours: int = 0  # ... and that many of them go by way of a refuge
     schedule_dropped: int = 0  # ... and a deadlock dropped that order
     min_clearance: list[float] = field(default_factory=list)
 
@@ -246,6 +247,7 @@ class TrafficStats:
             "failed_replans": self.failed_replans,
             "plans_ruled_out": self.plans_ruled_out,
             "scheduled": self.scheduled,
+            "detours": self.detours,
             "schedule_dropped": self.schedule_dropped,
             "min_ellipse_clearance": [None if math.isinf(c) else c for c in self.min_clearance],
             "ellipse_margins": [float(m) for m in margins],
@@ -308,9 +310,7 @@ class Traffic:
         self.wake = np.full(g, NO_WAKE, dtype=np.int64)
         self.schedule: Schedules | None = None
         if tr.schedule and g > 1:
-            self.schedule = prioritised_schedules(*self.footprints())
-            self.stats.scheduled = self.schedule is not None
-            self.follow_schedule()
+            self.make_schedule()
 
     # -- paths ---------------------------------------------------------------------------------
     def _tail(self, g: int) -> FloatArray:
@@ -347,21 +347,61 @@ class Traffic:
         self.since[g] = self._step
 
     # -- the schedule --------------------------------------------------------------------------
-    def footprints(self) -> tuple[list[FloatArray], list[int]]:
-        """Each group's path as ``planning.schedule`` sees it: ``(N_g, 3)``, each waypoint's
-        centre and bounding radius grown by the group's robots' radius (they stand out of the
-        ellipse); and how many waypoints a state covers behind its own: the controller passes
-        a waypoint from ``pass_factor`` times its position tolerance away."""
+    def footprints(self, g: int) -> FloatArray:
+        """Group ``g``'s path as ``planning.schedule`` sees it: ``(N, 3)``, each waypoint's
+        centre and bounding radius grown by its robots' radius (they stand out of the
+        ellipse)."""
         c = self.controller
-        spacing = self.scenario.planning.waypoint_spacing
-        discs, behind = [], []
-        for g, grp in enumerate(self.scenario.groups):
-            w = c.waypoints[g, : c.n_waypoints[g]]
-            r = np.maximum(w[:, 3], w[:, 4]) + grp.robots.radius
-            discs.append(np.column_stack((w[:, :2], r)))
-            lag = c.position_tol[g] * c.pass_factor[g]
-            behind.append(1 + math.ceil(lag / spacing - 1e-9))
-        return discs, behind
+        w = c.waypoints[g, : c.n_waypoints[g]]
+        r = np.maximum(w[:, 3], w[:, 4]) + self.scenario.groups[g].robots.radius
+        return np.column_stack((w[:, :2], r))
+
+    def behind(self, g: int) -> int:
+        """How many waypoints a state of ``g`` covers behind its own: its controller passes a
+        waypoint from ``pass_factor`` times its position tolerance away."""
+        c = self.controller
+        lag = c.position_tol[g] * c.pass_factor[g]
+        return 1 + math.ceil(lag / self.scenario.planning.waypoint_spacing - 1e-9)
+
+    def make_schedule(self) -> None:
+        """Order the groups' paths in time (``planning.schedule``), with detours by refuges
+        where no order of the paths as they are works; without a schedule every path is as
+        it was."""
+        c = self.controller
+        g_n = c.n_groups
+        before = [(c.waypoints[g, : c.n_waypoints[g]].copy()) for g in range(g_n)]
+        self.schedule = prioritised_schedules(
+            [self.footprints(g) for g in range(g_n)], [self.behind(g) for g in range(g_n)],
+            detour=self.detour,
+        )  # fmt: skip
+        for g in range(g_n):
+            if self.schedule is None or g not in self.schedule.detoured:
+                if len(before[g]) != c.n_waypoints[g] or not np.array_equal(
+                    before[g], c.waypoints[g, : c.n_waypoints[g]]
+                ):
+                    c.set_path(g, before[g])
+            self._tails[g] = self._tail(g)
+            self.full_waypoints[g] = c.n_waypoints[g]
+        self.best[:] = self.remaining()
+        self.stats.scheduled = self.schedule is not None
+        self.stats.detours = len(self.schedule.detoured) if self.schedule else 0
+        self.follow_schedule()
+
+    def detour(self, g: int, before: list[int]) -> FloatArray | None:
+        """Another path for ``g`` (``planning.schedule.Detour``), set on the controller: to a
+        refuge clear of the paths of the groups ``before`` it and of the others' starts, the
+        nearest first, then on to its goal; its footprint, or None."""
+        c = self.controller
+        start = c.params[g].copy()
+        rest = [k for k in range(c.n_groups) if k != g and k not in before]
+        for q in self.refuges(g, before, rest):
+            there = self._plan(g, start, q, [])
+            on = None if there is None else self._plan(g, q, self.goal_configs[g], [])
+            if on is not None:
+                wps = densify(np.vstack((there, on[1:])), self.scenario.planning.waypoint_spacing)
+                c.set_path(g, wps)
+                return self.footprints(g)
+        return None
 
     def follow_schedule(self) -> None:
         """Hold each group at the last state the schedule lets it enter now (its waypoints
