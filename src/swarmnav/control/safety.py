@@ -220,6 +220,75 @@ def _solve(cons, row, m, relax, cx, cy, radius, px, py):  # pragma: no cover - c
     return True, x, y
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _on_line_pre(pre, k, relax, cx, cy, radius, px, py):  # pragma: no cover - compiled
+    # _on_line on _prepared half-planes: the same arithmetic, the normals' lengths read.
+    nx = pre[4, k]
+    ny = pre[5, k]
+    bk = (pre[2, k] - relax) * pre[3, k]
+    off = bk - (nx * cx + ny * cy)  # signed distance of the line from the disc's centre
+    if off * off > radius * radius:
+        return False, 0.0, 0.0
+    half = math.sqrt(radius * radius - off * off)
+    x0 = cx + off * nx
+    y0 = cy + off * ny
+    tx = -ny  # the line's direction
+    ty = nx
+    lo = -half
+    hi = half
+    for j in range(k):
+        mx = pre[0, j]
+        my = pre[1, j]
+        denom = mx * tx + my * ty
+        num = (pre[2, j] - relax) - (mx * x0 + my * y0)  # tau denom >= num
+        if abs(denom) <= 1e-12:
+            if num > VIOLATION_TOL:
+                return False, 0.0, 0.0  # parallel, and this line lies outside j
+            continue
+        tau = num / denom
+        if denom > 0.0:
+            lo = max(lo, tau)
+        else:
+            hi = min(hi, tau)
+        if lo > hi:
+            return False, 0.0, 0.0
+    tau = min(max(tx * (px - x0) + ty * (py - y0), lo), hi)
+    return True, x0 + tau * tx, y0 + tau * ty
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _solve_pre(pre, m, relax, cx, cy, radius, px, py, sx, sy):  # pragma: no cover - compiled
+    # _solve on _prepared half-planes, from (sx, sy): (px, py) in the disc (which does not
+    # depend on relax).
+    x = sx
+    y = sy
+    for k in range(m):
+        if pre[0, k] * x + pre[1, k] * y >= pre[2, k] - relax - VIOLATION_TOL:
+            continue
+        ok, x, y = _on_line_pre(pre, k, relax, cx, cy, radius, px, py)
+        if not ok:
+            return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _prepared(cons, row, m):  # pragma: no cover - compiled
+    # The m half-planes of cons[row] as float64 rows nx, ny, b, then 1 / |n| and the unit
+    # normal (what _on_line computes from them each time: the bisection needs them ~50 times).
+    pre = np.empty((6, max(m, 1)))
+    for k in range(m):
+        nx = np.float64(cons[row, k, 0])
+        ny = np.float64(cons[row, k, 1])
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny)
+        pre[0, k] = nx
+        pre[1, k] = ny
+        pre[2, k] = np.float64(cons[row, k, 2])
+        pre[3, k] = inv
+        pre[4, k] = nx * inv
+        pre[5, k] = ny * inv
+    return pre
+
+
 @numba.njit(cache=True, error_model="numpy")
 def safe_velocity(cons, row, m, cx, cy, radius, px, py):  # pragma: no cover - compiled
     """The velocity nearest to the preferred ``(px, py)`` within the disc ``(cx, cy, radius)``
@@ -236,9 +305,21 @@ def safe_velocity(cons, row, m, cx, cy, radius, px, py):  # pragma: no cover - c
         ny = np.float64(cons[row, k, 1])
         hi = max(hi, np.float64(cons[row, k, 2]) - (nx * cx + ny * cy))
     lo = 0.0
+    # Only feasibility is asked at each bisection step: _solve's arithmetic on the prepared
+    # half-planes, from the preferred velocity's point in the disc, computed once.
+    pre = _prepared(cons, row, m)
+    sx = px
+    sy = py
+    ex = sx - cx
+    ey = sy - cy
+    e2 = ex * ex + ey * ey
+    if e2 > radius * radius:
+        f = radius / math.sqrt(e2)
+        sx = cx + ex * f
+        sy = cy + ey * f
     for _ in range(RELAX_STEPS):
         mid = 0.5 * (lo + hi)
-        if _solve(cons, row, m, mid, cx, cy, radius, px, py)[0]:
+        if _solve_pre(pre, m, mid, cx, cy, radius, px, py, sx, sy):
             hi = mid
         else:
             lo = mid
