@@ -15,6 +15,8 @@ from hypothesis import strategies as st
 from swarmnav.control.controller import Controller
 from swarmnav.control.safety import (
     MAX_CONSTRAINTS,
+    RELAX_STEPS,
+    _solve,
     add_constraint,
     pair_bound,
     safe_velocities,
@@ -86,6 +88,42 @@ def test_infeasible_constraints_are_relaxed_by_the_least_common_amount():
     x, y, met = safe_velocity(cons, 0, 2, 0.0, 0.0, 2.0, 0.3, 0.4)
     assert not met
     assert x == pytest.approx(0.0, abs=1e-9) and y == pytest.approx(0.4, abs=1e-9)
+
+
+def test_the_relaxation_bisects_as_the_solver_decides():
+    # The bisection tests feasibility on half-planes prepared once: the same decisions, bit
+    # for bit, as the solver's own (_solve), so the same velocity.
+    rng = np.random.default_rng(5)
+    relaxed = 0
+    for _ in range(300):
+        m = int(rng.integers(2, MAX_CONSTRAINTS + 1))
+        cons = np.zeros((1, MAX_CONSTRAINTS, 3), dtype=np.float32)
+        angle = rng.uniform(0, 2 * np.pi, m)
+        cons[0, :m, 0] = np.cos(angle)
+        cons[0, :m, 1] = np.sin(angle)
+        cons[0, :m, 2] = rng.uniform(-0.2, 0.6, m)
+        cx, cy = rng.normal(0, 0.3, 2)
+        radius = float(rng.uniform(0.05, 0.5))
+        px, py = rng.normal(0, 0.5, 2)
+        x, y, met = safe_velocity(cons, 0, m, cx, cy, radius, px, py)
+        if met:
+            continue
+        relaxed += 1
+        hi = max(0.0, max(float(np.float64(cons[0, k, 2]) - (np.float64(cons[0, k, 0]) * cx
+                                                             + np.float64(cons[0, k, 1]) * cy))
+                          for k in range(m)))  # fmt: skip
+        lo = 0.0
+        for _ in range(RELAX_STEPS):
+            mid = 0.5 * (lo + hi)
+            if _solve(cons, 0, m, mid, cx, cy, radius, px, py)[0]:
+                hi = mid
+            else:
+                lo = mid
+        ok, ex, ey = _solve(cons, 0, m, hi, cx, cy, radius, px, py)
+        if not ok:
+            ex, ey = cx, cy
+        assert (x, y) == (ex, ey)
+    assert relaxed > 50
 
 
 def test_a_full_list_keeps_the_most_binding_constraints():
