@@ -82,7 +82,8 @@ def test_every_scenario_in_the_docs_loads_and_places_its_robots(tmp_path):
 REFERENCE = ["swarmnav.world", "swarmnav.scenario", "swarmnav.control.controller",
              "swarmnav.control.safety", "swarmnav.geometry.ellipse", "swarmnav.sim.robots",
              "swarmnav.sim.state", "swarmnav.sim.protocol", "swarmnav.planning.facade",
-             "swarmnav.control.obstacles", "swarmnav.geometry.walls"]  # fmt: skip
+             "swarmnav.control.obstacles", "swarmnav.geometry.walls",
+             "swarmnav.planning.schedule"]  # fmt: skip
 
 
 def test_every_public_name_of_the_reference_has_a_docstring():

@@ -133,3 +133,17 @@ def test_groups_sharing_a_corridor_are_ordered_in_time(tmp_path):
     data["traffic"]["schedule"] = False
     off = sn.make(Scenario.model_validate(data)).run().metrics
     assert not off["completed"] and off["deadlocks_detected"] >= 1
+
+
+def test_a_problem_whose_random_placement_jams_places_its_robots_on_a_lattice(tmp_path):
+    from swarmnav.sim.placement import PlacementError, initial_state
+
+    p = gb.make_problem("pillars", 1, 4, 3)
+    assert p.placement == "grid"
+    state, _ = initial_state(gb.scenario_for(p, tmp_path / "m.yaml", "coordinated", 1))
+    assert len(state.positions) == 4 * gb.ROBOTS
+    # With the random placement the same problem cannot start.
+    normal = gb.replace(p, placement="normal")
+    with pytest.raises(PlacementError):
+        initial_state(gb.scenario_for(normal, tmp_path / "m.yaml", "coordinated", 1))
+    assert gb.make_problem("pillars", 1, 4, 2).placement == "normal"

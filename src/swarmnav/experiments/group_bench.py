@@ -25,7 +25,7 @@ import math
 import os
 import statistics
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ from swarmnav.planning.group_paths import least_circle, margin_for, shape_limits
 from swarmnav.planning.mapgen import MAP_KINDS, generate_map, usable_centres
 from swarmnav.planning.maps import OccupancyGrid
 from swarmnav.scenario import Distribution, Planning, Scenario
-from swarmnav.sim.placement import least_placement_circle
+from swarmnav.sim.placement import PlacementError, initial_state, least_placement_circle
 
 #: Robots per group, and their radius (m).
 ROBOTS = 8
@@ -59,7 +59,8 @@ METHODS = ("coordinated", "abstraction-only")
 
 @dataclass(frozen=True)
 class Problem:
-    """One generated problem: each group's start and goal centre (``(G, 2)`` each)."""
+    """One generated problem: each group's start and goal centre (``(G, 2)`` each), and how
+    its robots are placed in their start circles (``Distribution.kind``)."""
 
     kind: str
     map_seed: int
@@ -67,6 +68,7 @@ class Problem:
     seed: int
     starts: np.ndarray
     goals: np.ndarray
+    placement: str = "normal"
 
     @property
     def key(self) -> str:
@@ -130,7 +132,15 @@ def make_problem(kind: str, map_seed: int, groups: int, seed: int) -> Problem:
     # for the thinnest ellipse the planner may use (it squeezes through doors).
     thinnest, _, _ = shape_limits(planning, ROBOTS, RADIUS, (c,))
     starts, goals = place_groups(grid, groups, c + margin + RADIUS, thinnest + margin, seed)
-    return Problem(kind, map_seed, groups, seed, starts, goals)
+    problem = Problem(kind, map_seed, groups, seed, starts, goals)
+    # The robots' random placement can jam before all of a group fit (placed one after
+    # another, the seed's draws shared by the groups): a problem the simulator cannot start
+    # is no problem, so those place their robots on a lattice instead, which always fits.
+    try:
+        initial_state(scenario_for(problem, Path("unused.yaml"), METHODS[0], 1))
+    except PlacementError:
+        problem = replace(problem, placement="grid")
+    return problem
 
 
 def map_grid(kind: str, map_seed: int) -> OccupancyGrid:
@@ -148,7 +158,8 @@ def scenario_for(problem: Problem, map_yaml: Path, method: str, steps: int,
             continue
         groups.append({
             "name": f"g{g}",
-            "robots": {"count": ROBOTS, "radius": RADIUS},
+            "robots": {"count": ROBOTS, "radius": RADIUS,
+                       "distribution": {"kind": problem.placement}},
             "ellipse": [float(a[0]), float(a[1]), 0.0, c, c],
             "target": [float(b[0]), float(b[1]), 0.0, c, c],
             "plan": True,

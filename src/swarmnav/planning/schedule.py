@@ -106,18 +106,20 @@ class Schedules:
     ``order``: the priority order found; ``states[g]``: group ``g``'s state at each tick until
     it arrives; ``needs[g]``: ``(N_g, G)``, the state index each other group must have passed
     (be beyond) before ``g`` may enter each of its states (-1: none); ``restarts``: how many
-    orders were tried before; ``detoured``: the groups whose path a detour replaced."""
+    orders were tried before; ``detoured``: the groups whose path a detour replaced, each
+    with the path taken: which of ``Detour``'s calls for that group (0 for its first), and
+    which of the paths that call gave."""
 
     order: list[int]
     states: list[IntArray]
     needs: list[IntArray]
     restarts: int
-    detoured: list[int]
+    detoured: dict[int, tuple[int, int]]
 
 
-#: ``detour(g, before)``: the footprint discs of another path for group ``g``, one that keeps
-#: out of the way of the groups ``before`` it (a wait somewhere off their paths), or None.
-Detour = Callable[[int, list[int]], FloatArray | None]
+#: ``detour(g, before)``: the footprint discs of other paths for group ``g``, best first, that
+#: keep out of the way of the groups ``before`` it (a wait somewhere off their paths).
+Detour = Callable[[int, list[int]], list[FloatArray]]
 
 
 def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | None = None,
@@ -128,9 +130,9 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
     state covering ``behind[g]`` waypoints back, default 1: ``state_conflicts``), in priority
     ``order`` (default: as given); a group whose search fails goes to the front, at most
     ``max_restarts`` times (default: twice the number of groups). If every order fails, they
-    are tried again with ``detour``: a group whose search fails asks it for another path (at
-    most ``max_detours`` times in all, default one a group) before it goes to the front.
-    None if no schedule is found."""
+    are tried again with ``detour``: a group whose search fails asks it for other paths (at
+    most ``max_detours`` times in all, default one a group) and takes the first on which its
+    search succeeds, before it goes to the front. None if no schedule is found."""
     paths = list(discs)
     g_n = len(paths)
     back = [1] * g_n if behind is None else list(behind)
@@ -143,7 +145,8 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
     ]
     limit = 2 * g_n if max_restarts is None else max_restarts
     detours_left = g_n if max_detours is None else max_detours
-    detoured: set[int] = set()
+    detoured: dict[int, tuple[int, int]] = {}
+    calls = [0] * g_n
     for with_detours in (False, True) if detour is not None else (False,):
         prio = list(range(g_n)) if order is None else list(order)
         for restart in range(limit + 1):
@@ -154,14 +157,21 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
                 if got is None and with_detours and detours_left > 0:
                     assert detour is not None
                     detours_left -= 1
-                    other = detour(g, list(states))
-                    if other is not None:
+                    kept = paths[g], [row[g] for row in conflicts], list(conflicts[g])
+                    call, calls[g] = calls[g], calls[g] + 1
+                    for k, other in enumerate(detour(g, list(states))):
                         paths[g] = other
-                        detoured.add(g)
                         for h in range(g_n):
                             if h != g:
                                 conflicts[g][h], conflicts[h][g] = pair(g, h), pair(h, g)
                         got = _search(g, states, conflicts, paths)
+                        if got is not None:
+                            detoured[g] = (call, k)
+                            break
+                    if got is None:  # every detour failed: the path as it was
+                        paths[g], column, conflicts[g] = kept[0], kept[1], kept[2]
+                        for h in range(g_n):
+                            conflicts[h][g] = column[h]
                 if got is None:
                     failed = g
                     break
@@ -169,7 +179,7 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
             if failed is None:
                 ordered = [states[g] for g in range(g_n)]
                 return Schedules(prio, ordered, precedences(ordered, conflicts), restart,
-                                 sorted(detoured))  # fmt: skip
+                                 dict(detoured))  # fmt: skip
             prio.remove(failed)
             prio.insert(0, failed)
     return None

@@ -352,9 +352,11 @@ class Traffic:
         centre and bounding radius grown by its robots' radius (they stand out of the
         ellipse)."""
         c = self.controller
-        w = c.waypoints[g, : c.n_waypoints[g]]
-        r = np.maximum(w[:, 3], w[:, 4]) + self.scenario.groups[g].robots.radius
-        return np.column_stack((w[:, :2], r))
+        return self._discs(g, c.waypoints[g, : c.n_waypoints[g]])
+
+    def _discs(self, g: int, waypoints: FloatArray) -> FloatArray:
+        r = np.maximum(waypoints[:, 3], waypoints[:, 4]) + self.scenario.groups[g].robots.radius
+        return np.column_stack((waypoints[:, :2], r))
 
     def behind(self, g: int) -> int:
         """How many waypoints a state of ``g`` covers behind its own: its controller passes a
@@ -369,39 +371,40 @@ class Traffic:
         it was."""
         c = self.controller
         g_n = c.n_groups
-        before = [(c.waypoints[g, : c.n_waypoints[g]].copy()) for g in range(g_n)]
+        self._detours: dict[int, list[list[FloatArray]]] = {g: [] for g in range(g_n)}
         self.schedule = prioritised_schedules(
             [self.footprints(g) for g in range(g_n)], [self.behind(g) for g in range(g_n)],
             detour=self.detour,
         )  # fmt: skip
-        for g in range(g_n):
-            if self.schedule is None or g not in self.schedule.detoured:
-                if len(before[g]) != c.n_waypoints[g] or not np.array_equal(
-                    before[g], c.waypoints[g, : c.n_waypoints[g]]
-                ):
-                    c.set_path(g, before[g])
+        taken = self.schedule.detoured if self.schedule is not None else {}
+        for g, (call, k) in taken.items():
+            c.set_path(g, self._detours[g][call][k])
             self._tails[g] = self._tail(g)
             self.full_waypoints[g] = c.n_waypoints[g]
         self.best[:] = self.remaining()
         self.stats.scheduled = self.schedule is not None
-        self.stats.detours = len(self.schedule.detoured) if self.schedule else 0
+        self.stats.detours = len(taken)
         self.follow_schedule()
 
-    def detour(self, g: int, before: list[int]) -> FloatArray | None:
-        """Another path for ``g`` (``planning.schedule.Detour``), set on the controller: to a
-        refuge clear of the paths of the groups ``before`` it and of the others' starts, the
-        nearest first, then on to its goal; its footprint, or None."""
+    def detour(self, g: int, before: list[int]) -> list[FloatArray]:
+        """Other paths for ``g`` (``planning.schedule.Detour``): by way of refuges clear of the
+        paths of the groups ``before`` it and of the others' starts, the nearest first, then
+        on to its goal; their footprints (their waypoints kept for ``make_schedule``)."""
         c = self.controller
         start = c.params[g].copy()
         rest = [k for k in range(c.n_groups) if k != g and k not in before]
+        spacing = self.scenario.planning.waypoint_spacing
+        paths, discs = [], []
         for q in self.refuges(g, before, rest):
             there = self._plan(g, start, q, [])
             on = None if there is None else self._plan(g, q, self.goal_configs[g], [])
-            if on is not None:
-                wps = densify(np.vstack((there, on[1:])), self.scenario.planning.waypoint_spacing)
-                c.set_path(g, wps)
-                return self.footprints(g)
-        return None
+            if on is None:
+                continue
+            wps = densify(np.vstack((there, on[1:])), spacing)
+            paths.append(wps)
+            discs.append(self._discs(g, wps))
+        self._detours[g].append(paths)
+        return discs
 
     def follow_schedule(self) -> None:
         """Hold each group at the last state the schedule lets it enter now (its waypoints
