@@ -3,7 +3,10 @@
 Each group follows its own planned path; eqs. 5-7 deviate the groups from each other. The paper
 plans one group alone, and its congestion control knows nothing of the map: a deviation can
 push an ellipse into a wall, and two groups meeting head on in a corridor one ellipse wide have
-no way out. ``Traffic`` adds two things around the controller's step, both outside eqs. 5-7:
+no way out. Before the run, ``Traffic`` orders the groups' paths in time (``planning.schedule``:
+``make_schedule``, with ``detour`` where no order works, then ``follow_schedule`` as groups
+pass the waypoints that release others); a deadlock drops that order. Around the controller's
+step it adds two things, both outside eqs. 5-7:
 
 * **Free space** (``keep_free``). After each step, a group whose ellipse has come within its
   planning margin of an obstacle (the exact test of ``validity``, against the map alone, any
