@@ -163,3 +163,33 @@ def test_a_goal_on_another_path_puts_that_group_second():
     enter = int(np.flatnonzero(state_conflicts(side, through).any(axis=1))[0])
     gone = int(np.flatnonzero(state_conflicts(through, side)[:, -1])[-1])
     assert sch.needs[0][enter, 1] >= gone
+
+
+def test_a_swap_in_a_corridor_needs_a_detour_and_takes_the_first_that_works():
+    """Two groups swapping the ends of a corridor: no order works on their paths. With a
+    detour, the second asks for other paths: one that is no better, then one by way of a
+    side pocket off the corridor, where it waits. It takes the second."""
+    x = np.arange(0.0, 10.01, 0.5)
+    right = np.column_stack((x, np.zeros_like(x), np.full(len(x), 0.4)))
+    left = right[::-1].copy()
+    assert prioritised_schedules([right, left], [1, 1]) is None
+    # Out of the corridor at x = 6.5 into a pocket up to y = 3, back once the other passed.
+    up = np.arange(0.5, 3.01, 0.5)
+    out = np.column_stack((np.full(len(up), 6.5), up, np.full(len(up), 0.4)))
+    k = int(np.flatnonzero(left[:, 0] == 6.5)[0])
+    pocket = np.vstack((left[: k + 1], out, out[::-1][1:], left[k:]))
+    asked = []
+
+    def detour(g, before):
+        asked.append((g, before))
+        return [left.copy(), pocket]
+
+    sch = prioritised_schedules([right, left], [1, 1], detour=detour)
+    assert sch is not None and asked == [(1, [0])]
+    assert sch.detoured == {1: (0, 1)}
+    # It is up in the pocket while the other goes by where the pocket leaves the corridor.
+    up_there = np.flatnonzero(pocket[sch.states[1], 1] >= 1.0)
+    other = sch.states[0]
+    mouth = int(np.flatnonzero(x == 6.5)[0])
+    passing = [t for t in range(len(other)) if abs(int(other[t]) - mouth) <= 1]
+    assert passing and set(passing) <= set(up_there.tolist())
