@@ -226,8 +226,16 @@ def test_a_retreat_out_of_the_way_stops_at_the_first_place_clear_of_the_others_p
     assert tr.retreat(0, [1]) is None
 
 
+def _unscheduled(name: str, **simulation) -> Scenario:
+    """A bundled scenario with its paths not ordered in time: the reactive rules alone."""
+    data = sn.make(name).scenario.model_dump(mode="json")
+    data["traffic"]["schedule"] = False
+    data["simulation"].update(simulation)
+    return Scenario.model_validate(data)
+
+
 def test_the_corridor_swap_deadlock_is_detected_and_resolved():
-    m = sn.make("corridor-swap").run().metrics
+    m = sn.make(_unscheduled("corridor-swap")).run().metrics
     assert m["completed"]
     assert m["deadlocks_detected"] >= 1
     assert m["deadlocks_resolved"] == m["deadlocks_detected"]
@@ -239,14 +247,25 @@ def test_the_corridor_swap_deadlock_is_detected_and_resolved():
 
 
 def test_without_resolution_the_corridor_swap_stays_deadlocked():
-    sc = sn.make("corridor-swap").scenario
-    data = sc.model_dump(mode="json")
+    data = _unscheduled("corridor-swap", max_steps=8000).model_dump(mode="json")
     data["traffic"]["resolve"] = False
-    data["simulation"]["max_steps"] = 8000
     m = sn.make(Scenario.model_validate(data)).run().metrics
     assert not m["completed"]
     assert m["deadlocks_detected"] >= 1
     assert m["deadlocks_resolved"] == 0 and m["yields"] == 0
+    assert m["max_margin_shortfall"] < 5e-3
+
+
+def test_the_corridor_swap_is_scheduled_by_way_of_a_refuge():
+    """No order works for two groups swapping the ends of one corridor: the second is given
+    a detour by a refuge and waits there; the run has no deadlock to resolve."""
+    world = sn.make("corridor-swap")
+    sch = world.traffic.schedule
+    assert sch is not None and list(sch.detoured) == [1]
+    m = world.run().metrics
+    assert m["completed"] and m["scheduled"] and m["detours"] == 1
+    assert m["deadlocks_detected"] == 0 and m["schedule_dropped"] == 0
+    assert m["contacts"] == 0 and m["robot_obstacle_contacts"] == 0
     assert m["max_margin_shortfall"] < 5e-3
 
 

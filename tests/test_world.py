@@ -57,7 +57,7 @@ def test_the_five_line_world_loop_gives_the_metrics_of_swarmnav_run(name, tmp_pa
     [("deviation-2groups", "coordinated", None), ("deviation-2groups", "uncoordinated", None),
      ("aggregation", None, None), ("circle-6groups", "abstraction-only", 1500),
      # On maps: the walls, and the traffic rules' quiet steps, compiled; in corridor-swap's
-     # and crossroads' first steps the rules act too (deadlocks, yields, corrections).
+     # and crossroads' first steps the rules act too (holds, deadlocks, yields, corrections).
      ("rooms", None, None), ("corridor-swap", "coordinated", 3000),
      ("crossroads", "coordinated", 4000)],
 )  # fmt: skip
@@ -74,7 +74,8 @@ def test_compiled_stretches_of_steps_equal_steps_from_python(name, method, steps
     assert _untimed(a.metrics) == _untimed(b.metrics)
     assert a.series == b.series and len(a.series["time"]) > 10
     if name in ("corridor-swap", "crossroads"):
-        assert a.metrics["deadlocks_detected"] + a.metrics["free_space_corrections"] > 0
+        m = a.metrics
+        assert m["deadlocks_detected"] + m["free_space_corrections"] + m["holds"] > 0
     for key in a.recording:
         np.testing.assert_array_equal(a.recording[key], b.recording[key])
 

@@ -32,7 +32,7 @@ This departs from the paper, which plans each group alone and leaves the rest to
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,8 +118,9 @@ class Schedules:
 
 
 #: ``detour(g, before)``: the footprint discs of other paths for group ``g``, best first, that
-#: keep out of the way of the groups ``before`` it (a wait somewhere off their paths).
-Detour = Callable[[int, list[int]], list[FloatArray]]
+#: keep out of the way of the groups ``before`` it (a wait somewhere off their paths); taken
+#: one at a time, up to the first that works (an iterator may plan each as it is asked for).
+Detour = Callable[[int, list[int]], Iterable[FloatArray]]
 
 
 def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | None = None,

@@ -42,7 +42,7 @@ disc of the group's least semi-minor axis plus margin, ``centres_connected``) fa
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -234,6 +234,7 @@ class TrafficStats:
     plans_ruled_out: int = 0
     scheduled: bool = False  # the groups' paths were ordered in time (planning.schedule)
     detours: int = 0  # ... and that many of them go by way of a refuge
+    holds: int = 0  # times a group was held by that order
     schedule_dropped: int = 0  # ... and a deadlock dropped that order
     min_clearance: list[float] = field(default_factory=list)
 
@@ -251,6 +252,7 @@ class TrafficStats:
             "plans_ruled_out": self.plans_ruled_out,
             "scheduled": self.scheduled,
             "detours": self.detours,
+            "holds": self.holds,
             "schedule_dropped": self.schedule_dropped,
             "min_ellipse_clearance": [None if math.isinf(c) else c for c in self.min_clearance],
             "ellipse_margins": [float(m) for m in margins],
@@ -377,7 +379,7 @@ class Traffic:
         self._detours: dict[int, list[list[FloatArray]]] = {g: [] for g in range(g_n)}
         self.schedule = prioritised_schedules(
             [self.footprints(g) for g in range(g_n)], [self.behind(g) for g in range(g_n)],
-            detour=self.detour,
+            detour=self.detour, max_detours=2 * g_n,
         )  # fmt: skip
         taken = self.schedule.detoured if self.schedule is not None else {}
         for g, (call, k) in taken.items():
@@ -389,25 +391,31 @@ class Traffic:
         self.stats.detours = len(taken)
         self.follow_schedule()
 
-    def detour(self, g: int, before: list[int]) -> list[FloatArray]:
-        """Other paths for ``g`` (``planning.schedule.Detour``): by way of refuges clear of the
-        paths of the groups ``before`` it and of the others' starts, the nearest first, then
-        on to its goal; their footprints (their waypoints kept for ``make_schedule``)."""
+    def detour(self, g: int, before: list[int]) -> Iterator[FloatArray]:
+        """Other paths for ``g`` (``planning.schedule.Detour``), planned one at a time as they
+        are asked for: by way of a refuge, then on to its goal; their footprints (their
+        waypoints kept for ``make_schedule``). The refuges: the nearest clear of every other
+        group's path, then the nearest clear of the paths of the groups ``before`` it and of
+        the others' starts (``REFUGE_TRIES`` of each)."""
         c = self.controller
         start = c.params[g].copy()
-        rest = [k for k in range(c.n_groups) if k != g and k not in before]
+        others = [k for k in range(c.n_groups) if k != g]
+        rest = [k for k in others if k not in before]
         spacing = self.scenario.planning.waypoint_spacing
-        paths, discs = [], []
-        for q in self.refuges(g, before, rest):
-            there = self._plan(g, start, q, [])
-            on = None if there is None else self._plan(g, q, self.goal_configs[g], [])
-            if on is None:
-                continue
-            wps = densify(np.vstack((there, on[1:])), spacing)
-            paths.append(wps)
-            discs.append(self._discs(g, wps))
+        paths: list[FloatArray] = []
         self._detours[g].append(paths)
-        return discs
+        for found in (lambda: self.refuges(g, others), lambda: self.refuges(g, before, rest)):
+            for q in found():
+                # (From the refuge straight to the goal: back to its own path, it may have
+                # to pass where a group before it has parked for good.)
+                there = self._plan(g, start, q, [])
+                on = None if there is None else self._plan(g, q, self.goal_configs[g], [])
+                if on is None:
+                    continue
+                paths.append(densify(np.vstack((there, on[1:])), spacing))
+                yield self._discs(g, paths[-1])
+            if len(before) == len(others):
+                return  # (the same refuges again)
 
     def follow_schedule(self) -> None:
         """Hold each group at the last state the schedule lets it enter now (its waypoints
@@ -419,13 +427,15 @@ class Traffic:
         allowed = allowed_states(sch.needs, c.waypoint_index)
         for g in range(c.n_groups):
             n = int(allowed[g]) + 1
-            if n > c.n_waypoints[g] and c.arrived[g]:  # it was held, and stopped: go on
+            if n < self.full_waypoints[g] and c.n_waypoints[g] >= self.full_waypoints[g]:
+                self.stats.holds += 1  # (a group held again after a release counts again)
+            released = n > c.n_waypoints[g] and c.arrived[g]  # it was held, and stopped
+            c.n_waypoints[g] = n
+            if released:
                 c.arrived[g] = False
-                c.n_waypoints[g] = n
                 # Its wait was no deadlock: progress is measured from now.
                 self.best[g] = self.remaining()[g]
                 self.since[g] = self._step
-            c.n_waypoints[g] = n
         self.wake[:] = wake_states(sch.needs, allowed, c.waypoint_index)
 
     def drop_schedule(self) -> None:
