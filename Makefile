@@ -13,7 +13,7 @@ $(BIN)/python:
 
 # Installs the package with every extra the tests and benchmarks need, pinned by constraints.txt.
 $(STAMP): $(BIN)/python pyproject.toml constraints.txt Makefile
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,sweep,planning,bench,ros2,docs]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,sweep,planning,bench,ros2,docs,rl]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -15,7 +15,7 @@ LAYERS = [
     ("swarmnav.planning",),
     ("swarmnav.viz",),
     ("swarmnav.world", "swarmnav.ros2"),
-    ("swarmnav.experiments",),
+    ("swarmnav.experiments", "swarmnav.envs"),
     ("swarmnav.cli",),
 ]
 
