@@ -51,3 +51,12 @@ def test_plan_on_a_map(tmp_path):
     assert "margin 0.237 m" in out
     assert (tmp_path / "plan.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "office.yaml").exists() and (tmp_path / "office.pgm").exists()
+
+
+def test_rl_baseline_reproduces_swarmnav_run_through_the_env():
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("pettingzoo")
+    out = _run("rl_baseline.py")
+    env = int(re.search(r"through the env: completed at step (\d+)", out).group(1))
+    alone = int(re.search(r"swarmnav run: completed at step (\d+)", out).group(1))
+    assert abs(env - alone) <= 1 and "within one step: True" in out
