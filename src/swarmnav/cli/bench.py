@@ -56,6 +56,21 @@ def bench(
     workers: Annotated[
         int | None, typer.Option(help="With --sweep: workers (default: CPU count).")
     ] = None,
+    env: Annotated[
+        bool,
+        typer.Option(
+            "--env",
+            help="Time the learning environments (swarmnav.envs, the rl extra): agent-steps "
+            "and robot-steps per second of the vector env of deviation-2groups for --worlds "
+            "worlds, beside the batch of run_worlds in the same run.",
+        ),
+    ] = False,
+    worlds: Annotated[
+        str, typer.Option(help="With --env: numbers of parallel worlds, comma-separated.")
+    ] = "1,64,1024",
+    env_steps: Annotated[
+        int, typer.Option(help="With --env: timed environment steps per size.", min=1)
+    ] = 100,
     compare_unbatched: Annotated[
         bool,
         typer.Option(
@@ -67,6 +82,21 @@ def bench(
     """Measure simulator throughput; print one JSON object per line."""
     from swarmnav.experiments import bench as b
 
+    if env:
+        if sweep or scenario is not None:
+            fail("--env: give --env alone (not with --sweep or --scenario)")
+        sizes = int_list([worlds], "--worlds", 1)
+        if max(sizes) > 65536:
+            fail(f"--worlds: at most 65536, got {max(sizes)}")
+        try:
+            import gymnasium  # noqa: F401
+        except ImportError:
+            fail("--env: needs the rl extra (pip install 'swarmnav[rl]')")
+        from swarmnav.experiments.env_bench import run_env_bench
+
+        for line in run_env_bench(tuple(sizes), env_steps=env_steps):
+            print(json.dumps(line), flush=True)
+        return
     if sweep:
         if scenario is not None:
             fail("--sweep: give either --sweep or --scenario, not both")
