@@ -49,6 +49,7 @@ nav:
       - Command line: cli.md
       - Scenario file: scenario.md
       - Python API: api.md
+      - Learning environments: envs.md
       - Robot models, noise and sensing: robots.md
       - ROS 2 bridge: ros2.md
   - The method:

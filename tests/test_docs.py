@@ -83,7 +83,8 @@ REFERENCE = ["swarmnav.world", "swarmnav.scenario", "swarmnav.control.controller
              "swarmnav.control.safety", "swarmnav.geometry.ellipse", "swarmnav.sim.robots",
              "swarmnav.sim.state", "swarmnav.sim.protocol", "swarmnav.planning.facade",
              "swarmnav.control.obstacles", "swarmnav.geometry.walls",
-             "swarmnav.planning.schedule"]  # fmt: skip
+             "swarmnav.planning.schedule", "swarmnav.envs.core", "swarmnav.envs.parallel",
+             "swarmnav.envs.gym", "swarmnav.sim.stepped"]  # fmt: skip
 
 
 def test_every_public_name_of_the_reference_has_a_docstring():
