@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+import shapely
 
 gymnasium = pytest.importorskip("gymnasium")
 pytest.importorskip("pettingzoo")
@@ -208,3 +209,16 @@ def test_bad_input_raises_clear_errors():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"expected shape \(2, 2, 5\)"):
         vec.step(np.zeros((2, 5)))
+
+
+def test_on_a_map_the_parallel_env_observes_the_clearance():
+    from pettingzoo.test import parallel_api_test
+
+    env = envs.make_parallel("rooms", frame_skip=10, clearance_range=5.0)
+    parallel_api_test(env, num_cycles=3)
+    obs, _ = env.reset(seed=0)
+    ctl = env.world.controller
+    (agent,) = env.possible_agents
+    # The centre's distance to the nearest wall of the map, below the range.
+    wall = env.world.obstacles.geometry.distance(shapely.Point(ctl.params[0, :2]))
+    assert 0 < obs[agent][16] < 5.0 and obs[agent][16] == np.float32(wall)

@@ -176,6 +176,9 @@ class SwarmVectorEnv(VectorEnv):
         self._slow = np.full(self.num_envs * ctl.n_groups, sc.completion.congestion_speed)
         self._n_groups = ctl.n_groups
         self._ended = np.zeros(self.num_envs, dtype=bool)
+        #: Each world's controlled groups' goal distances, and every group's arrival, now.
+        self._distance = np.zeros((self.num_envs, len(self.task.controlled)))
+        self._arrived = np.zeros((self.num_envs, ctl.n_groups), dtype=bool)
         self._world_rng = np.random.default_rng(sc.simulation.seed)
 
     # -- episodes ------------------------------------------------------------------------------
@@ -219,9 +222,6 @@ class SwarmVectorEnv(VectorEnv):
     def _start_rows(self, worlds: np.ndarray) -> None:
         # The worlds' goal distances and arrivals at the start of their episodes.
         p, goals = self._arrays("params"), self._arrays("goals")
-        if not hasattr(self, "_distance"):
-            self._distance = self.task.goal_distance(p, goals)
-            self._arrived = self._arrays("group_done") >= 0
         self._distance[worlds] = self.task.goal_distance(p[worlds], goals[worlds])
         self._arrived[worlds] = self._arrays("group_done")[worlds] >= 0
 
