@@ -92,9 +92,10 @@ def test_the_papers_controller_through_the_env_runs_as_the_world_bit_for_bit():
     assert all(r > 0 for r in total.values())
 
 
-def test_the_vector_env_runs_each_world_as_the_single_env_with_its_lists_rebuilt_alike():
-    vec = envs.make_vector(SCENARIO, 3, frame_skip=6, max_steps=60)
-    single = envs.make_env(SCENARIO, frame_skip=6, max_steps=60)
+@pytest.mark.parametrize("action", ["target", "velocity"])
+def test_the_vector_env_runs_each_world_as_the_single_env_with_its_lists_rebuilt_alike(action):
+    vec = envs.make_vector(SCENARIO, 3, frame_skip=6, max_steps=60, action=action)
+    single = envs.make_env(SCENARIO, frame_skip=6, max_steps=60, action=action)
     vobs, _ = vec.reset(seed=10)
     sobs, _ = single.reset(seed=11)  # world 1 of the vector env
     assert np.array_equal(vobs[1], sobs)
