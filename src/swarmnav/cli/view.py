@@ -1,0 +1,50 @@
+"""``swarmnav view``: a run as an interactive replay, one self-contained HTML file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from swarmnav.cli.app import app, check_out_file, fail, say
+
+#: The page ``swarmnav view`` and ``swarmnav run --view`` write in the run folder.
+VIEW_FILE = "view.html"
+
+
+def open_in_browser(path: Path) -> None:
+    """Open ``path`` in the user's web browser (a warning if none can be started)."""
+    import warnings
+    import webbrowser
+
+    if not webbrowser.open(path.resolve().as_uri()):
+        warnings.warn(f"no web browser could be started: open {path} yourself", stacklevel=2)
+
+
+@app.command()
+def view(
+    run_dir: Annotated[str, typer.Argument(help="A run folder (written by swarmnav run).")],
+    out_file: Annotated[
+        str | None, typer.Option("--out", help="The page to write (default: RUN_DIR/view.html).")
+    ] = None,
+    open_: Annotated[bool, typer.Option("--open", help="Open the page in a browser.")] = False,
+) -> None:
+    """Write an interactive replay of a run: one HTML file that needs no server or network."""
+    from swarmnav.viz.viewer import RunFolderError, check_run_folder, load_run, write_viewer
+
+    if not run_dir.strip():
+        fail("RUN_DIR: give a run folder, not an empty name")
+    try:
+        folder = check_run_folder(run_dir)
+    except RunFolderError as exc:
+        fail(f"RUN_DIR: {exc}")
+    out = check_out_file(out_file if out_file is not None else folder / VIEW_FILE, "--out")
+    try:
+        run = load_run(folder)
+    except RunFolderError as exc:
+        fail(f"RUN_DIR: {exc}")
+    write_viewer(run, out)
+    say(f"replay in {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    if open_:
+        open_in_browser(out)
