@@ -64,15 +64,19 @@ def run(
     steps: Annotated[int | None, typer.Option(help="Override the maximum steps.", min=1)] = None,
     no_render: Annotated[bool, typer.Option("--no-render", help="Skip the GIF.")] = False,
     method: Annotated[Method | None, typer.Option(help="Override the method.")] = None,
+    view: Annotated[
+        bool, typer.Option("--view", help="Also write view.html, an interactive replay.")
+    ] = False,
 ) -> None:
-    """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures."""
+    """Run a scenario; write metrics.json, trajectory.npz, scenario.yaml and the figures (and
+    with --view the replay, view.html: see swarmnav view)."""
     from swarmnav.experiments.runner import RESULT_FILES, write_results
 
     out = check_out_dir(out_dir, files=RESULT_FILES)
     result = run_result(scenario, seed, steps, None if method is None else method.value)
-    write_results(result, out, render=not no_render)
+    write_results(result, out, render=not no_render, view=view)
     say(summary_line(result.metrics))
-    say(f"results in {out}/")
+    say(f"results in {out}/" + (f" (replay: {out / 'view.html'})" if view else ""))
 
 
 @app.command()

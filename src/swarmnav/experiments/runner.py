@@ -1,8 +1,8 @@
 """Writing a run's results: the world runs it (``swarmnav.world``), this module writes it.
 
 Outputs of ``write_results`` in the output folder: ``metrics.json``, ``trajectory.npz``,
-``scenario.yaml`` (fully resolved: running it again gives the same run), ``snapshots.png`` and
-``animation.gif`` (each written atomically).
+``scenario.yaml`` (fully resolved: running it again gives the same run), ``snapshots.png``,
+``animation.gif`` and ``view.html``, the interactive replay (each written atomically).
 """
 
 from __future__ import annotations
@@ -19,21 +19,27 @@ __all__ = ["RunResult", "run_scenario", "write_results"]
 
 #: Every file of a run's result set, ``metrics.json`` last.
 RESULT_FILES = ("trajectory.npz", "scenario.yaml", "snapshots.png", "animation.gif",
-                "metrics.json")  # fmt: skip
+                "view.html", "metrics.json")  # fmt: skip
 
 
-def write_results(result: RunResult, out: Path, render: bool = True) -> list[Path]:
+def write_results(
+    result: RunResult, out: Path, render: bool = True, view: bool = False
+) -> list[Path]:
     """Write a run's files into ``out``; returns the paths written.
 
-    Each file is written atomically, and ``metrics.json`` last, after the previous one is
-    removed: a folder with a ``metrics.json`` holds one run's complete set. A file of the set
-    that this run does not write (``animation.gif`` without ``render``) is removed, so no file
-    of an earlier run stays beside the new ones.
+    ``render``: the GIF (``animation.gif``); ``view``: the interactive replay (``view.html``,
+    ``swarmnav.viz.viewer``). Each file is written atomically, and ``metrics.json`` last, after
+    the previous one is removed: a folder with a ``metrics.json`` holds one run's complete set.
+    A file of the set that this run does not write (``animation.gif`` without ``render``,
+    ``view.html`` without ``view``) is removed, so no file of an earlier run stays beside the
+    new ones.
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").unlink(missing_ok=True)
     if not render:
         (out / "animation.gif").unlink(missing_ok=True)
+    if not view:
+        (out / "view.html").unlink(missing_ok=True)
     from swarmnav.viz.figures import save_animation, save_snapshots
 
     rec = dict(result.recording)
@@ -51,5 +57,10 @@ def write_results(result: RunResult, out: Path, render: bool = True) -> list[Pat
         written.append(
             save_animation(result.recording, result.scenario, out / "animation.gif", obstacles=obs)
         )
+    if view:
+        from swarmnav.viz.viewer import Run, write_viewer
+
+        replay = Run(rec, result.metrics, result.scenario, str(out))
+        written.append(write_viewer(replay, out / "view.html"))
     atomic_write_json(out / "metrics.json", result.metrics)
     return [out / "metrics.json", *written]
