@@ -18,8 +18,13 @@ def paper(
     workers: Annotated[
         int | None, typer.Option(help="Processes for the sweep (default: cores).", min=1)
     ] = None,
+    views: Annotated[
+        bool, typer.Option("--views/--no-views", help="Each run's replay (view.html), linked.")
+    ] = True,
+    gifs: Annotated[bool, typer.Option("--gifs", help="Also each run's animation.gif.")] = False,
 ) -> None:
-    """Run every experiment of the paper; write DIR/report.html (resumable)."""
+    """Run every experiment of the paper; write DIR/report.html (resumable), which links each
+    run's interactive replay."""
     from swarmnav.experiments.paper import run_paper
 
     out = check_out_dir(out_dir)
@@ -40,6 +45,8 @@ def paper(
                 workers=workers,
                 log=lambda msg: err.print(msg, markup=False),
                 progress=progress,
+                views=views,
+                gifs=gifs,
             )
         except ScenarioError as exc:
             fail(str(exc))
@@ -51,4 +58,4 @@ def demo(
     out_dir: Annotated[str, typer.Option("--out", help="Output folder.")] = "results",
 ) -> None:
     """The main job on bundled defaults: ``swarmnav paper --quick``."""
-    paper(out_dir, quick=True, workers=None)
+    paper(out_dir, quick=True, workers=None, views=True, gifs=False)

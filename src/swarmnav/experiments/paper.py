@@ -7,6 +7,7 @@ and sets the paper's claim beside the value measured here. The scalability sweep
 
 from __future__ import annotations
 
+import contextvars
 import html
 import itertools
 import math
@@ -32,6 +33,15 @@ class Section:
     figures: list[tuple[str, str]] = field(default_factory=list)  # (file, caption)
     claims: list[tuple[str, str, str]] = field(default_factory=list)  # (claim, paper, measured)
     notes: list[str] = field(default_factory=list)
+    views: list[Path] = field(default_factory=list)  # run folders with a replay (view.html)
+
+
+#: What ``_run`` writes beside each run's results while ``run_paper`` runs: the GIF
+#: (``animation.gif``, only with ``gifs``) and the replay (``view.html``, unless ``views`` is
+#: off); and the run folders it wrote, for the report's links.
+_OPTIONS: contextvars.ContextVar[dict[str, Any] | None] = contextvars.ContextVar(
+    "paper_options", default=None
+)
 
 
 def _pct(x: float | None) -> str:
@@ -41,9 +51,14 @@ def _pct(x: float | None) -> str:
 
 
 def _run(name: str, out: Path, method: str | None = None, render: bool = False) -> RunResult:
+    """Run a bundled scenario and write its results in ``out``; ``render``: the section would
+    show its GIF (written only with ``run_paper(gifs=True)``)."""
     sc, _ = load_scenario(bundled_path(name))  # the bundled one, whatever the working folder holds
     res = run_scenario(sc.with_overrides(method=method))
-    write_results(res, out, render=render)
+    options = _OPTIONS.get() or {"gifs": False, "views": True, "written": None}
+    write_results(res, out, render=render and options["gifs"], view=options["views"])
+    if options["views"] and options["written"] is not None:
+        options["written"].append(out)
     return res
 
 
@@ -437,6 +452,11 @@ def render_html(sections: list[Section], quick: bool, wall: float) -> str:
             parts.append("</table>")
         for n in s.notes:
             parts.append(f"<p>{e(n)}</p>")
+        if s.views:
+            links = " · ".join(
+                f"<a href='{e(v)}/view.html'>{e(v)}</a>" for v in (p.as_posix() for p in s.views)
+            )
+            parts.append(f"<p class='views'>Interactive replays (swarmnav view): {links}</p>")
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -447,8 +467,13 @@ def run_paper(
     workers: int | None = None,
     log: Callable[[str], None] = print,
     progress: Callable | None = None,
+    views: bool = True,
+    gifs: bool = False,
 ) -> Path:
-    """Run every experiment; write ``out/report.html`` (and ``out/report.json``)."""
+    """Run every experiment; write ``out/report.html`` (and ``out/report.json``).
+
+    ``views``: write each run's interactive replay (``view.html``) and link it from the
+    report; ``gifs``: write the GIFs (``animation.gif``) of the runs that show one."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     steps: list[tuple[str, Callable[[], Section]]] = [
@@ -498,7 +523,14 @@ def run_paper(
     sections = []
     for label, make in steps:
         t = time.perf_counter()
-        sections.append(make())
+        written: list[Path] = []
+        token = _OPTIONS.set({"gifs": gifs, "views": views, "written": written})
+        try:
+            section = make()
+        finally:
+            _OPTIONS.reset(token)
+        section.views += [p.relative_to(out) if p.is_relative_to(out) else p for p in written]
+        sections.append(section)
         log(f"{label}: done in {time.perf_counter() - t:.0f} s")
     wall = time.perf_counter() - t0
     report = out / "report.html"
