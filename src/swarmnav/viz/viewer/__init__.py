@@ -224,14 +224,18 @@ def _paths(scenario: Scenario, metrics: dict[str, Any]) -> list[dict[str, Any]]:
     out = []
     for g in scenario.groups:
         waypoints = [list(map(float, w)) for w in g.path()]
+        if waypoints[0] != [float(v) for v in g.ellipse]:  # the way from the start, too
+            waypoints.insert(0, [float(v) for v in g.ellipse])
         planned = plans.get(g.name, {}).get("path") if isinstance(plans.get(g.name), dict) else None
         out.append({"waypoints": waypoints, "planned": planned or []})
     return out
 
 
-def _extent(rec: dict[str, np.ndarray], scenario: Scenario, map_data: dict | None) -> list[float]:
-    """``[xmin, ymin, xmax, ymax]`` holding the robots, the ellipses, the goal regions and the
-    map, with a margin."""
+def _extent(
+    rec: dict[str, np.ndarray], scenario: Scenario, map_data: dict | None, paths: list[dict]
+) -> list[float]:
+    """``[xmin, ymin, xmax, ymax]`` holding the robots, the ellipses, the goal regions, the
+    paths and the map, with a margin."""
     pos, par = rec["positions"].reshape(-1, 2), rec["params"].reshape(-1, 5)
     goals = goal_regions(scenario)
     r = float(rec["radius"].max()) if rec["radius"].size else 0.0
@@ -241,6 +245,11 @@ def _extent(rec: dict[str, np.ndarray], scenario: Scenario, map_data: dict | Non
         boxes.append(np.column_stack((e[:, :2] - reach, e[:, :2] + reach)))
     if map_data is not None and map_data["kind"] == "grid":
         boxes.append(np.array([map_data["bounds"]], dtype=float))
+    for path in paths:
+        for key in ("waypoints", "planned"):
+            if path[key]:
+                xy = np.asarray(path[key], dtype=float)[:, :2]
+                boxes.append(np.column_stack((xy, xy)))
     for poly in (map_data or {}).get("polygons", []):
         xy = np.asarray(poly, dtype=float)
         boxes.append(np.concatenate((xy.min(axis=0), xy.max(axis=0)))[None])
@@ -276,6 +285,7 @@ def viewer_data(run: Run) -> tuple[dict[str, Any], dict[str, str]]:
     if any(differential) and headings is not None:
         blobs["headings"] = _b64(quantise_headings(headings), "u1")
     map_data = _map_data(sc, run.source)
+    paths = _paths(sc, run.metrics)
     series = {k.removeprefix("series_"): _finite(np.asarray(v, dtype=float).tolist())
               for k, v in rec.items() if k.startswith("series_")}  # fmt: skip
     dt = float(sc.simulation.dt)
@@ -300,9 +310,9 @@ def viewer_data(run: Run) -> tuple[dict[str, Any], dict[str, str]]:
             for k, g in enumerate(sc.groups)
         ],
         "goals": goal_regions(sc).tolist(),
-        "paths": _paths(sc, run.metrics),
+        "paths": paths,
         "map": map_data,
-        "extent": _extent(rec, sc, map_data),
+        "extent": _extent(rec, sc, map_data, paths),
         "series": series,
         "summary": {k: _finite(run.metrics[k]) for k in SUMMARY if k in run.metrics},
         "headings": "headings" in blobs,
@@ -326,8 +336,9 @@ def _asset(name: str) -> str:
 
 
 def _script_json(data: Any) -> str:
-    # Inside <script>, "</" could end the element: JSON allows "<\/" for it.
-    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    # Inside <script>, "</script" would end the element and "<!--" change how it is read:
+    # JSON's "\u003c" for every "<" leaves no markup in it.
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
 
 
 def viewer_html(run: Run, title: str | None = None) -> str:
