@@ -83,7 +83,10 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise RunFolderError(path, "not a .npz file (written by swarmnav run)")
     try:
         with np.load(path, allow_pickle=False) as data:
-            rec = {k: np.asarray(data[k]) for k in data.files}
+            # Only what the page shows (velocities, the largest array, are left unread).
+            wanted = [k for k in data.files
+                      if k in NEEDED or k == "headings" or k.startswith("series_")]  # fmt: skip
+            rec = {k: np.asarray(data[k]) for k in wanted}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise RunFolderError(path, f"not a readable .npz file ({exc})") from None
     missing = [k for k in NEEDED if k not in rec]

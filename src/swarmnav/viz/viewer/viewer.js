@@ -14,6 +14,14 @@
 
   const $ = (id) => document.getElementById(id);
 
+  /** A metric as text: numbers to four significant digits, text as it is. */
+  function shown(value) {
+    if (typeof value === "number" && !Number.isInteger(value)) {
+      return String(Number(value.toPrecision(4)));
+    }
+    return typeof value === "string" ? value : JSON.stringify(value);
+  }
+
   function start() {
     const run = sn.loadRun();
     const meta = run.meta;
@@ -41,7 +49,7 @@
       "<br>" +
       chart.legendHtml();
     $("sn-summary").innerHTML = Object.entries(meta.summary)
-      .map(([k, v]) => `<tr><td>${sn.escape(k)}</td><td>${sn.escape(JSON.stringify(v))}</td></tr>`)
+      .map(([k, v]) => `<tr><td>${sn.escape(k)}</td><td>${sn.escape(shown(v))}</td></tr>`)
       .join("");
 
     function snap(frame) {
