@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= results
 
-.PHONY: install demo test acceptance docs lint format bench clean
+.PHONY: install demo test acceptance docs lint lint-js format bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +39,11 @@ docs: install
 lint: install
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
+
+# The viewer's scripts (src/swarmnav/viz/viewer/*.js) by ESLint, from the npm registry with
+# npx: not in `make test`, which needs no Node.js (it checks their syntax with node if present).
+lint-js:
+	cd src/swarmnav/viz/viewer && npx --yes eslint@9.39.5 -c eslint.config.mjs *.js
 
 format: install
 	$(BIN)/ruff format src tests examples

@@ -217,7 +217,8 @@ def test_the_paper_report_links_each_runs_replay():
 def test_the_viewers_files_are_package_data():
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = data["tool"]["setuptools"]["package-data"]["swarmnav"]
-    assets = [p for p in VIEWER.iterdir() if p.suffix != ".py" and p.is_file()]
+    # Every file the page is made of (not the module, nor ESLint's configuration).
+    assets = [p for p in VIEWER.iterdir() if p.suffix in (".js", ".css", ".html")]
     assert {p.name for p in assets} >= {*SCRIPTS, "viewer.css", "viewer.html"}
     for p in assets:
         rel = p.relative_to(ROOT / "src" / "swarmnav").as_posix()
