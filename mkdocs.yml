@@ -47,6 +47,7 @@ nav:
       - ROS 2: tutorials/ros2.md
   - Using it:
       - Command line: cli.md
+      - The replay in the browser: viewer.md
       - Scenario file: scenario.md
       - Python API: api.md
       - Robot models, noise and sensing: robots.md
