@@ -1,4 +1,5 @@
-"""``swarmnav view``: a run as an interactive replay, one self-contained HTML file."""
+"""``swarmnav view``: a run as an interactive replay, one self-contained HTML file; ``swarmnav
+export``: the same run as a ROS 2 bag in MCAP."""
 
 from __future__ import annotations
 
@@ -48,3 +49,36 @@ def view(
     say(f"replay in {out} ({out.stat().st_size / 1e6:.1f} MB)")
     if open_:
         open_in_browser(out)
+
+
+@app.command()
+def export(
+    run_dir: Annotated[str, typer.Argument(help="A run folder (written by swarmnav run).")],
+    mcap_file: Annotated[
+        str, typer.Option("--mcap", help="The ROS 2 bag to write, in MCAP (FILE.mcap).")
+    ],
+) -> None:
+    """Write a run as a ROS 2 bag in MCAP (robots, ellipses, paths, map), for Foxglove,
+    Lichtblick, Rerun or ros2 bag."""
+    from swarmnav.viz.viewer import RunFolderError, check_run_folder, load_run
+
+    if not run_dir.strip():
+        fail("RUN_DIR: give a run folder, not an empty name")
+    try:
+        folder = check_run_folder(run_dir)
+    except RunFolderError as exc:
+        fail(f"RUN_DIR: {exc}")
+    out = check_out_file(mcap_file, "--mcap")
+    import importlib.util
+
+    if importlib.util.find_spec("mcap") is None:  # pragma: no cover - without the mcap extra
+        fail("--mcap: needs the mcap package: pip install 'swarmnav[mcap]'")
+    from swarmnav.viz.bag import write_bag
+
+    try:
+        run = load_run(folder)
+    except RunFolderError as exc:
+        fail(f"RUN_DIR: {exc}")
+    counts = write_bag(run, out)
+    listed = ", ".join(f"{topic} {n}" for topic, n in counts.items())
+    say(f"bag in {out} ({out.stat().st_size / 1e6:.1f} MB; messages: {listed})")

@@ -222,7 +222,9 @@ def _map_data(scenario: Scenario, source: str) -> dict[str, Any] | None:
             "cells": list(grid.shape)}  # fmt: skip
 
 
-def _paths(scenario: Scenario, metrics: dict[str, Any]) -> list[dict[str, Any]]:
+def paths_of(scenario: Scenario, metrics: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each group's ``waypoints`` (its start first) and the configurations its planner
+    returned (``planned``: ``metrics.json``'s ``plans``, empty where it was not planned)."""
     plans = metrics.get("plans") if isinstance(metrics.get("plans"), dict) else {}
     out = []
     for g in scenario.groups:
@@ -288,7 +290,7 @@ def viewer_data(run: Run) -> tuple[dict[str, Any], dict[str, str]]:
     if any(differential) and headings is not None:
         blobs["headings"] = _b64(quantise_headings(headings), "u1")
     map_data = _map_data(sc, run.source)
-    paths = _paths(sc, run.metrics)
+    paths = paths_of(sc, run.metrics)
     series = {k.removeprefix("series_"): _finite(np.asarray(v, dtype=float).tolist())
               for k, v in rec.items() if k.startswith("series_")}  # fmt: skip
     dt = float(sc.simulation.dt)
