@@ -462,3 +462,22 @@ def test_a_group_waiting_for_another_is_not_moved_on():
     tr.resolve(0)
     assert tr.mode[1] == WAITING and tr.stats.yields == 0
     assert np.array_equal(c.waypoints[1, : c.n_waypoints[1]], before)
+
+
+def test_a_run_no_order_is_found_for_runs_as_with_the_schedule_off():
+    """Corridor swap, seed 1: no order of its paths, even with detours. Looking for one
+    draws refuges and plans, but the rules' own random streams are put back: the run is the
+    run without the schedule, bit for bit."""
+    runs = []
+    for schedule in (True, False):
+        data = _unscheduled("corridor-swap", max_steps=3000, seed=1).model_dump(mode="json")
+        data["traffic"]["schedule"] = schedule
+        world = sn.make(Scenario.model_validate(data))
+        if schedule:
+            assert world.traffic.schedule is None and world.traffic._plans == 0
+        runs.append(world.run())
+    a, b = runs
+    assert a.metrics["scheduled"] is False
+    for key in a.recording:
+        np.testing.assert_array_equal(a.recording[key], b.recording[key])
+    assert a.metrics["deadlocks_detected"] == b.metrics["deadlocks_detected"]
