@@ -228,7 +228,7 @@ def test_a_retreat_out_of_the_way_stops_at_the_first_place_clear_of_the_others_p
 
 def _unscheduled(name: str, **simulation) -> Scenario:
     """A bundled scenario with its paths not ordered in time: the reactive rules alone."""
-    data = sn.make(name).scenario.model_dump(mode="json")
+    data = sn.scenario.load_scenario(name)[0].model_dump(mode="json")
     data["traffic"]["schedule"] = False
     data["simulation"].update(simulation)
     return Scenario.model_validate(data)

@@ -65,9 +65,16 @@ def test_compiled_stretches_of_steps_equal_steps_from_python(name, method, steps
     # world.run() makes whole stretches of steps and their observers in compiled code; with
     # compiled off, every step and its observers (NumPy) are made from Python. Same bits.
     over = {"max_steps": steps} if steps else {}
+    scenario, _ = load_scenario(name)
+    if name == "crossroads":
+        # No order of its paths exists: looking for one (its detours' plans) is time spent
+        # on what this test does not look at; the corridor swap's holds are its schedule's.
+        scenario = scenario.model_copy(
+            update={"traffic": scenario.traffic.model_copy(update={"schedule": False})}
+        )
     runs = []
     for compiled in (True, False):
-        world = swarmnav.make(name, method=method, **over)
+        world = swarmnav.make(scenario, method=method, **over)
         world.compiled = compiled
         runs.append(world.run())
     a, b = runs
