@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= results
 
-.PHONY: install demo test acceptance docs lint lint-js format bench clean
+.PHONY: install demo test acceptance docs lint lint-js format bench bench-view clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,8 +23,8 @@ demo: install
 
 # The tests on every core (pytest-xdist): most are independent runs of seconds each.
 test: install
-	$(BIN)/ruff check src tests examples
-	$(BIN)/ruff format --check src tests examples
+	$(BIN)/ruff check src tests examples benchmarks
+	$(BIN)/ruff format --check src tests examples benchmarks
 	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 # The acceptance runs (the issues' long runs, the paper's quick report, the bridge driving
@@ -37,8 +37,8 @@ docs: install
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
 
 lint: install
-	$(BIN)/ruff check src tests examples
-	$(BIN)/ruff format --check src tests examples
+	$(BIN)/ruff check src tests examples benchmarks
+	$(BIN)/ruff format --check src tests examples benchmarks
 
 # The viewer's scripts (src/swarmnav/viz/viewer/*.js) by ESLint, from the npm registry with
 # npx: not in `make test`, which needs no Node.js (it checks their syntax with node if present).
@@ -51,6 +51,10 @@ format: install
 
 bench: install
 	$(BIN)/swarmnav bench
+
+# The replay's figures in headless Chromium (size per robot-frame, draw time, frame rate).
+bench-view: install
+	$(BIN)/python benchmarks/view_replay.py
 
 clean:
 	rm -rf $(VENV) $(OUT) site build *.egg-info src/*.egg-info

@@ -1,18 +1,15 @@
-"""The replay's acceptance runs (issue: see the viewer in docs/viewer.md): the bundled
-``warehouse`` and ``epuck-4groups`` runs and a short 10^5-robot run, each made, written as a
-page and opened in headless Chromium. Minutes, not in ``make test`` (``make acceptance``).
+"""The replay's acceptance runs (docs/viewer.md): the bundled ``warehouse`` and
+``epuck-4groups`` runs and a short 10^5-robot run, each made, written as a page and opened in
+headless Chromium. Minutes, not in ``make test`` (``make acceptance``).
 
-It prints the figures docs/viewer.md and the README quote: the page's bytes per robot-frame,
-the time to draw a frame, and the frames per second reached playing at 16x. It asserts what
-does not depend on the machine's load (the page loads cleanly, the size per robot-frame) and
-only records the times.
+It asserts what does not depend on the machine's load: each page loads and draws with no
+console error, and a large page is its frames' base64 and little else. The times (drawing a
+frame, playing at 16x) are figures, printed by ``make bench-view``
+(``benchmarks/view_replay.py``), not asserted.
 """
 
-import json
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytestmark = pytest.mark.acceptance
@@ -39,76 +36,34 @@ def _run(folder: Path, name: str, n_robots: int | None = None, **overrides) -> P
     return folder
 
 
-MEASURE = """async () => {
-  const v = window.swarmnavViewer;
-  v.fit();
-  // Drawing alone: every frame once, synchronously.
-  const t0 = performance.now();
-  for (let f = 0; f < v.run.frames; f++) { v.state.frame = f; v.drawNow(); }
-  const drawMs = (performance.now() - t0) / v.run.frames;
-  // Playing at 16x, from the start again whenever it ends, for 3 s: the frames drawn per
-  // second, each on one of the browser's animation frames.
-  document.getElementById('sn-speed').value = '16';
-  document.getElementById('sn-speed').dispatchEvent(new Event('change'));
-  const c0 = v.drawn.count, p0 = performance.now();
-  while (performance.now() - p0 < 3000) {
-    v.setFrame(0);
-    v.play();
-    await new Promise(r => { const wait = () => v.state.playing ? setTimeout(wait, 5) : r();
-                             wait(); });
-  }
-  const seconds = (performance.now() - p0) / 1000;
-  return {drawMs: drawMs, playedFps: (v.drawn.count - c0) / seconds, frames: v.run.frames};
-}"""
-
-
 def test_replays_of_the_bundled_runs_and_of_a_large_one(tmp_path):
     from playwright.sync_api import sync_playwright
 
     folders = {
         "warehouse": _run(tmp_path / "warehouse", "warehouse", max_steps=600),
         "epuck-4groups": _run(tmp_path / "epuck", "epuck-4groups", max_steps=600),
-        "100k": _run(
-            tmp_path / "big",
-            "deviation-2groups",
-            BIG["robots"],
-            max_steps=BIG["max_steps"],
-            record_stride=BIG["record_stride"],
-            stop_on_completion=False,
-        ),
-    }
-    figures = {}
+        "100k": _run(tmp_path / "big", "deviation-2groups", BIG["robots"],
+                     max_steps=BIG["max_steps"], record_stride=BIG["record_stride"],
+                     stop_on_completion=False),
+    }  # fmt: skip
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         for name, folder in folders.items():
-            t = time.perf_counter()
             run = load_run(folder)
             page_file = write_viewer(run, folder / "view.html")
-            write_s = time.perf_counter() - t
             n_frames, n = run.recording["positions"].shape[:2]
             problems: list[str] = []
             page = browser.new_page(viewport={"width": 1280, "height": 720})
             page.on("console", lambda m, p=problems: m.type == "error" and p.append(m.text))
             page.on("pageerror", lambda e, p=problems: p.append(str(e)))
-            t = time.perf_counter()
             page.goto(page_file.resolve().as_uri(), timeout=300_000)
             page.wait_for_function("window.swarmnavViewer && window.swarmnavViewer.drawn.count",
                                    timeout=300_000)  # fmt: skip
-            load_s = time.perf_counter() - t
-            measured = page.evaluate(MEASURE)
+            assert page.evaluate("window.swarmnavViewer.run.frames") == n_frames
             page.close()
             assert problems == [], (name, problems)
-            size = page_file.stat().st_size
-            blob = 4 * n * n_frames  # the positions: two uint16 a robot-frame
-            figures[name] = {
-                "robots": int(n), "frames": int(n_frames), "file_mb": round(size / 1e6, 2),
-                "bytes_per_robot_frame": round(size / (n * n_frames), 2),
-                "write_s": round(write_s, 2), "load_s": round(load_s, 2),
-                "draw_ms": round(measured["drawMs"], 2),
-                "playing_fps": round(measured["playedFps"], 1),
-            }  # fmt: skip
             if name == "100k":  # the frames are nearly all of it, in base64
+                blob = 4 * n * n_frames  # the positions: two uint16 a robot-frame
+                size = page_file.stat().st_size
                 assert blob * 4 / 3 <= size <= blob * 4 / 3 * 1.02
         browser.close()
-    print(json.dumps(figures, indent=2))
-    assert np.isfinite([f["draw_ms"] for f in figures.values()]).all()
