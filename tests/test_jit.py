@@ -5,6 +5,7 @@ compiled again, never loaded as it was."""
 import importlib
 import shutil
 
+import pytest
 from numba.core.caching import NullCache
 from numba.core.registry import CPUDispatcher
 
@@ -207,3 +208,69 @@ def test_processes_needing_one_kernel_at_once_compile_it_once(tmp_path):
     # numba alone compiles it in both (the reference, so the test can see the difference).
     assert _compiles_at_once(tmp_path / "locked", locked=True) == 1
     assert _compiles_at_once(tmp_path / "plain", locked=False) == 2
+
+
+def _compiled_call_graph() -> tuple[dict, dict]:
+    """Every swarmnav kernel by name, and for each the kernels its source calls by name."""
+    import pkgutil
+    import types
+
+    import swarmnav
+
+    def codes(co):
+        yield co
+        for c in co.co_consts:
+            if isinstance(c, types.CodeType):
+                yield from codes(c)
+
+    kernels: dict[str, CPUDispatcher] = {}
+    for info in pkgutil.walk_packages(swarmnav.__path__, "swarmnav."):
+        if info.name.endswith("__main__") or ".ros2" in info.name or ".envs" in info.name:
+            continue  # the CLI's entry point; optional extras with no kernels of their own
+        mod = importlib.import_module(info.name)
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__.startswith("swarmnav."):
+                kernels[f"{obj.py_func.__module__}.{obj.py_func.__qualname__}"] = obj
+    calls: dict[str, set[str]] = {}
+    for key, d in kernels.items():
+        glob = d.py_func.__globals__
+        calls[key] = {
+            f"{v.py_func.__module__}.{v.py_func.__qualname__}"
+            for co in codes(d.py_func.__code__)
+            for n in co.co_names
+            if isinstance(v := glob.get(n), CPUDispatcher)
+        }
+    return kernels, calls
+
+
+def test_no_compiled_caller_reaches_a_parallel_kernel_through_another():
+    # A cached kernel whose callee calls a parallel kernel, compiled in a process that loaded
+    # that callee from the cache, crashed once loaded itself (run_steps over the contact pass,
+    # after a `swarmnav bench --robots`). A kernel that calls a parallel one is Python's alone.
+    kernels, calls = _compiled_call_graph()
+    assert "swarmnav.sim.kernels.run_steps" in kernels and len(kernels) > 100
+    parallel = {k for k, d in kernels.items() if d.targetoptions.get("parallel")}
+    assert "swarmnav.sim.physics._sweep_parallel" in parallel
+    callers_of_parallel = {k for k, c in calls.items() if c & parallel and k not in parallel}
+    assert "swarmnav.sim.physics.resolve_listed" in callers_of_parallel  # the graph sees calls
+    called_from_compiled = {k for c in calls.values() for k in c}
+    assert callers_of_parallel & called_from_compiled == set()
+
+
+@pytest.mark.acceptance
+def test_a_scenario_after_a_throughput_bench_loads_from_the_cache(tmp_path):
+    # The sequence that crashed before the contact pass had a serial twin: a throughput bench
+    # caches the contact pass, a scenario then compiles run_steps over it from the cache, and
+    # the next scenario run loads that run_steps (exit 139). Three fresh processes, one cache.
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    scenario = [sys.executable, "-m", "swarmnav.experiments.bench", "--scenario",
+                "deviation-2groups", "coordinated"]  # fmt: skip
+    robots = [sys.executable, "-m", "swarmnav.cli", "bench", "--robots", "10000", "--steps", "40"]
+    for cmd in (robots, scenario, scenario):
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900,
+                           check=False)  # fmt: skip
+        assert r.returncode == 0, (cmd, r.returncode, r.stderr[-1500:])

@@ -208,16 +208,17 @@ def parallel_kernel(func: Callable[..., Any]) -> Any:
     return numba.njit(parallel=True, **OPTIONS)(func)
 
 
-def serial_kernel(func: Callable[..., Any]) -> Any:
+def serial_kernel(func: Callable[..., Any], callees: dict[str, Any] | None = None) -> Any:
     """The serial twin of a parallel kernel: the same source compiled without threads.
 
     The function is copied under another qualified name so that numba's on-disk cache keeps
-    the two compilations apart.
+    the two compilations apart. ``callees`` rebinds global names for the twin alone (a parallel
+    kernel it calls, say, to that kernel's own serial twin).
     """
+    glob = func.__globals__ if callees is None else {**func.__globals__, **callees}
     twin = types.FunctionType(
-        func.__code__, func.__globals__, func.__name__ + "_serial", func.__defaults__,
-        func.__closure__,
-    )  # fmt: skip
+        func.__code__, glob, func.__name__ + "_serial", func.__defaults__, func.__closure__
+    )
     twin.__qualname__ = func.__qualname__ + "_serial"
     twin.__module__ = func.__module__
     twin.__doc__ = func.__doc__

@@ -30,7 +30,7 @@ from swarmnav.geometry.cells import (
     grid_for,
 )
 from swarmnav.sim.observers import COMPLETE, UNDECIDED, observe_step
-from swarmnav.sim.physics import resolve_listed
+from swarmnav.sim.physics import resolve_listed_serial
 from swarmnav.sim.watch import quiet_step
 
 
@@ -289,7 +289,7 @@ def run_steps(
             flagged = moved <= d_bound
             stale = 2.0 * (r_max + far) > size * (1.0 - 1e-9)
             if stale or not flagged or nflag > 0:
-                contacts, left, rebinned = resolve_listed(
+                contacts, left, rebinned = resolve_listed_serial(
                     pos, vel, rad, ids, order, yes, start, cell, nx, ny, size, flag, flagged,
                     r_max, far, sweeps, cell, lst2, dpos, dvel, hit, no,
                 )  # fmt: skip

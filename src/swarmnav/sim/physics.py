@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-from swarmnav._jit import parallel_kernel, serial_kernel
+from swarmnav._jit import kernel, parallel_kernel, serial_kernel
 from swarmnav.control.robot_kernels import limited_velocity
 from swarmnav.geometry.cells import CellList, cell_index, counting_sort, grid_for, neighbourhood
 
@@ -122,7 +122,6 @@ def _sweep_slot(
     return m
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _sweep_parallel(
     lst, nl, positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, fix,
     dpos, dvel, hit, ccount, chunk,
@@ -137,11 +136,13 @@ def _sweep_parallel(
         ccount[c] = m
 
 
+_sweep_parallel_serial = serial_kernel(_sweep_parallel)
+_sweep_parallel = parallel_kernel(_sweep_parallel)
+
 #: Below this many robots to visit, a sweep runs on one thread (no parallel region to pay).
 PARALLEL_SWEEP_MIN = 4096
 
 
-@numba.njit(cache=True, error_model="numpy")
 def resolve_listed(
     positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
     flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit, parallel,
@@ -279,6 +280,14 @@ def _box(positions):  # pragma: no cover - compiled
         y0 = min(y0, positions[i, 1])
         y1 = max(y1, positions[i, 1])
     return x0, y0, x1, y1
+
+
+# Compiled callers (``sim.kernels.run_steps``) take the twin whose sweep of many robots is
+# ``_sweep_parallel``'s serial twin: a cached kernel that calls a parallel one, compiled in a
+# process that loaded its callees from the cache, crashes once loaded itself. Python callers
+# take ``resolve_listed``, whose sweeps of many robots run on threads if ``parallel``.
+resolve_listed_serial = serial_kernel(resolve_listed, {"_sweep_parallel": _sweep_parallel_serial})
+resolve_listed = kernel(resolve_listed)
 
 
 def resolve_contacts(
