@@ -1,7 +1,24 @@
-"""Straight motions in the ellipse's space, checked state by state at a resolution.
+"""Straight motions in the ellipse's space, certified valid at every state along them.
 
-Shared by the planners and the path simplifier: the intermediate states of many motions go
-through the batched validity checker in a few big calls.
+Shared by the planners and the path simplifier: the states of many motions go through the
+batched validity checker in a few big calls.
+
+**The bound.** Along the straight motion ``a -> a + d`` (fraction ``f`` in [0, 1]), a point
+``c + R(theta) diag(s, t) u`` of the filled ellipse (``|u| <= 1``) moves, between fractions
+``f1`` and ``f2``, by at most ``L |f2 - f1|`` with
+``L = |(dx, dy)| + |dtheta| max(s, t) + max(|ds|, |dt|)`` (``max(s, t)`` over both ends): the
+centre moves by ``|f2 - f1| |(dx, dy)|``, turning the frame moves a point at most ``max(s, t)``
+from the centre by at most ``|f2 - f1| |dtheta|``, and changing the semi-axes moves it by at most
+``|f2 - f1| max(|ds|, |dt|)``. So every state within ``h`` of a state checked with the margin
+grown by ``L h`` keeps the margin.
+
+**The certificate.** A motion is cut into ``n = max(1, ceil(length / resolution))`` stretches,
+each checked at its middle state with the margin grown by ``L / (2 n)``; a stretch whose middle
+fails that test but keeps the plain margin is halved, each half checked in turn with half the
+growth, and so on. The motion is valid when every stretch is certified; invalid when a checked
+state breaks the plain margin, or when halving would check more than ``REFINE_FACTOR n +
+REFINE_EXTRA`` states beyond the first ``n`` (a motion that grazes the margin along its length;
+refused, never let through). Both ends are inside stretches: the motion certifies them too.
 """
 
 from __future__ import annotations
@@ -25,6 +42,11 @@ class OutOfTime(Exception):
 
 #: States per validity call when checking edges: bounds the temporary memory (~40 MB).
 CHUNK_STATES = 1 << 20
+#: A motion's halvings may check at most ``REFINE_FACTOR n + REFINE_EXTRA`` more states (its
+#: ``n`` first ones aside) before it is refused: enough to certify a motion that leaves a state
+#: on the margin's very edge (about two states a halving, 50 halvings), not to crawl along one.
+REFINE_FACTOR = 8
+REFINE_EXTRA = 100
 
 
 @nb.njit(cache=True)
@@ -63,6 +85,17 @@ def motion_states(
     return out, np.repeat(np.arange(len(a)), n - 1)
 
 
+def motion_rates(a: ArrayLike, d: ArrayLike) -> FloatArray:
+    """Per motion ``a -> a + d``, the bound ``L`` (module docstring): no point of the filled
+    ellipse moves more than ``L |f2 - f1|`` between fractions ``f1`` and ``f2`` of it."""
+    a = np.asarray(a, dtype=float).reshape(-1, 5)
+    d = np.asarray(d, dtype=float).reshape(-1, 5)
+    b = a + d
+    reach = np.max(np.abs(np.hstack((a[:, 3:], b[:, 3:]))), axis=1)
+    return (np.hypot(d[:, 0], d[:, 1]) + np.abs(d[:, 2]) * reach
+            + np.maximum(np.abs(d[:, 3]), np.abs(d[:, 4])))  # fmt: skip
+
+
 def check_motions(
     space: EllipseStateSpace,
     checker: ValidityChecker,
@@ -71,11 +104,16 @@ def check_motions(
     resolution: float,
     chunk_states: int = CHUNK_STATES,
     deadline: float | None = None,
+    sampled: bool = False,
 ) -> NDArray[np.bool_]:
-    """Which straight motions ``a[e] -> b[e]`` have every interior state valid at ``resolution``.
+    """Which straight motions ``a[e] -> b[e]`` keep the checker's margin at every state along
+    them, ends included (the certificate of the module docstring).
 
-    Endpoints are assumed valid. Motions are processed in groups of about ``chunk_states``
-    interior states, each group in one validity call. With a ``deadline`` (a
+    With ``sampled``, or for a checker without ``certify_motions`` (one of the caller's own),
+    the plain test of the states every ``resolution`` between the ends, which are assumed
+    valid: no certificate (for judgements such as which stretch of a path keeps a preferred
+    clearance, where a graze must not count as a breach). Motions go to the
+    checker in groups of about ``chunk_states`` stretches; with a ``deadline`` (a
     ``time.perf_counter()`` value), ``OutOfTime`` is raised between groups once it has passed.
     """
     a = np.ascontiguousarray(a, dtype=float).reshape(-1, 5)
@@ -86,8 +124,28 @@ def check_motions(
         return ok
     d, n = _steps(space, a, b, resolution)
     d = np.ascontiguousarray(d)
+    certify = getattr(checker, "certify_motions", None)
+    if certify is None or sampled:
+        return _check_sampled(checker, a, d, n, ok, chunk_states, deadline)
+    rate = motion_rates(a, d)
+    cap = REFINE_FACTOR * n + REFINE_EXTRA
+    cum = np.cumsum(n)
+    lo = 0
+    while lo < m:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise OutOfTime
+        base = cum[lo - 1] if lo else 0
+        hi = max(int(np.searchsorted(cum, base + chunk_states, side="right")), lo + 1)
+        ok[lo:hi] = certify(a[lo:hi], d[lo:hi], n[lo:hi], rate[lo:hi], cap[lo:hi])
+        lo = hi
+    return ok
+
+
+def _check_sampled(checker, a, d, n, ok, chunk_states, deadline) -> NDArray[np.bool_]:
+    """The interior states every ``resolution`` (``motion_states``), plain test."""
     per = n - 1
     cum = np.cumsum(per)
+    m = len(a)
     buf = np.empty((max(1, min(int(cum[-1]), chunk_states + int(per.max()))), 5))
     lo = 0
     while lo < m:
@@ -110,7 +168,8 @@ def check_motions(
 def path_is_valid(
     space: EllipseStateSpace, checker: ValidityChecker, configs: ArrayLike, resolution: float
 ) -> bool:
-    """Whether every waypoint and every state between waypoints (at ``resolution``) is valid."""
+    """Whether every waypoint is valid and every motion between waypoints is certified
+    (``check_motions``)."""
     c = np.asarray(configs, dtype=float).reshape(-1, 5)
     if not checker.is_valid(c).all():
         return False

@@ -164,11 +164,17 @@ class PathSimplifier:
         return self._deadline is not None and time.perf_counter() >= self._deadline
 
     def _motions_ok(
-        self, ck: ValidityChecker, a: FloatArray, b: FloatArray, owner: IntArray, n: int
+        self,
+        ck: ValidityChecker,
+        a: FloatArray,
+        b: FloatArray,
+        owner: IntArray,
+        n: int,
+        sampled: bool = False,
     ) -> BoolArray:
         ok = np.ones(n, dtype=bool)
         if len(a):
-            good = check_motions(self.space, ck, a, b, self.resolution)
+            good = check_motions(self.space, ck, a, b, self.resolution, sampled=sampled)
             ok[owner[~good]] = False
         return ok
 
@@ -186,7 +192,10 @@ class PathSimplifier:
         """
         assert self.prefer is not None
         vbad = ~self.prefer.is_valid(p)
-        sbad = ~check_motions(self.space, self.prefer, p[:-1], p[1:], self.resolution)
+        # Whether a stretch is clean is sampled, not certified: a path that grazes the
+        # preferred clearance keeps it, and must not lose it to a shortcut.
+        sbad = ~check_motions(self.space, self.prefer, p[:-1], p[1:], self.resolution,
+                              sampled=True)  # fmt: skip
         zero = np.zeros(1, dtype=np.int64)
         return np.concatenate((zero, np.cumsum(vbad))), np.concatenate((zero, np.cumsum(sbad)))
 
@@ -456,6 +465,7 @@ class PathSimplifier:
                 np.concatenate((p[a0[pa_m] + 1], pb[sel][pb_m])),
                 np.concatenate((loc[pa_m], loc[pb_m])),
                 c,
+                sampled=True,
             )
             ok &= self._states_ok(
                 self.prefer,

@@ -58,6 +58,67 @@ def _valid_grid(
         out[i] = config_clear_of_grid(c, i, p, prefix, clear, ox, oy, res)
 
 
+#: Stretches pending in one motion's certificate, at most (each halving adds one).
+_STACK = 64
+
+
+@nb.njit(cache=True, inline="always")
+def _clear(c, p, kind, verts, starts, boxes, prefix, clear, ox, oy, res):  # pragma: no cover
+    if kind == 0:
+        return config_clear_of_polygons(c, 0, p, verts, starts, boxes)
+    return config_clear_of_grid(c, 0, p, prefix, clear, ox, oy, res)
+
+
+@nb.njit(cache=True)
+def _certify(
+    a, d, n, rate, cap, p, kind, verts, starts, boxes, prefix, clear, ox, oy, res, ok
+):  # fmt: skip  # pragma: no cover - compiled
+    # planning.motion's certificate, motion by motion: each of the n stretches checked at its
+    # middle with the margin grown by rate * half-length, halved depth first while it keeps
+    # the plain margin; a motion stops at its first broken state.
+    c = np.empty((1, 5))
+    q = p.copy()
+    fs = np.empty(_STACK)
+    hs = np.empty(_STACK)
+    for e in range(a.shape[0]):
+        spent = 0
+        good = True
+        for k in range(n[e]):
+            fs[0] = (k + 0.5) / n[e]
+            hs[0] = 0.5 / n[e]
+            top = 1
+            while top > 0:
+                top -= 1
+                f = fs[top]
+                h = hs[top]
+                for j in range(5):
+                    c[0, j] = a[e, j] + f * d[e, j]
+                q[9] = p[9] + rate[e] * h
+                if _clear(c, q, kind, verts, starts, boxes, prefix, clear, ox, oy, res):
+                    continue
+                q[9] = p[9]
+                if not _clear(c, q, kind, verts, starts, boxes, prefix, clear, ox, oy, res):
+                    good = False
+                    break
+                spent += 2
+                if spent > cap[e] or top + 2 > _STACK:
+                    good = False
+                    break
+                h *= 0.5
+                fs[top] = f + h
+                hs[top] = h
+                fs[top + 1] = f - h
+                hs[top + 1] = h
+                top += 2
+            if not good:
+                break
+        ok[e] = good
+
+
+_NO_VERTS, _NO_STARTS, _NO_BOXES = np.zeros((0, 2)), np.zeros(1, dtype=np.int64), np.zeros((0, 4))
+_NO_PREFIX, _NO_CLEAR = np.zeros((1, 1), dtype=np.int32), np.zeros((1, 1))
+
+
 class _BaseChecker:
     """Shape bounds, then the whole ellipse inside the world, then the obstacle test.
 
@@ -95,6 +156,26 @@ class _BaseChecker:
         if c.shape[0]:
             self._kernel(c, out)
         return out
+
+    def certify_motions(
+        self, a: ArrayLike, d: ArrayLike, n: ArrayLike, rate: ArrayLike, cap: ArrayLike
+    ) -> BoolArray:
+        """Which straight motions ``a[e] -> a[e] + d[e]`` keep the margin all along, by
+        ``planning.motion``'s certificate: ``n[e]`` stretches, ``rate[e]`` its bound ``L``,
+        ``cap[e]`` the most states its halvings may add."""
+        a = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 5)
+        d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1, 5)
+        n = np.ascontiguousarray(n, dtype=np.int64)
+        rate = np.ascontiguousarray(rate, dtype=np.float64)
+        cap = np.ascontiguousarray(cap, dtype=np.int64)
+        ok = np.empty(a.shape[0], dtype=np.bool_)
+        if a.shape[0]:
+            _certify(a, d, n, rate, cap, self._params, *self._obstacle_arrays(), ok)
+        return ok
+
+    def _obstacle_arrays(self) -> tuple:
+        # (kind, verts, starts, boxes, prefix, clear, ox, oy, res) for _certify
+        raise NotImplementedError
 
     def is_valid_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         """The same test for one configuration, without arrays (a few microseconds a call).
@@ -144,6 +225,10 @@ class PolygonValidityChecker(_BaseChecker):
         p = self._polys
         _valid_polygons(configs, self._params, p.verts, p.starts, p.boxes, out)
 
+    def _obstacle_arrays(self) -> tuple:
+        p = self._polys
+        return 0, p.verts, p.starts, p.boxes, _NO_PREFIX, _NO_CLEAR, 0.0, 0.0, 1.0
+
     def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         p = self._polys
         m = self.margin
@@ -169,6 +254,12 @@ class GridValidityChecker(_BaseChecker):
         g = self.map
         ox, oy = g.origin
         _valid_grid(configs, self._params, self._prefix, self._clear, ox, oy, g.resolution, out)
+
+    def _obstacle_arrays(self) -> tuple:
+        g = self.map
+        ox, oy = g.origin
+        return (1, _NO_VERTS, _NO_STARTS, _NO_BOXES, self._prefix, self._clear, float(ox),
+                float(oy), float(g.resolution))  # fmt: skip
 
     def _collides_one(self, x: float, y: float, theta: float, s: float, t: float) -> bool:
         g = self.map
