@@ -97,7 +97,7 @@ def test_a_name_both_a_bundled_scenario_and_map_is_the_scenario_and_says_so(tmp_
     r = swarmnav("plan", "rooms", "--out", str(tmp_path / "a"), "--vertices", "1500")
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[0] == "rooms: the bundled scenario (map:rooms is the bundled map)"
-    r = swarmnav("plan", "map:rooms", "--start", "3,3", "--goal", "16,9", "--out",
+    r = swarmnav("plan", "map:rooms", "--start", "3,3,0,1,1", "--goal", "16,9,0,1,1", "--out",
                  str(tmp_path / "b"), "--vertices", "1500")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "bundled scenario" not in r.stdout

@@ -8,7 +8,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
-from _util import swarmnav_here
+from _util import one_line_error, swarmnav_here
 from swarmnav.control.obstacles import (
     ObstacleField,
     obstacle_repulsion,
@@ -203,3 +203,38 @@ def test_bad_ros_map_file_is_reported(tmp_path):
     assert r.returncode == 2
     assert r.stderr.startswith("error: ") and "image" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def _slit_map(tmp_path):
+    # 20 x 12 m, a wall at x = 10 with a slit 1.2 m wide about y = 6, 0.1 m a cell.
+    from swarmnav.planning.maps import OccupancyGrid, write_ros_map
+
+    occ = np.zeros((120, 200), dtype=bool)
+    occ[:, 99:101] = True
+    occ[54:66, 99:101] = False
+    return write_ros_map(tmp_path / "slit.yaml", OccupancyGrid(occ, 0.1))
+
+
+def test_a_bare_map_takes_no_margin_or_area_the_user_did_not_name(tmp_path):
+    # Neither --robots nor --radius: the ellipse is bound by the options given and nothing
+    # else (margin 0, no least area), and the values used are printed.
+    yaml_path = _slit_map(tmp_path)
+    base = ["plan", str(yaml_path), "--start", "3,6,0,1.5,1.5", "--goal", "17,6,0,1.5,1.5",
+            "--min-area", "7", "--shape-bounds", "0.3,5", "--vertices", "20000"]  # fmt: skip
+    r = swarmnav(*base, "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    a = json.loads((tmp_path / "a" / "path.json").read_text())
+    assert a["found"] and a["margin"] == 0.0 and "margin 0 m" in r.stdout
+    path = np.asarray(a["configurations"])
+    assert path[:, 0].min() < 9 and path[:, 0].max() > 11
+    # Naming the group brings its margin (radius + 0.2 m), which closes a 1.2 m slit to any
+    # ellipse whose semi-axes are at least 0.3 m (it would need one of at most 0.6 - 0.4).
+    r = swarmnav(*base, "--radius", "0.2", "--out", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    b = json.loads((tmp_path / "b" / "path.json").read_text())
+    assert not b["found"] and b["margin"] == pytest.approx(0.4) and "margin 0.4 m" in r.stdout
+    # Without a group, a start given as a centre has no size: said, before any work.
+    r = swarmnav("plan", str(yaml_path), "--start", "3,6", "--goal", "17,6,0,1,1", "--out",
+                 str(tmp_path / "c"))  # fmt: skip
+    one_line_error(r, "--start: x,y gives the ellipse no size")
+    assert not (tmp_path / "c").exists()

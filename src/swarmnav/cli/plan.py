@@ -82,6 +82,25 @@ def _both_bundled(spec: str) -> bool:
 MAX_ROADMAP_BYTES = 2**30
 
 
+#: Without a group, the semi-axes may shrink to this share of the smallest one of the start
+#: and goal (a floor that keeps the ellipse a shape, not a constraint anyone would rely on).
+UNNAMED_SHRINK = 0.01
+
+
+def _unnamed_group(settings: Any, start: list[float], goal: list[float]) -> Any:
+    """The planning settings on a bare map when neither ``--robots`` nor ``--radius`` is given:
+    margin 0, no least area, semi-axes from 1% of the smallest start or goal one to twice the
+    largest (each overridden by its own option). A start or goal given as a centre alone has
+    no size to take: that is the user's error."""
+    for cfg, option in ((start, "--start"), (goal, "--goal")):
+        if len(cfg) != 5:
+            fail(f"{option}: x,y gives the ellipse no size without a group: give x,y,theta,s,t, "
+                 "or the group's --robots and --radius")  # fmt: skip
+    semi = (*start[3:], *goal[3:])
+    bounds = (UNNAMED_SHRINK * min(semi), 2.0 * max(semi))
+    return settings.model_copy(update={"margin": 0.0, "min_area": 0.0, "shape_bounds": bounds})
+
+
 @app.command()
 def plan(
     scenario_or_map: Annotated[
@@ -174,6 +193,9 @@ def plan(
         settings = Planning()
         count = robots or 1
         r = Robots.model_fields["radius"].default if radius is None else radius
+        if robots is None and radius is None:
+            # No group named: nothing but the user's own options constrains the ellipse.
+            settings = _unnamed_group(settings, s_cfg, g_cfg)
     else:
         try:
             scenario, _ = load_scenario(scenario_or_map)
