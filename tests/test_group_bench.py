@@ -129,7 +129,16 @@ def test_groups_sharing_a_corridor_are_ordered_in_time(tmp_path):
     alone = [sn.make(gb.scenario_for(p, yaml_path, "alone", 6000, alone=k)).run().metrics
              for k in range(2)]  # fmt: skip
     assert m["completion_step"] <= 1.1 * max(a["completion_step"] for a in alone)
-    data = sc.model_dump(mode="json")
+
+
+@pytest.mark.acceptance
+def test_groups_sharing_a_corridor_deadlock_without_the_schedule(tmp_path):
+    """The same problem with the schedule off: the reactive rules alone deadlock at the door
+    (6,000 steps of a run that fails: the long half of the test above)."""
+    p = gb.make_problem("office", 1, 2, 0)
+    yaml_path = tmp_path / "office-1.yaml"
+    gb.generate_map("office", 1, gb.RESOLUTION).write(yaml_path)
+    data = gb.scenario_for(p, yaml_path, "coordinated", 6000).model_dump(mode="json")
     data["traffic"]["schedule"] = False
     off = sn.make(Scenario.model_validate(data)).run().metrics
     assert not off["completed"] and off["deadlocks_detected"] >= 1
