@@ -7,6 +7,8 @@ distance override from Python is ignored), so the goal is given as two states, y
 OMPL's compound distance is a weighted SUM of the parts' distances (not the project's Euclidean
 combination), with the same weights; it is never smaller than the project's metric, so OMPL's
 motion-check step, set to ``resolution`` in its metric, is at most ``resolution`` in ours.
+OMPL's own motion checks are samples; a path counts as found only once the project's
+certificate (``planning.motion``) holds for every one of its motions.
 
 Facts of the OMPL 2.0.1 (nanobind) bindings this relies on: no
 ScopedState (``si.allocState()``), the validity callback must return a Python bool and must not
@@ -196,11 +198,12 @@ def plan_with_ompl(
     """Solve ``problem`` with an OMPL planner (one of ``PLANNERS``) within ``time_limit`` s.
 
     Only an exact solution counts as found, and only if the path also passes the project's own
-    check at ``resolution`` (``extra["ompl_exact"]`` tells the two apart). ``seed`` seeds OMPL's
-    RNG before the planner is made; PRM/PRMstar are not repeatable even so (a second thread
-    checks for solutions), nor is any planner that runs to its time limit. ``simplify``:
-    ``"swarmnav"`` shortcuts and smooths the path with ``simplify.simplify_path`` (as the PRM's),
-    ``"ompl"`` with OMPL's own ``PathSimplifier.simplify`` in the time left, None not at all.
+    certified check of its motions (``extra["ompl_exact"]`` tells the two apart). ``seed``
+    seeds OMPL's RNG before the planner is made; PRM/PRMstar are not repeatable even so (a
+    second thread checks for solutions), nor is any planner that runs to its time limit.
+    ``simplify``: ``"swarmnav"`` shortcuts and smooths the path with
+    ``simplify.simplify_path`` (as the PRM's), ``"ompl"`` with OMPL's own
+    ``PathSimplifier.simplify`` in the time left, None not at all.
     """
     if simplify not in (None, "swarmnav", "ompl"):
         raise ValueError(f"simplify must be None, 'swarmnav' or 'ompl', got {simplify!r}")
@@ -259,7 +262,7 @@ def plan_with_ompl(
             length = float(space.distance(configs[:-1], configs[1:]).sum())
             extra.update(_lengths(space, configs, "after"))
         else:
-            message = "OMPL's path fails the project's validity check at the resolution"
+            message = "OMPL's path fails the project's certified check of its motions"
     elapsed = time.perf_counter() - t0
     if name in _TWO_THREADED:
         n_vertices, n_edges = planner.milestoneCount(), planner.edgeCount()

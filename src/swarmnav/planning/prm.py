@@ -113,8 +113,9 @@ class PRMPlanner:
     """PRM over an ``EllipseStateSpace`` with a batched ``ValidityChecker``.
 
     Valid samples are connected to their ``k`` nearest neighbours (in the embedding of
-    ``EllipseStateSpace.embed``) when the straight motion, checked every ``resolution`` of the
-    metric, is valid. A share ``passage_fraction`` of the vertices comes from a
+    ``EllipseStateSpace.embed``) when the straight motion is certified valid
+    (``planning.motion``, stretches of at most ``resolution`` of the metric). A share
+    ``passage_fraction`` of the vertices comes from a
     ``PassageSampler`` on ``world`` (default: the checker's ``map`` attribute, if any); the rest
     is uniform over the centres that can be valid (``FreeSpaceSampler``: never inside unknown or
     occupied space).

@@ -23,8 +23,8 @@ as they do not overlap (each touches its own segments), so one batch may apply s
 
 Guarantees: the first configuration never changes; the last keeps x, y, s, t exactly and theta
 modulo pi (thetas are unwrapped along the result, so a path whose turning changes may end on
-``theta + k pi``: the same ellipse). Every modification is checked at ``resolution`` (new
-vertices with ``is_valid``, new motions, and the re-discretised remainders of cut segments),
+``theta + k pi``: the same ellipse). Every modification is checked (new vertices with
+``is_valid``, new motions and the remainders of cut segments certified, ``planning.motion``),
 so the result passes ``path_is_valid``; ``simplify`` checks that again at the end, and falls back
 to the input if the check ever failed. Lengths never increase. All randomness comes from the
 generator given, so results are reproducible for a seed; wall-clock time only matters when a
@@ -113,7 +113,7 @@ def _join(parts: list[FloatArray]) -> FloatArray:
 class PathSimplifier:
     """Shortens and smooths valid paths; see the module docstring for the algorithms.
 
-    ``checker`` decides validity (every state at ``resolution`` of the metric, as
+    ``checker`` decides validity (motions certified at ``resolution``, as
     ``path_is_valid``); ``seed_or_rng`` seeds (or is) the random generator; ``prefer`` is an
     optional stricter checker whose clearance is kept where the path already has it.
     Methods take and return ``(P, 5)`` paths; the input is never modified.
@@ -156,7 +156,7 @@ class PathSimplifier:
             k = int(np.flatnonzero(~ok)[0])
             raise ValueError(
                 f"path is invalid: the motion from vertex {k} to {k + 1} leaves the free space "
-                f"(checked every {self.resolution} of the metric)"
+                f"(certified at a resolution of {self.resolution} of the metric)"
             )
         return p
 
