@@ -128,7 +128,7 @@ def test_corridor_is_planned_for_ten_seeds_and_every_state_is_valid():
         assert (2 * np.minimum(path[:, 3], path[:, 4])).min() < wall_gap
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance  # every bundled scenario's runs are (docs/cohesion.md); rooms in make test
 def test_corridor_run_has_no_contacts_and_stays_cohesive():
     sc, _ = load_scenario("corridor")
     m = run_scenario(sc).metrics
