@@ -103,3 +103,12 @@ def test_a_name_both_a_bundled_scenario_and_map_is_the_scenario_and_says_so(tmp_
     assert "bundled scenario" not in r.stdout
     one_line_error(swarmnav("plan", "map:nowhere", "--start", "3,3", "--goal", "16,9", "--out",
                             str(tmp_path / "c")), "map:nowhere: no bundled map")  # fmt: skip
+
+
+def test_a_recording_the_bridge_cannot_write_is_refused_before_it_starts(tmp_path):
+    folder = tmp_path / "bag.mcap"
+    folder.mkdir()
+    one_line_error(swarmnav("ros2", "epuck-aggregation", "--record", str(folder)),
+                   f"--record: {folder}: is a folder")  # fmt: skip
+    one_line_error(swarmnav("ros2", "epuck-aggregation", "--record", "/proc/swarmnav.mcap"),
+                   "--record")  # fmt: skip

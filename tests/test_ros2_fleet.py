@@ -292,7 +292,7 @@ def _domain() -> int:
     return 101 + os.getpid() % 100  # clear of test_ros2's 1..100
 
 
-def _run(case: Case, spec: str, tmp_path: Path, monkeypatch) -> dict:
+def _run(case: Case, spec: str, tmp_path: Path, monkeypatch, extra: tuple = ()) -> dict:
     """The fleet of the scenario ``spec`` driven by the bridge until its ellipses have been at
     their goals for ``case.settle`` seconds (at most ``case.limit`` s); the figures."""
     rclpy = rclpy_or_skip()
@@ -316,7 +316,7 @@ def _run(case: Case, spec: str, tmp_path: Path, monkeypatch) -> dict:
     with open(log_path, "w") as log:
         try:
             fleet = Fleet(rclpy, domain, names, state.positions, yaw)
-            cmd = [*BRIDGE_COMMAND, spec, *BRIDGE_ARGS, "--duration", str(case.limit)]
+            cmd = [*BRIDGE_COMMAND, spec, *BRIDGE_ARGS, "--duration", str(case.limit), *extra]
             bridge = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                       env=dict(os.environ))  # fmt: skip
             deadline = t_start + STARTUP + case.limit + 5.0
@@ -436,7 +436,41 @@ def _first_waypoint(tmp_path: Path) -> str:
 @pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 def test_bridge_gathers_a_fleet_of_its_own_into_a_circle(tmp_path: Path, monkeypatch) -> None:
     spec = _first_waypoint(tmp_path)
-    _check(spec, _run(GATHER, spec, tmp_path, monkeypatch))
+    bag = tmp_path / "fleet.mcap"
+    f = _run(GATHER, spec, tmp_path, monkeypatch, ("--record", str(bag)))
+    _check(spec, f)
+    _check_recording(bag, f)
+
+
+def _check_recording(bag: Path, f: dict) -> None:
+    """The bridge's --record: every tick's poses as heard and ellipses as commanded, the last
+    ones where the fleet and its ellipse markers ended."""
+    pytest.importorskip("mcap_ros2.decoder")
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(bag, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        msgs = [(c.topic, s.name, m.log_time, msg)
+                for s, c, m, msg in reader.iter_decoded_messages()]  # fmt: skip
+    kinds = {t: k for t, k, _, _ in msgs}
+    assert kinds == {"/robots": "geometry_msgs/msg/PoseArray",
+                     "/ellipses": "visualization_msgs/msg/MarkerArray",
+                     "/plan": "visualization_msgs/msg/MarkerArray"}  # fmt: skip
+    robots = [(t, m) for topic, _, t, m in msgs if topic == "/robots"]
+    ellipses = [m for topic, _, _, m in msgs if topic == "/ellipses"]
+    times = np.array([t for t, _ in robots])
+    assert len(robots) == len(ellipses) > 20 and times[0] == 0 and np.all(np.diff(times) > 0)
+    # About the bridge's rate (20 Hz) from its first command to its stop.
+    assert 10 < len(robots) / (times[-1] * 1e-9) < 25
+    last = np.array([(p.position.x, p.position.y) for p in robots[-1][1].poses])
+    assert len(last) == len(f["names"])
+    # The robots stopped after the last tick: where it heard them is where they are.
+    assert np.abs(last - f["xy"]).max() < 0.05
+    for g, outline in f["outlines"].items():
+        m = ellipses[-1].markers[g]
+        assert abs(m.pose.position.x - outline[:, 0].mean()) < 1e-2
+        assert abs(m.pose.position.y - outline[:, 1].mean()) < 1e-2
 
 
 @pytest.mark.acceptance

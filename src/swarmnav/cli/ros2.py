@@ -8,7 +8,7 @@ from typing import Annotated, Any, NoReturn
 
 import typer
 
-from swarmnav.cli.app import app, fail
+from swarmnav.cli.app import app, check_out_file, fail
 from swarmnav.scenario import ScenarioError, load_scenario
 
 RobotsOpt = Annotated[
@@ -123,17 +123,39 @@ def ros2(
     cmd_topic: CmdOpt = "/{robot}/cmd_vel",
     frame_id: FrameOpt = "odom",
     duration: DurationOpt = None,
+    record: Annotated[
+        str | None,
+        typer.Option(
+            help="Record the run in this MCAP file (robots, ellipses, paths, map; the mcap "
+            "extra), put in place when the bridge stops."
+        ),
+    ] = None,
 ) -> None:
     """Drive a ROS 2 fleet with the scenario's controller (odom in, cmd_vel out, ellipses as
     markers on /swarmnav/ellipses); every robot gets a zero Twist on SIGINT/SIGTERM."""
     if drive not in ("auto", "holonomic", "diff"):
         fail(f"--drive: {drive!r}: auto, holonomic or diff")
+    if record is not None:
+        check_out_file(record, "--record")
+        try:
+            import mcap.writer  # noqa: F401
+        except ImportError:
+            fail("--record: needs the mcap package (pip install 'swarmnav[mcap]')")
     sc, names = _prepare(scenario, robots, name_pattern)
+    grid = None
+    if record is not None and sc.map is not None and sc.map.grid is not None:
+        from swarmnav.planning.group_paths import scenario_map
+
+        try:
+            grid = scenario_map(sc, scenario)
+        except ScenarioError as exc:
+            fail(str(exc))
     from swarmnav.ros2.bridge import BridgeOptions, run_bridge
 
     opts = BridgeOptions(rate=rate, timeout=timeout, max_speed=max_speed, drive=drive,
                          lookahead=lookahead, frame_id=frame_id, odom_pattern=odom_topic,
-                         cmd_pattern=cmd_topic, actuation_lag=actuation_lag)  # fmt: skip
+                         cmd_pattern=cmd_topic, actuation_lag=actuation_lag, record=record,
+                         record_grid=grid)  # fmt: skip
     run_bridge(sc, names, opts, duration)
 
 
@@ -174,8 +196,6 @@ def ros2_sim(
         if not name:
             fail(f"--drop-odom: {item!r}: expected ROBOT:SECONDS")
     if out is not None:
-        from swarmnav.cli.app import check_out_file
-
         check_out_file(out, "--out")
     sc, names = _prepare(scenario, robots, name_pattern)
     from swarmnav.ros2.sim import SimOptions, run_sim

@@ -132,6 +132,10 @@ class BridgeOptions:
     actuation_lag: float | None = None
     odom_pattern: str = ODOM_PATTERN
     cmd_pattern: str = CMD_PATTERN
+    # An MCAP file to record the run in (viz.bag's topics, the bridge's clock from its first
+    # command), and the scenario's occupancy grid for its /map, if any.
+    record: str | None = None
+    record_grid: Any = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -209,6 +213,12 @@ class Bridge:
             )
             for i, n in enumerate(names)
         ]
+        self.bag = None
+        if options.record is not None:
+            from swarmnav.viz.bag import BagWriter
+
+            self.bag = BagWriter(options.record, scenario, grid=options.record_grid)
+        self._recording_from: float | None = None
         self.timer = self.node.create_timer(self.period, self.tick)
 
     def _warm_up(self) -> None:
@@ -310,8 +320,21 @@ class Bridge:
         for i, pub in enumerate(self.cmd):
             pub.publish(self.twist(i, v[i]) if fresh[i] and self.started else self._Twist())
         if self.started:
+            self.record(now)
             self.controller.advance(self.period)
         self.publish_ellipses()
+
+    def record(self, now: float) -> None:
+        """A frame of the recording (if any): the robots' poses as last heard, the ellipses
+        as commanded, at the bridge's clock since its first frame."""
+        if self.bag is None:
+            return
+        if self._recording_from is None:
+            self._recording_from = now
+        xy = np.array([(p.x, p.y) for p in self.poses])
+        yaw = np.array([p.yaw for p in self.poses])
+        ns = round((now - self._recording_from) * 1e9)
+        self.bag.frame(ns, xy, yaw, self.controller.params)
 
     def publish_ellipses(self) -> None:
         from geometry_msgs.msg import Point
@@ -333,9 +356,12 @@ class Bridge:
         self.markers.publish(out)
 
     def stop_all(self, wait: float = 1.0) -> None:
-        """A zero Twist to every robot, then wait (up to ``wait`` s) for it to be received."""
+        """A zero Twist to every robot, then wait (up to ``wait`` s) for it to be received;
+        the recording, if any, is finished and put in place."""
         for pub in self.cmd:
             pub.publish(self._Twist())
+        if self.bag is not None:
+            self.bag.close()
         deadline = time.monotonic() + wait
         for pub in self.cmd:
             left = deadline - time.monotonic()

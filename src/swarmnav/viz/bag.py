@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from swarmnav.io import atomic_path
-from swarmnav.scenario import goal_regions
+from swarmnav.scenario import Scenario, goal_regions
 from swarmnav.viz.viewer import COLOURS, Run, paths_of
 
 FRAME_ID = "map"
@@ -139,11 +139,10 @@ def ellipse_markers(ns: int, params: np.ndarray, name: str = "ellipses") -> byte
     return bytes(m.buf)
 
 
-def plan_markers(run: Run) -> bytes:
-    """``visualization_msgs/MarkerArray``: the groups' paths, goal regions and a polygon map's
-    obstacles."""
-    sc = run.scenario
-    paths = paths_of(sc, run.metrics)
+def plan_markers(sc: Scenario, metrics: dict[str, Any]) -> bytes:
+    """``visualization_msgs/MarkerArray``: the groups' paths (``metrics``: a run's, for the
+    planned ones), goal regions and a polygon map's obstacles."""
+    paths = paths_of(sc, metrics)
     goals = goal_regions(sc)
     polygons = [] if sc.map is None or sc.map.grid is not None else sc.map.obstacles
     m = Cdr()
@@ -187,10 +186,64 @@ def _schema(kind: str) -> bytes:
     return resources.files("swarmnav.viz").joinpath(f"bag_schemas/{name}.msg").read_bytes()
 
 
+class BagWriter:
+    """An MCAP file of the topics above, written as it goes and in place only once ``close``
+    finishes it (until then it is a hidden temporary file beside ``path``).
+
+    ``/map`` (for an occupancy ``grid``) and ``/plan`` are written at the start, then
+    ``frame`` adds ``/robots`` and ``/ellipses``. Needs the ``mcap`` package.
+    """
+
+    def __init__(self, path: str | Path, scenario: Scenario, metrics: dict[str, Any] | None = None,
+                 grid: Any = None, start_ns: int = 0) -> None:  # fmt: skip
+        from mcap.writer import Writer
+
+        self._place = atomic_path(path)
+        self._file = open(self._place.__enter__(), "wb")  # (closed by close or abandon)
+        self._writer = Writer(self._file)
+        w = self._writer
+        w.start(profile="ros2", library="swarmnav")
+        schemas = {k: w.register_schema(k, "ros2msg", _schema(k)) for k in set(TOPICS.values())}
+        used = {t: kind for t, kind in TOPICS.items() if t != "/map" or grid is not None}
+        self._channels = {
+            t: w.register_channel(t, "cdr", schemas[kind]) for t, kind in used.items()
+        }
+        self.counts = dict.fromkeys(TOPICS, 0)
+        if grid is not None:
+            self._add("/map", start_ns, occupancy_grid(grid))
+        self._add("/plan", start_ns, plan_markers(scenario, metrics or {}))
+
+    def _add(self, topic: str, ns: int, data: bytes) -> None:
+        self._writer.add_message(self._channels[topic], log_time=int(ns), data=data,
+                                 publish_time=int(ns), sequence=self.counts[topic])  # fmt: skip
+        self.counts[topic] += 1
+
+    def frame(self, ns: int, positions: np.ndarray, headings: np.ndarray,
+              params: np.ndarray) -> None:  # fmt: skip
+        """The robots at ``positions`` ``(N, 2)`` facing ``headings`` and the groups'
+        ellipses ``params`` ``(G, 5)``, at ``ns`` nanoseconds."""
+        self._add("/robots", ns, pose_array(int(ns), positions, headings))
+        self._add("/ellipses", ns, ellipse_markers(int(ns), params))
+
+    def abandon(self) -> None:
+        """Drop the file: nothing is put in place."""
+        if not self._file.closed:
+            self._file.close()
+            gone = OSError("abandoned")
+            self._place.__exit__(OSError, gone, None)
+
+    def close(self) -> dict[str, int]:
+        """Finish the file and put it in place; returns the messages per topic."""
+        if self._file.closed:
+            return {k: v for k, v in self.counts.items() if v}
+        self._writer.finish()
+        self._file.close()
+        self._place.__exit__(None, None, None)
+        return {k: v for k, v in self.counts.items() if v}
+
+
 def write_bag(run: Run, path: str | Path) -> dict[str, int]:
     """Write ``run`` as MCAP to ``path`` (atomically); returns the messages per topic."""
-    from mcap.writer import Writer
-
     from swarmnav.planning.group_paths import scenario_map
 
     rec = run.recording
@@ -201,26 +254,11 @@ def write_bag(run: Run, path: str | Path) -> dict[str, int]:
     grid = None
     if run.scenario.map is not None and run.scenario.map.grid is not None:
         grid = scenario_map(run.scenario, run.source)
-    counts = dict.fromkeys(TOPICS, 0)
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        writer = Writer(f)
-        writer.start(profile="ros2", library="swarmnav")
-        schemas = {
-            k: writer.register_schema(k, "ros2msg", _schema(k)) for k in set(TOPICS.values())
-        }
-        used = {t: kind for t, kind in TOPICS.items() if t != "/map" or grid is not None}
-        channels = {t: writer.register_channel(t, "cdr", schemas[kind]) for t, kind in used.items()}
-
-        def add(topic: str, ns: int, data: bytes) -> None:
-            writer.add_message(channels[topic], log_time=int(ns), data=data, publish_time=int(ns),
-                               sequence=counts[topic])  # fmt: skip
-            counts[topic] += 1
-
-        if grid is not None:
-            add("/map", int(times[0]), occupancy_grid(grid))
-        add("/plan", int(times[0]), plan_markers(run))
+    bag = BagWriter(path, run.scenario, run.metrics, grid, int(times[0]))
+    try:
         for k, ns in enumerate(times):
-            add("/robots", int(ns), pose_array(int(ns), rec["positions"][k], headings[k]))
-            add("/ellipses", int(ns), ellipse_markers(int(ns), rec["params"][k]))
-        writer.finish()
-    return {k: v for k, v in counts.items() if v}
+            bag.frame(int(ns), rec["positions"][k], headings[k], rec["params"][k])
+    except BaseException:
+        bag.abandon()
+        raise
+    return bag.close()
