@@ -125,6 +125,29 @@ def test_a_grid_map_is_an_image_of_its_cells(tmp_path):
     np.testing.assert_array_equal(img[::-1, :, 3] == 255, grid.occupied)
 
 
+def test_a_run_whose_map_file_moved_replays_without_the_map(tmp_path, capsys):
+    # The run's grid, copied beside it, then moved away: the replay is made, without the map,
+    # and says why on standard error.
+    import yaml
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    from swarmnav.planning.maps import bundled_map_path, write_ros_map
+
+    write_ros_map(maps / "rooms.yaml", load_occupancy_grid(bundled_map_path("rooms")))
+    folder = make_grid_run(tmp_path / "grid")
+    data = yaml.safe_load((folder / "scenario.yaml").read_text())
+    data["map"]["grid"] = str(maps / "rooms.yaml")
+    (folder / "scenario.yaml").write_text(yaml.safe_dump(data))
+    assert load_run(folder).scenario.map is not None
+    shutil.move(maps, tmp_path / "elsewhere")
+    code, _, err = cli("view", str(folder), "--out", str(tmp_path / "v.html"), capsys=capsys)
+    assert code == 0, err
+    assert "the map is left out of the viewer" in err and "map.grid" in err
+    meta, _ = blobs_and_meta((tmp_path / "v.html").read_text())
+    assert meta["map"] is None and len(meta["summary"]) > 0
+
+
 def test_view_writes_the_page_in_the_run_folder(tmp_path, capsys):
     folder = write_run_folder(tmp_path / "run", make_run())
     code, out, err = cli("view", str(folder), capsys=capsys)

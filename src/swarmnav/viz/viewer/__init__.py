@@ -155,13 +155,26 @@ def load_run(folder: str | Path) -> Run:
     try:
         scenario, _ = load_scenario(folder / "scenario.yaml")
     except ScenarioError as exc:
-        raise RunFolderError(folder / "scenario.yaml", str(exc).split(": ", 1)[-1]) from None
+        if exc.field != "map.grid":
+            raise RunFolderError(folder / "scenario.yaml", str(exc).split(": ", 1)[-1]) from None
+        # The run's map file has moved since: the replay goes without it, and says so.
+        warnings.warn(f"the map is left out of the viewer: {exc}", stacklevel=2)
+        scenario = _without_map(folder / "scenario.yaml")
     if len(scenario.groups) != rec["params"].shape[1]:
         raise RunFolderError(
             folder / "scenario.yaml",
             f"{len(scenario.groups)} groups, but trajectory.npz has {rec['params'].shape[1]}",
         )
     return Run(rec, metrics, scenario, str(folder))
+
+
+def _without_map(path: Path) -> Scenario:
+    from swarmnav.io import load_yaml, read_text
+    from swarmnav.scenario import parse_scenario
+
+    data = load_yaml(read_text(path))
+    data["map"] = None
+    return parse_scenario(data, str(path))
 
 
 # -- the page's data -------------------------------------------------------------------------
