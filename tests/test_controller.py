@@ -122,3 +122,21 @@ def test_a_group_hook_pushes_the_groups():
     lift = b.params[:, 1] - a.params[:, 1]
     assert (lift > 0.1).all()
     np.testing.assert_allclose(b.params[:, 0], a.params[:, 0], atol=0.2)  # the speed limit
+
+
+def test_the_compiled_step_reads_each_gain_by_its_name():
+    from swarmnav.control.abstraction_kernels import GroupGains
+    from swarmnav.scenario import load_scenario
+
+    sc, _ = load_scenario("deviation-2groups")
+    ctl = Controller.from_scenario(sc)
+    assert ctl.implementation != "reference"  # the compiled advance_groups
+    gains = ctl.gains()
+    assert all(getattr(gains, f) is getattr(ctl, f) for f in GroupGains._fields)
+    # A centre speed limit of 0 for group 1 alone: it keeps its centre, group 0 moves.
+    ctl.max_speed[1] = 0.0
+    before = ctl.params.copy()
+    for _ in range(20):
+        ctl.advance(0.05)
+    assert np.array_equal(ctl.params[1, :2], before[1, :2])
+    assert not np.array_equal(ctl.params[0, :2], before[0, :2])

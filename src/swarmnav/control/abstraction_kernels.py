@@ -9,12 +9,45 @@ NumPy form (``Controller.advance`` with the reference engine) is its reference (
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
+import numpy as np
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.control.abstraction import MIN_SEMI_AXIS
 from swarmnav.control.group_kernels import deviation_forces_into
+
+
+class GroupGains(NamedTuple):
+    """Each group's gains and limits, ``(G,)`` float arrays, as the compiled loops read them:
+    built from a ``Controller``'s attributes of the same names (``Controller.gains``), so a
+    new one is a field here, a line in ``gains_rows`` and the controller's attribute."""
+
+    kp: np.ndarray  # the PD law's gains
+    kd: np.ndarray
+    max_accel: np.ndarray  # the centre's acceleration and speed limits
+    max_group_accel: np.ndarray  # the extra group force's (eq. 7's) acceleration limit
+    max_speed: np.ndarray
+    max_angular_speed: np.ndarray  # theta's rate limit
+    max_shape_rate: np.ndarray  # s's and t's rate limit
+    position_tol: np.ndarray  # the waypoint rule's tolerances
+    angle_tol: np.ndarray
+    shape_tol: np.ndarray
+    pass_factor: np.ndarray  # their factor at a waypoint passed through
+    speed_tol: np.ndarray  # the speed below which a group holds or arrives
+    cohesion_wait: np.ndarray  # the coherence below which the centre slows (0: never)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def gains_rows(g, lo, hi):  # pragma: no cover - compiled
+    """The rows ``lo:hi`` of every field of ``g`` (a run's groups within a batch's)."""
+    return GroupGains(
+        g.kp[lo:hi], g.kd[lo:hi], g.max_accel[lo:hi], g.max_group_accel[lo:hi],
+        g.max_speed[lo:hi], g.max_angular_speed[lo:hi], g.max_shape_rate[lo:hi],
+        g.position_tol[lo:hi], g.angle_tol[lo:hi], g.shape_tol[lo:hi], g.pass_factor[lo:hi],
+        g.speed_tol[lo:hi], g.cohesion_wait[lo:hi],
+    )  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -39,8 +72,7 @@ def wait_factor(coherence, cohesion_wait):  # pragma: no cover - compiled
 @numba.njit(cache=True, error_model="numpy")
 def advance_groups(
     params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3, congestion,
-    dev, kp, kd, max_accel, max_group_accel, max_speed, max_ang, max_shape, pos_tol, ang_tol,
-    shape_tol, pass_factor, speed_tol, coherence, cohesion_wait, dt, p_out, r_out,
+    dev, gains, coherence, dt, p_out, r_out,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every group's abstraction step and waypoint bookkeeping, in one compiled loop.
 
@@ -50,9 +82,14 @@ def advance_groups(
     the waypoint bookkeeping (``idx``, ``hold_left``, ``arrived``) is updated in place. False if
     the congestion term met an invalid ellipse.
 
-    ``coherence`` (G,): each group's fraction of robots inside its ellipse; a group below its
-    ``cohesion_wait`` (> 0) has its centre's speed limit scaled by ``wait_factor``.
+    ``gains``: a ``GroupGains``. ``coherence`` (G,): each group's fraction of robots inside
+    its ellipse; a group below its ``cohesion_wait`` (> 0) has its centre's speed limit scaled
+    by ``wait_factor``.
     """
+    kp, kd, max_accel, max_group_accel = gains.kp, gains.kd, gains.max_accel, gains.max_group_accel
+    max_speed, max_ang, max_shape = gains.max_speed, gains.max_angular_speed, gains.max_shape_rate
+    pos_tol, ang_tol, shape_tol = gains.position_tol, gains.angle_tol, gains.shape_tol
+    pass_factor, speed_tol, cohesion_wait = gains.pass_factor, gains.speed_tol, gains.cohesion_wait
     if congestion:
         if not deviation_forces_into(params, k3, dev):
             return False

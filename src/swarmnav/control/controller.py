@@ -33,7 +33,7 @@ from swarmnav.control.abstraction import (
     integrate_abstraction,
     pd_accel,
 )
-from swarmnav.control.abstraction_kernels import advance_groups, wait_factor
+from swarmnav.control.abstraction_kernels import GroupGains, advance_groups, wait_factor
 from swarmnav.control.group_kernels import deviation_forces
 from swarmnav.control.robot import SensedPairs, goal_seeking, robot_control_reference
 from swarmnav.control.robot_kernels import group_table, robot_control
@@ -419,11 +419,13 @@ class Controller:
         return (
             params, rates, self.waypoints, self.n_waypoints, self.waypoint_index,
             self.hold_left, self.hold, self.arrived, self._no_hook if hook is None else hook,
-            hook is not None, k3, self._k3 is not None, self._dev, self.kp, self.kd,
-            self.max_accel, self.max_group_accel, self.max_speed, self.max_angular_speed,
-            self.max_shape_rate, self.position_tol, self.angle_tol, self.shape_tol,
-            self.pass_factor, self.speed_tol, self.coherence, self.cohesion_wait,
+            hook is not None, k3, self._k3 is not None, self._dev, self.gains(), self.coherence,
         )  # fmt: skip
+
+    def gains(self) -> GroupGains:
+        """The groups' gains and limits as the compiled loops read them (the arrays
+        themselves, not copies)."""
+        return GroupGains(*(getattr(self, name) for name in GroupGains._fields))
 
     def step(
         self,

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
+from swarmnav.control.abstraction_kernels import GroupGains, gains_rows
 from swarmnav.control.obstacles import NO_WALLS
 from swarmnav.control.robot_kernels import CHUNK_COLUMNS
 from swarmnav.control.safety import MAX_CONSTRAINTS
@@ -58,11 +59,11 @@ SAMPLE_COLUMNS = ("inside", "nearest_own", "at_goal", "congested", "mean_speed")
 #: A batch takes swarms below this size (the engine runs larger ones on threads).
 MAX_ROBOTS = 1024
 
-#: The per-group arrays of a batch, in the order of ``Batch``'s group vectors.
-_GROUP_VECTORS = ("hold_left", "hold", "k3", "kp", "kd", "max_accel", "max_group_accel",
-                  "max_speed", "max_angular_speed", "max_shape_rate", "position_tol",
-                  "angle_tol", "shape_tol", "pass_factor", "speed_tol", "goal_gain", "coherence",
-                  "cohesion_wait")  # fmt: skip
+#: The per-group arrays of a batch, in the order of ``Batch``'s group vectors; the groups'
+#: gains and limits go as a ``GroupGains`` of the controller's arrays of its fields' names.
+_GROUP_VECTORS = ("hold_left", "hold", "k3", "goal_gain", "coherence")
+#: Every per-group float array a run is packed with.
+GROUP_FLOATS = (*_GROUP_VECTORS, *GroupGains._fields)
 #: A run's settings (floats, then integers), in the order of ``Batch``'s run vectors.
 _RUN_FLOATS = ("dt", "max_speed", "max_accel", "r_max", "cut2", "half_skin", "slow", "c_speed",
                "c_cohesion", "reach")  # fmt: skip
@@ -146,7 +147,7 @@ def _sample(pos, vel, grp, ids, goals, slow, params, speed, out):  # pragma: no 
 
 @numba.njit(cache=True, error_model="numpy")
 def _run_one(
-    r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
+    r, ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate, congestion,
     samples, taken, cancel, off,
 ):  # fmt: skip  # pragma: no cover - compiled
     # Run r of the batch to its completion or max_steps, on views of its rows (see Batch.run);
@@ -162,6 +163,7 @@ def _run_one(
     table, params, rates, goals = g2[0][g0:g1_], g2[1][g0:g1_], g2[2][g0:g1_], g2[3][g0:g1_]
     seek_goals = g2[4][g0:g1_]  # where the uncoordinated attraction stops
     v = [x[g0:g1_] for x in g1]
+    gains = gains_rows(gg, g0, g1_)
     n_wp, idx, group_done = gi[0][g0:g1_], gi[1][g0:g1_], gi[2][g0:g1_]
     ng = g1_ - g0
     hook = np.zeros((ng, 2))
@@ -173,11 +175,11 @@ def _run_one(
     no = not yes
     groups = (
         table, params, rates, wp[g0:g1_], n_wp, idx, v[0], v[1], arrived[g0:g1_], hook, no,
-        v[2], rn[3, r] != 0, np.zeros((ng, 2)), v[3], v[4], v[5], v[6], v[7], v[8], v[9],
-        v[10], v[11], v[12], v[13], v[14], v[16], v[17], np.empty((ng, 5)), np.empty((ng, 5)),
+        v[2], rn[3, r] != 0, np.zeros((ng, 2)), gains, v[4], np.empty((ng, 5)),
+        np.empty((ng, 5)),
     )  # fmt: skip
     seeking = rn[4, r] != 0
-    goal_terms = (seeking, seek_goals, v[15])
+    goal_terms = (seeking, seek_goals, v[3])
     observer = (goals, rf[6, r], np.zeros(ng, dtype=np.int64), group_done, congestion[r : r + 1],
                 rn[5, r], rf[7, r], rf[8, r], outside, longest)  # fmt: skip
     stride = rn[1, r]
@@ -244,15 +246,21 @@ def _run_one(
 # thread in here at once; the loop touches only its own batch's arrays.
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def _run_all(
-    ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate, congestion,
+    ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate, congestion,
     samples, taken, status, cancel, off,
 ):  # fmt: skip  # pragma: no cover - compiled
     # off: (walls, watch) for runs without obstacles or traffic rules (a batch has none).
     for r in range(ro.shape[0] - 1):
         status[r] = CANCELLED if cancel[0] else _run_one(
-            r, ro, go, so, r2, rad, ri, g2, wp, g1, gi, arrived, rf, rn, fstate, istate,
+            r, ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate,
             congestion, samples, taken, cancel, off,
         )  # fmt: skip
+
+
+def group_vectors(cat: dict[str, np.ndarray]) -> tuple[tuple, GroupGains]:
+    """The packed groups' vectors (``_GROUP_VECTORS``) and their ``GroupGains``, as
+    ``_run_all`` takes them."""
+    return tuple(cat[k] for k in _GROUP_VECTORS), GroupGains(*(cat[k] for k in GroupGains._fields))
 
 
 class Batch:
@@ -312,8 +320,7 @@ class Batch:
             ro, go, so, (cat["pos"], cat["vel"]), cat["rad"],
             (cat["grp"], cat["ids"], cat["outside"], cat["longest"]),
             (cat["table"], cat["params"], cat["rates"], cat["goals"], cat["seek_goals"]),
-            wp,
-            tuple(cat[k] for k in _GROUP_VECTORS), (cat["n_wp"], cat["idx"], cat["group_done"]),
+            wp, *group_vectors(cat), (cat["n_wp"], cat["idx"], cat["group_done"]),
             cat["arrived"], cat["run_floats"].reshape(nr, -1).T.copy(),
             cat["run_ints"].reshape(nr, -1).T.copy(), fstate, istate, cat["congestion"],
             cat["samples"], taken, status, cancel, ((False, NO_WALLS), no_watch(1)),
@@ -341,8 +348,8 @@ class Batch:
             "congestion": congestion, "samples": np.zeros((max_steps // stride,
                                                            len(SAMPLE_COLUMNS))),
         }  # fmt: skip
-        vectors = {k: k3 if k == "k3" else getattr(ctl, k) for k in _GROUP_VECTORS}
-        out.update({k: np.asarray(vectors[k], dtype=float) for k in _GROUP_VECTORS})
+        vectors = {k: k3 if k == "k3" else getattr(ctl, k) for k in GROUP_FLOATS}
+        out.update({k: np.asarray(vectors[k], dtype=float) for k in GROUP_FLOATS})
         settings = {"dt": limits[0], "max_speed": limits[1], "max_accel": limits[2],
                     "r_max": limits[3], "cut2": limits[4], "half_skin": limits[5],
                     "slow": slow, "c_speed": c_speed, "c_cohesion": c_cohesion,

@@ -235,20 +235,8 @@ def run_steps(
         k3,
         congestion_on,
         dev,
-        kp,
-        kd,
-        g_max_accel,
-        g_max_group_accel,
-        g_max_speed,
-        max_ang,
-        max_shape,
-        pos_tol,
-        ang_tol,
-        shape_tol,
-        pass_factor,
-        speed_tol,
+        gains,
         coherence,
-        cohesion_wait,
         p_out,
         r_out,
     ) = groups
@@ -309,9 +297,7 @@ def run_steps(
             watch.before[:] = params
         if not advance_groups(
             params, rates, wp, n_wp, idx, hold_left, hold, arrived, hook, has_hook, k3,
-            congestion_on, dev, kp, kd, g_max_accel, g_max_group_accel, g_max_speed, max_ang,
-            max_shape, pos_tol, ang_tol, shape_tol, pass_factor, speed_tol, coherence,
-            cohesion_wait, dt, p_out, r_out,
+            congestion_on, dev, gains, coherence, dt, p_out, r_out,
         ):  # fmt: skip
             return made, INVALID
         params[:] = p_out

@@ -33,7 +33,7 @@ from swarmnav.sim.watch import no_watch
 #: The packed arrays with one row per robot, per group and per world.
 ROBOT_KEYS = ("pos", "vel", "grp", "rad", "ids", "outside", "longest")
 GROUP_KEYS = ("table", "params", "rates", "goals", "seek_goals", "n_wp", "idx", "group_done",
-              "arrived", *batch._GROUP_VECTORS)  # fmt: skip
+              "arrived", *batch.GROUP_FLOATS)  # fmt: skip
 #: What ``advance`` leaves a world in: stepping, completed, or at its ``max_steps``.
 RUNNING, COMPLETED, AT_MAX_STEPS = 0, 1, 2
 
@@ -80,7 +80,7 @@ class SteppedBatch:
             self.robot_offsets, self.group_offsets, self._so, (c["pos"], c["vel"]), c["rad"],
             (c["grp"], c["ids"], c["outside"], c["longest"]),
             (c["table"], c["params"], c["rates"], c["goals"], c["seek_goals"]),
-            self.waypoints, tuple(c[k] for k in batch._GROUP_VECTORS),
+            self.waypoints, *batch.group_vectors(c),
             (c["n_wp"], c["idx"], c["group_done"]), c["arrived"], self._rf, self._rn,
             self._fstate, self._istate, c["congestion"], c["samples"], self._taken,
             self._status, self._cancel, ((False, NO_WALLS), no_watch(1)),
