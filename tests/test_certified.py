@@ -130,7 +130,8 @@ def _paths(world, pairs: int, seed: int = 0):
     setup = MapBenchSetup(world, 12, 0.037)
     out = []
     for i, problem in enumerate(setup.pairs(pairs, seed)):
-        res = _planner("prm", setup, 10.0, seed + i).plan(problem)
+        # (A clock generous enough for a cold cache on a busy machine: compiling counts.)
+        res = _planner("prm", setup, 120.0, seed + i).plan(problem)
         assert res.found, res.message
         out.append(np.asarray(res.configurations))
     return setup, out

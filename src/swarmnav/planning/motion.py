@@ -129,30 +129,31 @@ def check_motions(
         return _check_sampled(checker, a, d, n, ok, chunk_states, deadline)
     rate = motion_rates(a, d)
     cap = REFINE_FACTOR * n + REFINE_EXTRA
-    cum = np.cumsum(n)
-    lo = 0
+    for lo, hi, _ in _groups(np.cumsum(n), chunk_states, deadline):
+        ok[lo:hi] = certify(a[lo:hi], d[lo:hi], n[lo:hi], rate[lo:hi], cap[lo:hi])
+    return ok
+
+
+def _groups(cum: NDArray[np.int64], chunk_states: int, deadline: float | None):
+    """Consecutive motions ``[lo, hi)`` of about ``chunk_states`` states (``cum``: the running
+    count of each motion's states), with the count before ``lo``; ``OutOfTime`` between groups
+    once ``deadline`` has passed."""
+    lo, m = 0, len(cum)
     while lo < m:
         if deadline is not None and time.perf_counter() > deadline:
             raise OutOfTime
         base = cum[lo - 1] if lo else 0
         hi = max(int(np.searchsorted(cum, base + chunk_states, side="right")), lo + 1)
-        ok[lo:hi] = certify(a[lo:hi], d[lo:hi], n[lo:hi], rate[lo:hi], cap[lo:hi])
+        yield lo, hi, base
         lo = hi
-    return ok
 
 
 def _check_sampled(checker, a, d, n, ok, chunk_states, deadline) -> NDArray[np.bool_]:
     """The interior states every ``resolution`` (``motion_states``), plain test."""
     per = n - 1
     cum = np.cumsum(per)
-    m = len(a)
     buf = np.empty((max(1, min(int(cum[-1]), chunk_states + int(per.max()))), 5))
-    lo = 0
-    while lo < m:
-        if deadline is not None and time.perf_counter() > deadline:
-            raise OutOfTime
-        base = cum[lo - 1] if lo else 0
-        hi = max(int(np.searchsorted(cum, base + chunk_states, side="right")), lo + 1)
+    for lo, hi, base in _groups(cum, chunk_states, deadline):
         count = int(cum[hi - 1] - base)
         if count:
             states = buf[:count]
@@ -161,7 +162,6 @@ def _check_sampled(checker, a, d, n, ok, chunk_states, deadline) -> NDArray[np.b
             if bad.size:
                 owner = np.searchsorted(cum[lo:hi] - base, bad, side="right")
                 ok[lo + np.unique(owner)] = False
-        lo = hi
     return ok
 
 
