@@ -60,6 +60,7 @@ from swarmnav.sim.observers import (
     GOAL_REGION,
     SETTLED,
     UNDECIDED,
+    Observed,
     nearest_in_own_group,
     observe_step,
     series_counts,
@@ -178,10 +179,18 @@ class World:
         #: Per robot: the steps outside its ellipse without a break, and the longest spell.
         self._outside = np.zeros(n, dtype=np.int64)
         self._longest_outside = np.zeros(n, dtype=np.int64)
-        self._observer = (goals, float(c.congestion_speed),
-                          np.zeros(g, dtype=np.int64), self._group_done, self._congestion, kind,
-                          float(c.speed), float(c.cohesion), self._outside,
-                          self._longest_outside)  # fmt: skip
+        self._observer = Observed(
+            goals=goals,
+            slow=float(c.congestion_speed),
+            missing=np.zeros(g, dtype=np.int64),
+            group_done=self._group_done,
+            congestion=self._congestion,
+            kind=kind,
+            speed=float(c.speed),
+            cohesion=float(c.cohesion),
+            outside=self._outside,
+            longest=self._longest_outside,
+        )
         self.obstacle_contacts = 0
         #: Several groups on a map: free space and deadlocks (planning.traffic).
         self.traffic: Traffic | None = None
@@ -314,12 +323,12 @@ class World:
         eng = self.engine
         eng.sync()  # the obstacles' contact pass may have moved robots through eng.state
         pos, vel, grp, ids = eng.slots()
-        goals, slow, missing, done, congestion, kind, speed, cohesion, out, longest = self._observer
+        o = self._observer
         step = eng.step_count
         found = observe_step(
-            pos, vel, grp, goals, slow, missing, done, step, congestion,
-            self.completion_step is None, kind, speed, cohesion, self.controller.arrived,
-            self.controller.params, ids, out, longest,
+            pos, vel, grp, o.goals, o.slow, o.missing, o.group_done, step, o.congestion,
+            self.completion_step is None, o.kind, o.speed, o.cohesion, self.controller.arrived,
+            self.controller.params, ids, o.outside, o.longest,
         )  # fmt: skip
         if step % self.scenario.simulation.record_stride == 0:
             self._sample_compiled()
@@ -376,7 +385,7 @@ class World:
             self._sample(1.0, 1.0, 0.0, 1.0, 0.0)
             return
         speed = np.empty(n)
-        goals, slow = self._observer[0], self._observer[1]
+        goals, slow = self._observer.goals, self._observer.slow
         inside, at_goal, congested = series_counts(pos, vel, grp, ids, goals, slow,
                                                    self.controller.params, speed)  # fmt: skip
         if n < NEAREST_BRUTE_FORCE:

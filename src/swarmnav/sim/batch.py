@@ -46,7 +46,7 @@ from swarmnav.sim.kernels import (
     rebuild_lists,
     run_steps,
 )
-from swarmnav.sim.observers import nearest_in_own_group, series_counts
+from swarmnav.sim.observers import Observed, nearest_in_own_group, series_counts
 from swarmnav.sim.watch import no_watch
 
 #: A run's status after ``Batch.run``: made to its end, or left for the caller (see module);
@@ -180,8 +180,18 @@ def _run_one(
     )  # fmt: skip
     seeking = rn[4, r] != 0
     goal_terms = (seeking, seek_goals, v[3])
-    observer = (goals, rf[6, r], np.zeros(ng, dtype=np.int64), group_done, congestion[r : r + 1],
-                rn[5, r], rf[7, r], rf[8, r], outside, longest)  # fmt: skip
+    observer = Observed(
+        goals,
+        rf[6, r],
+        np.zeros(ng, dtype=np.int64),
+        group_done,
+        congestion[r : r + 1],
+        rn[5, r],
+        rf[7, r],
+        rf[8, r],
+        outside,
+        longest,
+    )
     stride = rn[1, r]
     stop = rn[2, r] != 0
     limits = (rf[0, r], rf[1, r], rf[2, r], rf[3, r], rf[4, r], rf[5, r], rn[0, r], stride,
@@ -331,7 +341,7 @@ class Batch:
         return self._status
 
     @staticmethod
-    def _pack(sim: Simulator, observer: tuple, stride: int, stop: bool, max_steps: int) -> dict:
+    def _pack(sim: Simulator, observer: Observed, stride: int, stop: bool, max_steps: int) -> dict:
         # One run's rows: the engine's robots and its controller's groups as they are now.
         ctl = sim.controller
         robots, _, limits, groups, goal_terms = sim.compiled_args(stride, stop)
@@ -376,10 +386,10 @@ class Batch:
         for name, key in (("waypoint_index", "idx"), ("arrived", "arrived"),
                           ("hold_left", "hold_left"), ("coherence", "coherence")):  # fmt: skip
             getattr(ctl, name)[:] = cat[key][g0:g1]
-        observer[3][:] = cat["group_done"][g0:g1]
-        observer[8][:] = cat["outside"][a:b]
-        observer[9][:] = cat["longest"][a:b]
-        observer[4][0] = cat["congestion"][k]
+        observer.group_done[:] = cat["group_done"][g0:g1]
+        observer.outside[:] = cat["outside"][a:b]
+        observer.longest[:] = cat["longest"][a:b]
+        observer.congestion[0] = cat["congestion"][k]
         ist = istate[k].copy()
         ist[3] = 0  # the batch's lists were its own
         done = sim.take_counters(fstate[k], ist)

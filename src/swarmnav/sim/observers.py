@@ -18,6 +18,7 @@ caller to decide exactly (``UNDECIDED``). Every other test is exact: the same ar
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -31,6 +32,22 @@ GOAL_REGION, SETTLED = 0, 1
 NOT_COMPLETE, COMPLETE, UNDECIDED = 0, 1, 2
 #: A mean speed within this relative distance of the threshold is decided by the caller.
 SPEED_MARGIN = 1e-9
+
+
+class Observed(NamedTuple):
+    """What a run observes after each step, and with which settings, kept in place from step
+    to step (``World``'s, a batch's run's): ``observe_step``'s arguments, by name."""
+
+    goals: np.ndarray  # (G, 5): the groups' goal regions
+    slow: float  # the congestion speed: slower (and not in its goal region) is congested
+    missing: np.ndarray  # (G,) int64 scratch
+    group_done: np.ndarray  # (G,) int64: each group's completion step, -1 until it has one
+    congestion: np.ndarray  # (1,) int64: the congested robot-steps so far
+    kind: int  # GOAL_REGION or SETTLED
+    speed: float  # a settled completion's mean speed threshold
+    cohesion: float  # and its fraction of robots inside their ellipse
+    outside: np.ndarray  # (N,) int64: steps each robot has been outside, without a break
+    longest: np.ndarray  # (N,) int64: each robot's longest such spell
 
 
 @numba.njit(cache=True, error_model="numpy")
