@@ -244,6 +244,9 @@ def plan(
             chosen.roadmap = Roadmap.load(roadmap)
         except Exception as exc:
             fail(f"{roadmap}: roadmap: cannot be read: {exc}")
+    from swarmnav.planning.motion import warm_up
+
+    warm_up(space, checker, problem.start)  # compiling is not the plan's time
     result = chosen.plan(problem)
     if isinstance(chosen, PRMPlanner):
         rm = chosen.roadmap

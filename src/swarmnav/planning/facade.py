@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from swarmnav.planning.group_paths import least_circle, margin_for, shape_limits
 from swarmnav.planning.maps import Map
+from swarmnav.planning.motion import warm_up
 from swarmnav.planning.planner import make_planner
 from swarmnav.planning.problem import PlanningProblem, PlanResult
 from swarmnav.planning.space import EllipseStateSpace
@@ -98,6 +99,7 @@ def plan(
     settings = settings or Planning()
     circle, space, margin, checker = group_setup(world, robots, radius, settings)
     problem = PlanningProblem(_ellipse(start, circle), _ellipse(goal, circle))
+    warm_up(space, checker, problem.start)  # compiling is not the plan's time
     solver = make_planner(planner, space, checker, vertices=settings.vertices, k=settings.k,
                           resolution=settings.resolution, time_limit=time_limit, seed=seed,
                           world=world, simplify=settings.simplify,

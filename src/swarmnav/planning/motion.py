@@ -165,6 +165,14 @@ def _check_sampled(checker, a, d, n, ok, chunk_states, deadline) -> NDArray[np.b
     return ok
 
 
+def warm_up(space: EllipseStateSpace, checker: ValidityChecker, config: ArrayLike) -> None:
+    """Compile (or load) the validity and certificate kernels now, on one configuration, so
+    that a planner's clock that starts next measures planning, not compiling."""
+    c = np.asarray(config, dtype=float).reshape(1, 5)
+    checker.is_valid(c)
+    check_motions(space, checker, c, c, 1.0)
+
+
 def path_is_valid(
     space: EllipseStateSpace, checker: ValidityChecker, configs: ArrayLike, resolution: float
 ) -> bool:
