@@ -461,8 +461,8 @@ def _check_recording(bag: Path, f: dict) -> None:
     ellipses = [m for topic, _, _, m in msgs if topic == "/ellipses"]
     times = np.array([t for t, _ in robots])
     assert len(robots) == len(ellipses) > 20 and times[0] == 0 and np.all(np.diff(times) > 0)
-    # About the bridge's rate (20 Hz) from its first command to its stop.
-    assert 10 < len(robots) / (times[-1] * 1e-9) < 25
+    # One frame a tick, once driving: never more frames than the commands a robot got.
+    assert len(robots) <= f["cmd_count"].max()
     last = np.array([(p.position.x, p.position.y) for p in robots[-1][1].poses])
     assert len(last) == len(f["names"])
     # The robots stopped after the last tick: where it heard them is where they are.

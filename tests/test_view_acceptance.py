@@ -8,32 +8,19 @@ frame, playing at 16x) are figures, printed by ``make bench-view``
 (``benchmarks/view_replay.py``), not asserted.
 """
 
+import sys
 from pathlib import Path
 
 import pytest
 
 pytestmark = pytest.mark.acceptance
 
-import swarmnav  # noqa: E402
-from swarmnav.experiments.runner import write_results  # noqa: E402
-from swarmnav.scenario import Scenario, load_scenario, resize_scenario  # noqa: E402
 from swarmnav.viz.viewer import load_run, write_viewer  # noqa: E402
 from test_view_browser import ARGS, CHROMIUM  # noqa: E402  (skips without a browser)
 
-#: What the 10^5-robot page is measured on: deviation-2groups resized, its robots on a lattice
-#: (placed at once), 200 steps recorded every other one: 101 frames.
-BIG = {"robots": 100_000, "max_steps": 200, "record_stride": 2}
-
-
-def _run(folder: Path, name: str, n_robots: int | None = None, **overrides) -> Path:
-    sc, _ = load_scenario(name)
-    if n_robots is not None:
-        data = resize_scenario(sc, n_robots).model_dump(mode="json")
-        for g in data["groups"]:
-            g["robots"]["distribution"]["kind"] = "grid"
-        sc = Scenario.model_validate(data)
-    write_results(swarmnav.make(sc, **overrides).run(), folder, render=False)
-    return folder
+# The runs are the benchmark's own (make bench-view), made the same way.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from view_replay import BIG, _run  # noqa: E402
 
 
 def test_replays_of_the_bundled_runs_and_of_a_large_one(tmp_path):

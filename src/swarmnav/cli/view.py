@@ -32,14 +32,9 @@ def view(
     open_: Annotated[bool, typer.Option("--open", help="Open the page in a browser.")] = False,
 ) -> None:
     """Write an interactive replay of a run: one HTML file that needs no server or network."""
-    from swarmnav.viz.viewer import RunFolderError, check_run_folder, load_run, write_viewer
+    from swarmnav.viz.viewer import RunFolderError, load_run, write_viewer
 
-    if not run_dir.strip():
-        fail("RUN_DIR: give a run folder, not an empty name")
-    try:
-        folder = check_run_folder(run_dir)
-    except RunFolderError as exc:
-        fail(f"RUN_DIR: {exc}")
+    folder = _run_folder(run_dir)
     out = check_out_file(out_file if out_file is not None else folder / VIEW_FILE, "--out")
     try:
         run = load_run(folder)
@@ -51,6 +46,18 @@ def view(
         open_in_browser(out)
 
 
+def _run_folder(run_dir: str) -> Path:
+    """``RUN_DIR`` checked as a run folder, or the one-line error naming what is wrong."""
+    from swarmnav.viz.viewer import RunFolderError, check_run_folder
+
+    if not run_dir.strip():
+        fail("RUN_DIR: give a run folder, not an empty name")
+    try:
+        return check_run_folder(run_dir)
+    except RunFolderError as exc:
+        fail(f"RUN_DIR: {exc}")
+
+
 @app.command()
 def export(
     run_dir: Annotated[str, typer.Argument(help="A run folder (written by swarmnav run).")],
@@ -60,14 +67,9 @@ def export(
 ) -> None:
     """Write a run as a ROS 2 bag in MCAP (robots, ellipses, paths, map), for Foxglove,
     Lichtblick, Rerun or ros2 bag."""
-    from swarmnav.viz.viewer import RunFolderError, check_run_folder, load_run
+    from swarmnav.viz.viewer import RunFolderError, load_run
 
-    if not run_dir.strip():
-        fail("RUN_DIR: give a run folder, not an empty name")
-    try:
-        folder = check_run_folder(run_dir)
-    except RunFolderError as exc:
-        fail(f"RUN_DIR: {exc}")
+    folder = _run_folder(run_dir)
     out = check_out_file(mcap_file, "--mcap")
     import importlib.util
 
