@@ -21,6 +21,7 @@ from swarmnav.geometry.ellipse import Ellipse, to_local
 from swarmnav.geometry.intersection import (
     ellipse_intersection,
     ellipse_intersection_many,
+    ellipses_overlap,
     intersection_centroid,
 )
 
@@ -496,3 +497,30 @@ def test_symmetric_in_its_arguments(a: Ellipse, b: Ellipse, same_size: bool):
     tol = max(a.s, a.t, b.s, b.t) * (1e-9 + 1e-14 / min_crossing_sine(a, b, ab))
     assert_same_points(ab, ba, tol)
     assert_on_both(a.to_array(), b.to_array(), ab)
+
+
+def test_overlap_matches_shapely_on_random_pairs():
+    """``ellipses_overlap`` against shapely's polygons of the two ellipses (1024 vertices),
+    on pairs apart, crossing and nested, leaving out those within the polygons' error of
+    touching."""
+    rng = np.random.default_rng(11)
+    n = 600
+    pa = np.column_stack((rng.uniform(-3, 3, (n, 2)), rng.uniform(-3, 3, n),
+                          rng.uniform(0.1, 2, (n, 2))))  # fmt: skip
+    pb = np.column_stack((rng.uniform(-3, 3, (n, 2)), rng.uniform(-3, 3, n),
+                          rng.uniform(0.1, 2, (n, 2))))  # fmt: skip
+    got = ellipses_overlap(pa, pb)
+    checked = 0
+    for i in range(n):
+        a = shapely.Polygon(Ellipse.from_array(pa[i]).boundary(1024))
+        b = shapely.Polygon(Ellipse.from_array(pb[i]).boundary(1024))
+        meet = a.intersects(b)
+        if (meet and a.intersection(b).area < 1e-5) or (not meet and a.distance(b) < 1e-3):
+            continue  # (touching, within the polygons' error)
+        assert got[i] == meet, i
+        checked += 1
+    assert checked > 0.95 * n and 0.1 < got.mean() < 0.9
+    # A (5,) row against many, and nested ellipses (no boundary point in common).
+    assert ellipses_overlap(pa[0], pb[:5]).shape == (5,)
+    assert ellipses_overlap([0, 0, 0, 3, 2], [0.5, 0, 1, 1, 0.5])[0]
+    assert not ellipses_overlap([0, 0, 0, 1, 0.5], [3, 0, 0, 1, 0.5])[0]

@@ -8,9 +8,11 @@ from collections import deque
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarmnav.geometry.ellipse import Ellipse
 from swarmnav.planning.schedule import (
     allowed_states,
     earliest_schedule,
@@ -174,10 +176,75 @@ def test_a_goal_on_another_path_puts_that_group_second():
     assert sch.needs[0][enter, 1] >= gone
 
 
+def test_a_fixed_order_that_fails_gives_way_to_the_search_over_pairs():
+    """With no reordering allowed (``max_restarts=0``), the order asked (the side group
+    first) fails; the search over which group gives way to which finds the other."""
+    x = np.arange(0.0, 10.01, 0.5)
+    through = np.column_stack((x, np.zeros_like(x), np.full(len(x), 0.4)))
+    y = np.arange(5.0, -0.01, -0.5)
+    side = np.column_stack((np.full(len(y), 5.0), y, np.full(len(y), 0.4)))
+    sch = prioritised_schedules([side, through], [1, 1], order=[0, 1], max_restarts=0)
+    assert sch is not None and sch.order == [1, 0] and sch.restarts >= 2
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_the_search_over_pairs_holds_conflicting_states_apart(seed):
+    """Six groups on random crossing paths, with one fixed order and no reordering: when
+    that order fails, the search over pairs (``restarts`` > 1) must still give schedules that
+    never hold two conflicting states at one tick, along footprints that are ellipses."""
+    rng = np.random.default_rng(100 + seed)
+    shapes = ellipse_paths(rng, 6)
+    sch = prioritised_schedules(shapes, [2] * 6, max_restarts=0)
+    if sch is None or sch.restarts <= 1:
+        pytest.skip("no schedule, or the first order worked")
+    end = max(len(s) for s in sch.states) + 5
+    for g, h in itertools.combinations(range(6), 2):
+        c = brute_ellipse_conflicts(shapes[g], shapes[h], 2)
+        for t in range(end):
+            assert not c[position(sch.states[g], t), position(sch.states[h], t)]
+
+
+def test_the_search_over_pairs_is_tried_on_random_draws():
+    # The test above skips the draws with no schedule or whose first order works; 9 of its
+    # 24 draws go to the search over pairs today: at least 8, or it checks little.
+    found = 0
+    for seed in range(24):
+        rng = np.random.default_rng(100 + seed)
+        shapes = ellipse_paths(rng, 6)
+        sch = prioritised_schedules(shapes, [2] * 6, max_restarts=0)
+        found += sch is not None and sch.restarts > 1
+    assert found >= 8
+
+
+def ellipse_paths(rng: np.random.Generator, groups: int) -> list[np.ndarray]:
+    """``random_paths`` with ellipses of 0.8 x 0.4 m at a random angle for footprints."""
+    out = []
+    for d in random_paths(rng, groups):
+        n = len(d)
+        theta = np.full(n, rng.uniform(0, math.pi))
+        out.append(np.column_stack((d[:, :2], theta, np.full(n, 0.8), np.full(n, 0.4))))
+    return out
+
+
+def brute_ellipse_conflicts(a: np.ndarray, b: np.ndarray, behind: int) -> np.ndarray:
+    """``state_conflicts`` for ellipse footprints, pair by pair with shapely's polygons."""
+
+    def poly(e):
+        return shapely.Polygon(Ellipse.from_array(e).boundary(256))
+
+    pa, pb = [poly(e) for e in a], [poly(e) for e in b]
+    meet = np.array([[p.intersects(q) for q in pb] for p in pa])
+    out = np.zeros_like(meet)
+    for w, v in itertools.product(range(len(a)), range(len(b))):
+        out[w, v] = meet[max(0, w - behind) : w + 1, max(0, v - behind) : v + 1].any()
+    return out
+
+
 def test_a_swap_in_a_corridor_needs_a_detour_and_takes_the_first_that_works():
     """Two groups swapping the ends of a corridor: no order works on their paths. With a
-    detour, the second asks for other paths: one that is no better, then one by way of a
-    side pocket off the corridor, where it waits. It takes the second."""
+    detour, each asks for other paths when it gives way to the other. The first has none (no
+    pocket at its end); the second is given one that is no better, then one by way of a side
+    pocket off the corridor, where it waits. It takes the second."""
     x = np.arange(0.0, 10.01, 0.5)
     right = np.column_stack((x, np.zeros_like(x), np.full(len(x), 0.4)))
     left = right[::-1].copy()
@@ -191,10 +258,10 @@ def test_a_swap_in_a_corridor_needs_a_detour_and_takes_the_first_that_works():
 
     def detour(g, before):
         asked.append((g, before))
-        return [left.copy(), pocket]
+        return [left.copy(), pocket] if g == 1 else []
 
     sch = prioritised_schedules([right, left], [1, 1], detour=detour)
-    assert sch is not None and asked == [(1, [0])]
+    assert sch is not None and sorted(asked) == [(0, [1]), (1, [0])]
     assert sch.detoured == {1: (0, 1)}
     # It is up in the pocket while the other goes by where the pocket leaves the corridor.
     up_there = np.flatnonzero(pocket[sch.states[1], 1] >= 1.0)

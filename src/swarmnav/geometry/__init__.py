@@ -12,6 +12,7 @@ from swarmnav.geometry.ellipse import (
 from swarmnav.geometry.intersection import (
     ellipse_intersection,
     ellipse_intersection_many,
+    ellipses_overlap,
     intersection_centroid,
 )
 
@@ -20,6 +21,7 @@ __all__ = [
     "contains",
     "ellipse_intersection",
     "ellipse_intersection_many",
+    "ellipses_overlap",
     "intersection_centroid",
     "phi",
     "potential",

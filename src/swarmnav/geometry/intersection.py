@@ -39,12 +39,13 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
-from swarmnav.geometry.ellipse import Ellipse, FloatArray
+from swarmnav.geometry.ellipse import Ellipse, FloatArray, contains
 
 __all__ = [
     "ellipse_intersection",
     "ellipse_intersection_into",
     "ellipse_intersection_many",
+    "ellipses_overlap",
     "intersection_centroid",
 ]
 
@@ -384,6 +385,18 @@ def ellipse_intersection_many(
     coincident = np.zeros(m, dtype=np.bool_)
     _intersect_many(pa, pb, counts, points, coincident)
     return counts, points, coincident
+
+
+def ellipses_overlap(params_a: ArrayLike, params_b: ArrayLike) -> NDArray[np.bool_]:
+    """Whether the closed ellipses ``params_a`` and ``params_b`` (``(M, 5)`` each, or a
+    ``(5,)`` row against many) share a point: their boundaries meet (touching included), or
+    one holds the other, and then it holds the other's centre."""
+    pa = np.atleast_2d(np.asarray(params_a, dtype=float))
+    pb = np.atleast_2d(np.asarray(params_b, dtype=float))
+    counts, _, coincident = ellipse_intersection_many(pa, pb)
+    pa, pb = np.broadcast_arrays(pa, pb)
+    inside = contains(pb[:, :2], *pa[:, :5].T) | contains(pa[:, :2], *pb[:, :5].T)
+    return (counts > 0) | coincident | inside
 
 
 def intersection_centroid(a: Ellipse, b: Ellipse) -> tuple[float, FloatArray | None]:

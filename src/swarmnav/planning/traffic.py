@@ -353,15 +353,17 @@ class Traffic:
 
     # -- the schedule --------------------------------------------------------------------------
     def footprints(self, g: int) -> FloatArray:
-        """Group ``g``'s path as ``planning.schedule`` sees it: ``(N, 3)``, each waypoint's
-        centre and bounding radius grown by its robots' radius (they stand out of the
-        ellipse)."""
+        """Group ``g``'s path as ``planning.schedule`` sees it: ``(N, 5)``, each waypoint's
+        ellipse grown to hold its robots (they stand out of it by up to their radius)."""
         c = self.controller
-        return self._discs(g, c.waypoints[g, : c.n_waypoints[g]])
+        return self._footprint(g, c.waypoints[g, : c.n_waypoints[g]])
 
-    def _discs(self, g: int, waypoints: FloatArray) -> FloatArray:
-        r = np.maximum(waypoints[:, 3], waypoints[:, 4]) + self.scenario.groups[g].robots.radius
-        return np.column_stack((waypoints[:, :2], r))
+    def _footprint(self, g: int, waypoints: FloatArray) -> FloatArray:
+        # Each ellipse scaled by 1 + r / (its semi-minor axis): it then holds every point
+        # within the robots' radius r of the ellipse (its support grows by at least r).
+        r = self.scenario.groups[g].robots.radius
+        grow = 1.0 + r / np.minimum(waypoints[:, 3], waypoints[:, 4])
+        return np.column_stack((waypoints[:, :3], waypoints[:, 3:5] * grow[:, None]))
 
     def behind(self, g: int) -> int:
         """How many waypoints a state of ``g`` covers behind its own: its controller passes a
@@ -397,10 +399,12 @@ class Traffic:
 
     def detour(self, g: int, before: list[int]) -> Iterator[FloatArray]:
         """Other paths for ``g`` (``planning.schedule.Detour``), planned one at a time as they
-        are asked for: by way of a refuge, then on to its goal; their footprints (their
-        waypoints kept for ``make_schedule``). The refuges: the nearest clear of every other
-        group's path, then the nearest clear of the paths of the groups ``before`` it and of
-        the others' starts (``REFUGE_TRIES`` of each)."""
+        are asked for; their footprints (their waypoints kept for ``make_schedule``). First
+        a way to its goal around the goals of the groups ``before`` it (it gives way to them,
+        and they park there for good), then ways by a refuge, where it waits, and on to its
+        goal. The refuges: the nearest clear of every other group's path, then the nearest
+        clear of the paths of the groups ``before`` it and of the others' starts
+        (``REFUGE_TRIES`` of each)."""
         c = self.controller
         start = c.params[g].copy()
         others = [k for k in range(c.n_groups) if k != g]
@@ -408,18 +412,47 @@ class Traffic:
         spacing = self.scenario.planning.waypoint_spacing
         paths: list[FloatArray] = []
         self._detours[g].append(paths)
+        goal = self.goal_configs[g]
+        for avoid in (self._ways_of(g, before), self.goal_configs[before]) if before else ():
+            around = self._plan(g, start, goal, avoid) if len(avoid) else None
+            if around is not None:
+                paths.append(densify(around, spacing))
+                yield self._footprint(g, paths[-1])
         for found in (lambda: self.refuges(g, others), lambda: self.refuges(g, before, rest)):
             for q in found():
                 # (From the refuge straight to the goal: back to its own path, it may have
                 # to pass where a group before it has parked for good.)
                 there = self._plan(g, start, q, [])
-                on = None if there is None else self._plan(g, q, self.goal_configs[g], [])
+                on = None if there is None else self._leg_on(g, q, before)
                 if on is None:
                     continue
                 paths.append(densify(np.vstack((there, on[1:])), spacing))
-                yield self._discs(g, paths[-1])
+                yield self._footprint(g, paths[-1])
             if len(before) == len(others):
                 return  # (the same refuges again)
+
+    def _ways_of(self, g: int, others: list[int]) -> FloatArray:
+        # The ellipses along the others' paths (``(K, 5)``, about one per semi-minor axis),
+        # but for those that meet g's start or goal: g must be there whatever way it takes.
+        c = self.controller
+        ends = np.vstack((c.params[g], self.goal_configs[g]))
+        reach = np.max(ends[:, 3:], axis=1) + self.margins[g]
+        out = []
+        for k in others:
+            w = c.waypoints[k, : c.n_waypoints[k]]
+            step = max(1, int(np.min(w[:, 3:]) / self.scenario.planning.waypoint_spacing))
+            w = w[::step]
+            d = np.hypot(w[:, None, 0] - ends[None, :, 0], w[:, None, 1] - ends[None, :, 1])
+            meets = (d < reach[None, :] + np.max(w[:, 3:], axis=1)[:, None] + self.margins[k])
+            out.append(w[~meets.any(axis=1)])
+        return np.vstack(out) if out else np.zeros((0, 5))
+
+    def _leg_on(self, g: int, q: FloatArray, before: list[int]) -> Any:
+        # From a refuge to the goal: around the goals of the groups ``before`` it, where they
+        # may have parked for good by then, or else as it may.
+        goal = self.goal_configs[g]
+        on = self._plan(g, q, goal, self.goal_configs[before]) if before else None
+        return on if on is not None else self._plan(g, q, goal, [])
 
     def follow_schedule(self) -> None:
         """Hold each group at the last state the schedule lets it enter now (its waypoints
@@ -645,10 +678,11 @@ class Traffic:
         g: int,
         start: FloatArray,
         goal: FloatArray,
-        blockers: list[int],
+        blockers: list[int] | FloatArray,
     ) -> Any:
-        """A path for ``g`` from ``start`` to ``goal`` on the map, with ``blockers``' ellipses
-        (grown by ``BLOCKER_GROWTH``) as obstacles; None if none is found.
+        """A path for ``g`` from ``start`` to ``goal`` on the map, with the ellipses of the
+        groups ``blockers`` where they are now, or the ellipses ``blockers`` ``(K, 5)``
+        themselves (grown by ``BLOCKER_GROWTH``), as obstacles; None if none is found.
 
         The PRM is bounded by ``traffic.replan_vertices`` roadmap vertices and not by the
         clock, so that a run repeats bit for bit however busy the machine (an OMPL planner
@@ -657,15 +691,17 @@ class Traffic:
         sc, p = self.scenario, self.scenario.planning
         c = self.controller
         world = self.world
-        if blockers:
-            b = c.params[blockers].copy()
+        if isinstance(blockers, list):
+            blockers = c.params[blockers]
+        if len(blockers):
+            b = np.array(blockers, dtype=float).reshape(-1, 5)
             b[:, 3:] += BLOCKER_GROWTH
             own = start.copy()
             own[3:] += self.margins[g] + BLOCKER_GROWTH
             world = map_with_blockers(self.world, b, own)
         space = self.spaces[g]
         self._plans += 1
-        if blockers:
+        if len(blockers):
             r = inscribed_radius(space) + float(self.margins[g])
             if not centres_connected(world, start, goal, r):
                 self.stats.plans_ruled_out += 1
