@@ -9,17 +9,22 @@ may move along it.
 * **States and footprints.** A group whose controller heads for waypoint ``w`` is in state
   ``w``: its ellipse is on its path before ``w``, and no further behind than the controller's
   distance for passing a waypoint (``behind`` waypoints). The state's footprint is those
-  waypoints' bounding discs, each grown by the robots' radius (they stand out of the
-  ellipse). Two states conflict when their footprints meet.
+  waypoints' ellipses, each grown to hold its robots (they stand out of the ellipse by up to
+  their radius), or discs. Two states conflict when their footprints meet.
 * **Prioritised search.** In priority order, each group gets the earliest schedule (one state
   a tick; a tick is the time to cover ``spacing`` at the group's top speed) that never
   conflicts with the schedules of the groups before it, where they are at each tick, and at
   their goal for good once they are there (``earliest_schedule``: a search over state and
   tick, moving on or waiting). A group whose search fails is moved to the front and the
-  search starts again (``prioritised_schedules``). Where no order works on the paths as they
-  are (two groups swapping ends of a corridor, each parking on the other's way), a group
-  whose search fails may take a detour: a path by way of a refuge off the paths of the groups
-  before it, where it can wait for them to pass (the caller plans it).
+  search starts again (``prioritised_schedules``).
+* **A search over who gives way.** Where no such order is found, a priority-based search
+  (Ma et al., AAAI 2019) orders pairs instead of the whole: each group is scheduled around
+  the groups it gives way to and ignores the rest; where two groups not yet ordered
+  conflict, one of them gives way to the other, trying the cheaper first, depth first. Where
+  no order works on the paths as they are (two groups swapping ends of a corridor, each
+  parking on the other's way), a group that cannot give way on its path may take a detour:
+  another path, which the caller plans for the groups it gives way to (around their paths,
+  or by way of a refuge where it waits for them to pass).
 * **Executed as an order, not a clock.** The schedules' times are not kept: groups move as
   fast as their controllers do. What is kept is their order (``precedences``): for each
   state of a group, how far each other group must have gone (its state index) before it may
@@ -130,7 +135,8 @@ class Schedules:
     ``order``: the priority order found; ``states[g]``: group ``g``'s state at each tick until
     it arrives; ``needs[g]``: ``(N_g, G)``, the state index each other group must have passed
     (be beyond) before ``g`` may enter each of its states (-1: none); ``restarts``: how many
-    orders were tried before; ``detoured``: the groups whose path a detour replaced, each
+    orders were tried before (the fixed orders, then the nodes of the search over who gives
+    way: more than ``max_restarts`` if that search found it); ``detoured``: the groups whose path a detour replaced, each
     with the path taken: which of ``Detour``'s calls for that group (0 for its first), and
     which of the paths that call gave."""
 
@@ -141,9 +147,10 @@ class Schedules:
     detoured: dict[int, tuple[int, int]]
 
 
-#: ``detour(g, before)``: the footprint discs of other paths for group ``g``, best first, that
-#: keep out of the way of the groups ``before`` it (a wait somewhere off their paths); taken
-#: one at a time, up to the first that works (an iterator may plan each as it is asked for).
+#: ``detour(g, before)``: the footprints of other paths for group ``g``, best first, that keep
+#: out of the way of the groups ``before`` it, those it gives way to (another way, or a wait
+#: somewhere off their paths); taken one at a time, up to the first that works (an iterator
+#: may plan each as it is asked for).
 Detour = Callable[[int, list[int]], Iterable[FloatArray]]
 
 
@@ -183,7 +190,8 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
             return Schedules(prio, ordered, precedences(ordered, conflicts), restart, {})
         prio.remove(failed)
         prio.insert(0, failed)
-    search = _PrioritySearch(paths, back, prio if order is None else list(order))
+    search = _PrioritySearch(paths, back, list(range(g_n)) if order is None else list(order))
+    search.expanded = limit + 1  # (the fixed orders tried)
     nodes = 8 * g_n * g_n if max_nodes is None else max_nodes
     found = search.run(nodes)
     if found is None and detour is not None:
