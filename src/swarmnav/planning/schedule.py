@@ -136,9 +136,9 @@ class Schedules:
     it arrives; ``needs[g]``: ``(N_g, G)``, the state index each other group must have passed
     (be beyond) before ``g`` may enter each of its states (-1: none); ``restarts``: how many
     orders were tried before (the fixed orders, then the nodes of the search over who gives
-    way: more than ``max_restarts`` if that search found it); ``detoured``: the groups whose path a detour replaced, each
-    with the path taken: which of ``Detour``'s calls for that group (0 for its first), and
-    which of the paths that call gave."""
+    way: more than ``max_restarts`` if that search found it); ``detoured``: the groups whose
+    path a detour replaced, each with the path taken: which of ``Detour``'s calls for that
+    group (0 for its first), and which of the paths that call gave."""
 
     order: list[int]
     states: list[IntArray]
