@@ -190,8 +190,8 @@ def test_bad_input_raises_clear_errors():
         envs.make_env(SCENARIO, action="force")
     with pytest.raises(ValueError, match="unknown group 'north'"):
         envs.make_env(SCENARIO, groups=["north"])
-    with pytest.raises(ValueError, match="cannot be batched"):
-        envs.make_vector("rooms", 2)
+    with pytest.raises(envs.NotBatchable, match="rooms: its worlds cannot be batched"):
+        envs.SwarmVectorEnv("rooms", 2)
     env = envs.make_parallel(SCENARIO)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action of 'east-bound': expected shape \(5,\)"):
@@ -210,6 +210,30 @@ def test_bad_input_raises_clear_errors():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"expected shape \(2, 2, 5\)"):
         vec.step(np.zeros((2, 5)))
+
+
+def test_on_a_map_make_vector_steps_each_world_as_the_single_env():
+    """A map's worlds cannot be batched: ``make_vector`` gives Gymnasium's SyncVectorEnv of
+    single envs, seeded as the batched one is (world i by seed + i), with its autoreset mode;
+    each world's episode is the single env's, bit for bit, under the same actions."""
+    vec = envs.make_vector("rooms", 2, frame_skip=5, autoreset_mode="SameStep")
+    assert isinstance(vec, gymnasium.vector.SyncVectorEnv)
+    assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    singles = [envs.make_env("rooms", frame_skip=5) for _ in range(2)]
+    assert vec.single_observation_space == singles[0].observation_space
+    obs, _ = vec.reset(seed=5)
+    for i, env in enumerate(singles):
+        first, _ = env.reset(seed=5 + i)
+        assert np.array_equal(obs[i], first)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        actions = np.stack([env.action_space.sample() for env in singles])
+        actions = np.clip(actions + rng.normal(0, 0.1, actions.shape), vec.action_space.low,
+                          vec.action_space.high)  # fmt: skip
+        obs, rewards, _, _, _ = vec.step(actions)
+        for i, env in enumerate(singles):
+            o, r, *_ = env.step(actions[i])
+            assert np.array_equal(obs[i], o) and rewards[i] == r
 
 
 def test_on_a_map_the_parallel_env_observes_the_clearance():

@@ -25,6 +25,7 @@ _EXPORTS = {
     "make_vector": "swarmnav.envs.gym",
     "SwarmEnv": "swarmnav.envs.gym",
     "SwarmVectorEnv": "swarmnav.envs.gym",
+    "NotBatchable": "swarmnav.envs.gym",
     "RewardWeights": "swarmnav.envs.core",
     "GroupTask": "swarmnav.envs.core",
     "ACTIONS": "swarmnav.envs.core",

@@ -21,7 +21,7 @@ from typing import Any, ClassVar
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from swarmnav.envs.core import (
@@ -36,6 +36,10 @@ from swarmnav.envs.single import SEED_RANGE, WorldEpisodes, controlled_groups, l
 from swarmnav.scenario import Scenario
 from swarmnav.sim.stepped import COMPLETED, RUNNING, SteppedBatch
 from swarmnav.world import World
+
+
+class NotBatchable(ValueError):
+    """A scenario whose worlds ``SwarmVectorEnv`` cannot step in one compiled call."""
 
 
 def _task(scenario: Scenario, groups: Any, kw: dict[str, Any]) -> GroupTask:
@@ -168,9 +172,9 @@ class SwarmVectorEnv(VectorEnv):
         self.batch: SteppedBatch | None = None
         probe = World(sc, source)
         if not probe.batchable():
-            raise ValueError(f"{source}: its worlds cannot be batched (a map, 1024 robots or "
-                             "more, or an engine other than the fused one): use SwarmEnv, "
-                             "e.g. in gymnasium.vector.SyncVectorEnv")  # fmt: skip
+            raise NotBatchable(f"{source}: its worlds cannot be batched (a map, 1024 robots "
+                               "or more, or an engine other than the fused one): use "
+                               "make_vector, or SwarmEnv in a SyncVectorEnv")  # fmt: skip
         ctl = probe.controller
         self._gains = np.broadcast_to(controller_gains(ctl), (self.num_envs, ctl.n_groups, 5))
         self._slow = np.full(self.num_envs * ctl.n_groups, sc.completion.congestion_speed)
@@ -341,7 +345,17 @@ def make_env(scenario: str | Path | Scenario, **kwargs: Any) -> SwarmEnv:
     return SwarmEnv(scenario, **kwargs)
 
 
-def make_vector(scenario: str | Path | Scenario, num_envs: int, **kwargs: Any) -> SwarmVectorEnv:
-    """``SwarmVectorEnv(scenario, num_envs, **kwargs)``: ``num_envs`` worlds in one compiled
-    call per step."""
-    return SwarmVectorEnv(scenario, num_envs, **kwargs)
+def make_vector(scenario: str | Path | Scenario, num_envs: int, **kwargs: Any) -> VectorEnv:
+    """``num_envs`` worlds of ``scenario``: ``SwarmVectorEnv(scenario, num_envs, **kwargs)``,
+    in one compiled call per step, where its worlds can be batched (``World.batchable``);
+    otherwise (a map, whose traffic rules run in Python, for one) Gymnasium's
+    ``SyncVectorEnv`` of ``num_envs`` ``SwarmEnv``, stepped one after the other, with the same
+    spaces, seeding (``reset(seed=s)`` seeds world ``i`` by ``s + i``) and autoreset."""
+    try:
+        return SwarmVectorEnv(scenario, num_envs, **kwargs)
+    except NotBatchable:
+        pass
+    mode = kwargs.pop("autoreset_mode", AutoresetMode.NEXT_STEP)
+    sc, _ = load(scenario, {})
+    return SyncVectorEnv([lambda: SwarmEnv(sc, **kwargs) for _ in range(num_envs)],
+                         autoreset_mode=mode)  # fmt: skip

@@ -443,7 +443,7 @@ class Traffic:
             step = max(1, int(np.min(w[:, 3:]) / self.scenario.planning.waypoint_spacing))
             w = w[::step]
             d = np.hypot(w[:, None, 0] - ends[None, :, 0], w[:, None, 1] - ends[None, :, 1])
-            meets = (d < reach[None, :] + np.max(w[:, 3:], axis=1)[:, None] + self.margins[k])
+            meets = d < reach[None, :] + np.max(w[:, 3:], axis=1)[:, None] + self.margins[k]
             out.append(w[~meets.any(axis=1)])
         return np.vstack(out) if out else np.zeros((0, 5))
 
