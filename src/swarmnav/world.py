@@ -326,12 +326,10 @@ class World:
         eng = self.engine
         eng.sync()  # the obstacles' contact pass may have moved robots through eng.state
         pos, vel, grp, ids = eng.slots()
-        o = self._observer
         step = eng.step_count
         found = observe_step(
-            pos, vel, grp, o.goals, o.slow, o.missing, o.group_done, step, o.congestion,
-            self.completion_step is None, o.kind, o.speed, o.cohesion, self.controller.arrived,
-            self.controller.params, ids, o.outside, o.longest,
+            pos, vel, grp, self._observer, step, self.completion_step is None,
+            self.controller.arrived, self.controller.params, ids,
         )  # fmt: skip
         if step % self.scenario.simulation.record_stride == 0:
             self._sample_compiled()

@@ -258,10 +258,6 @@ def run_steps(
     params, rates, wp, n_wp = arrays.params, arrays.rates, arrays.waypoints, arrays.n_waypoints
     idx, arrived, coherence = arrays.waypoint_index, arrays.arrived, arrays.coherence
     seeking, goals, gain = goal_terms.on, goal_terms.goals, goal_terms.gain
-    obs_goals, slow, missing = observer.goals, observer.slow, observer.missing
-    group_done, congestion, kind = observer.group_done, observer.congestion, observer.kind
-    c_speed, c_cohesion = observer.speed, observer.cohesion
-    outside, longest = observer.outside, observer.longest
     has_walls, wall_terms = walls
     start = start_all[: nx * ny + 1]
     row_gap = row_gap_all[:ny]
@@ -323,8 +319,7 @@ def run_steps(
         if not quiet_step(watch, params, wp, n_wp, idx, arrived, step):
             return made + 1, TRAFFIC
         found = observe_step(
-            pos, vel, grp, obs_goals, slow, missing, group_done, step, congestion,
-            istate[4] < 0, kind, c_speed, c_cohesion, arrived, params, ids, outside, longest,
+            pos, vel, grp, observer, step, istate[4] < 0, arrived, params, ids,
         )  # fmt: skip
         if found == UNDECIDED:
             return made + 1, UNDECIDED_COMPLETION

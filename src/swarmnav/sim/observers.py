@@ -52,18 +52,22 @@ class Observed(NamedTuple):
 
 @numba.njit(cache=True, error_model="numpy")
 def observe_step(
-    pos, vel, grp, goals, slow, missing, group_done, step, congestion, check, kind, speed,
-    cohesion, arrived, params, ids, outside, longest,
+    pos, vel, grp, observer, step, check, arrived, params, ids,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Count the step's observations in place and test completion (see the module).
 
-    ``goals (G, 5)``: the goal regions; ``missing (G,)`` scratch; ``group_done (G,)``: each
-    group's completion step, -1 until it has one; ``congestion[0]`` accumulates the congested
-    robots. With ``check``, returns ``COMPLETE``, ``NOT_COMPLETE`` or ``UNDECIDED``; without,
-    ``NOT_COMPLETE``. ``outside[ids[k]]`` counts the steps robot ``ids[k]`` has been outside
-    its own ellipse ``params[grp[k]]`` without a break, ``longest[ids[k]]`` the longest such
-    spell (the stranded robots are those whose spell grew past the scenario's time).
+    ``observer``: an ``Observed``, the settings and the counters kept from step to step
+    (``missing`` is scratch; ``group_done[q]`` is set to ``step`` when group ``q`` is first
+    complete; ``congestion[0]`` accumulates the congested robots). With ``check``, returns
+    ``COMPLETE``, ``NOT_COMPLETE`` or ``UNDECIDED``; without, ``NOT_COMPLETE``.
+    ``outside[ids[k]]`` counts the steps robot ``ids[k]`` has been outside its own ellipse
+    ``params[grp[k]]`` without a break, ``longest[ids[k]]`` the longest such spell (the
+    stranded robots are those whose spell grew past the scenario's time).
     """
+    goals, slow, missing = observer.goals, observer.slow, observer.missing
+    group_done, congestion, kind = observer.group_done, observer.congestion, observer.kind
+    speed, cohesion = observer.speed, observer.cohesion
+    outside, longest = observer.outside, observer.longest
     n = pos.shape[0]
     g = goals.shape[0]
     for q in range(g):
