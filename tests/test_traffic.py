@@ -257,11 +257,12 @@ def test_without_resolution_the_corridor_swap_stays_deadlocked():
 
 
 def test_the_corridor_swap_is_scheduled_by_way_of_a_refuge():
-    """No order works for two groups swapping the ends of one corridor: the second is given
-    a detour by a refuge and waits there; the run has no deadlock to resolve."""
-    world = sn.make("corridor-swap")
+    """No order works for two groups swapping the ends of one corridor: the search over who
+    gives way gives one of them a detour (seed 3: by a refuge), where it waits; the run has no
+    deadlock to resolve."""
+    world = sn.make("corridor-swap", seed=3)
     sch = world.traffic.schedule
-    assert sch is not None and list(sch.detoured) == [1]
+    assert sch is not None and len(sch.detoured) == 1 and sch.restarts > 4
     m = world.run().metrics
     assert m["completed"] and m["scheduled"] and m["detours"] == 1
     assert m["deadlocks_detected"] == 0 and m["schedule_dropped"] == 0

@@ -380,13 +380,16 @@ class Traffic:
         g_n = c.n_groups
         self._detours: dict[int, list[list[FloatArray]]] = {g: [] for g in range(g_n)}
         # The detours draw refuges and seed plans from the rules' own streams; those are put
-        # back after, so that the rules act as they would have without the schedule.
+        # back after, so that the rules act as they would have without the schedule, and so
+        # is the count of plans ruled out, a figure of the run.
         draws, plans = self.rng.bit_generator.state, self._plans
+        ruled_out = self.stats.plans_ruled_out
         self.schedule = prioritised_schedules(
             [self.footprints(g) for g in range(g_n)], [self.behind(g) for g in range(g_n)],
             detour=self.detour, max_detours=2 * g_n,
         )  # fmt: skip
         self.rng.bit_generator.state, self._plans = draws, plans
+        self.stats.plans_ruled_out = ruled_out
         taken = self.schedule.detoured if self.schedule is not None else {}
         for g, (call, k) in taken.items():
             c.set_path(g, self._detours[g][call][k])
