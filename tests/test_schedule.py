@@ -113,11 +113,17 @@ def test_schedules_never_hold_conflicting_states_at_one_tick(seed):
     sch = prioritised_schedules(discs, [2] * 4)
     if sch is None:
         pytest.skip("no schedule for this draw")
-    end = max(len(s) for s in sch.states) + 5
-    for g, h in itertools.combinations(range(4), 2):
-        c = brute_conflicts(discs[g], discs[h], 2)
+    assert_apart(sch.states, discs, brute_conflicts)
+
+
+def assert_apart(states, footprints, conflicts) -> None:
+    """No two groups' ``states`` conflict (``conflicts(a, b, 2)``, the reference) at any tick,
+    up to a few ticks after the last arrives."""
+    end = max(len(s) for s in states) + 5
+    for g, h in itertools.combinations(range(len(states)), 2):
+        c = conflicts(footprints[g], footprints[h], 2)
         for t in range(end):
-            assert not c[position(sch.states[g], t), position(sch.states[h], t)]
+            assert not c[position(states[g], t), position(states[h], t)]
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -197,11 +203,7 @@ def test_the_search_over_pairs_holds_conflicting_states_apart(seed):
     sch = prioritised_schedules(shapes, [2] * 6, max_restarts=0)
     if sch is None or sch.restarts <= 1:
         pytest.skip("no schedule, or the first order worked")
-    end = max(len(s) for s in sch.states) + 5
-    for g, h in itertools.combinations(range(6), 2):
-        c = brute_ellipse_conflicts(shapes[g], shapes[h], 2)
-        for t in range(end):
-            assert not c[position(sch.states[g], t), position(sch.states[h], t)]
+    assert_apart(sch.states, shapes, brute_ellipse_conflicts)
 
 
 def test_the_search_over_pairs_is_tried_on_random_draws():
