@@ -125,7 +125,7 @@ def test_a_group_whose_robots_are_outside_waits_for_them(engine):
         ctl.advance(sc.simulation.dt)
     moved = np.hypot(*(ctl.params[:, :2] - start[:, :2]).T)
     assert moved[0] == 0.0 and moved[1] > 0.5
-    ctl.cohesion_wait[:] = 0.0  # off: it goes
+    ctl.group_gains.cohesion_wait[:] = 0.0  # off: it goes
     for _ in range(200):
         ctl.advance(sc.simulation.dt)
     assert np.hypot(*(ctl.params[0, :2] - start[0, :2])) > 0.5

@@ -133,10 +133,11 @@ def test_the_compiled_step_reads_each_gain_by_its_name():
     sc, _ = load_scenario("deviation-2groups")
     ctl = Controller.from_scenario(sc)
     assert ctl.implementation != "reference"  # the compiled advance_groups
-    gains = ctl.gains()
-    assert all(getattr(gains, f) is getattr(ctl, f) for f in GroupGains._fields)
+    # The compiled loop reads the controller's own gains, not copies.
+    assert ctl.group_arrays(ctl.params, ctl.rates, None).gains is ctl.group_gains
+    assert isinstance(ctl.group_gains, GroupGains)
     # A centre speed limit of 0 for group 1 alone: it keeps its centre, group 0 moves.
-    ctl.max_speed[1] = 0.0
+    ctl.group_gains.max_speed[1] = 0.0
     before = ctl.params.copy()
     for _ in range(20):
         ctl.advance(0.05)

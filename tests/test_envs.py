@@ -164,7 +164,7 @@ def test_velocity_actions_move_the_ellipse_at_the_rate_asked():
     for _ in range(15):
         obs, *_ = env.step(np.array([[0.5, 0, 0, 0, 0]]))
     assert obs.shape == (1, env.task.observation_size)
-    assert obs[0, 5] == pytest.approx(0.5 * env.world.controller.max_speed[0], rel=0.05)
+    assert obs[0, 5] == pytest.approx(0.5 * env.world.controller.group_gains.max_speed[0], rel=0.05)
     assert obs[0, 0] > x0 + 0.3
 
 

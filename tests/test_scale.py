@@ -253,7 +253,8 @@ def test_vectorised_waypoints_match_a_per_group_loop(rng):
         last = ctl.waypoint_index >= ctl.n_waypoints - 1
         advance_waypoints(
             params, rates, t, last, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl.hold,
-            ctl.position_tol, ctl.angle_tol, ctl.shape_tol, ctl.pass_factor, ctl.speed_tol, 0.05,
+            *(getattr(ctl.group_gains, f) for f in ("position_tol", "angle_tol", "shape_tol",
+                                                  "pass_factor", "speed_tol")), 0.05,
         )  # fmt: skip
         _advance_waypoints_loop(groups, 0.05, params, rates, index, hold, arrived)
         np.testing.assert_array_equal(ctl.waypoint_index, index)

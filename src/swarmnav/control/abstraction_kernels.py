@@ -21,8 +21,8 @@ from swarmnav.control.group_kernels import deviation_forces_into
 
 class GroupGains(NamedTuple):
     """Each group's gains and limits, ``(G,)`` float arrays, as the compiled loops read them:
-    built from a ``Controller``'s attributes of the same names (``Controller.gains``), so a
-    new one is a field here, a line in ``gains_rows`` and the controller's attribute."""
+    a ``Controller``'s ``group_gains``, built in one place from the scenario, so a new one is
+    a field here, a line in ``gains_rows`` and one in ``Controller.__init__``."""
 
     kp: np.ndarray  # the PD law's gains
     kd: np.ndarray

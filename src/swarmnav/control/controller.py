@@ -138,22 +138,26 @@ class Controller:
             safety_margin=np.full(len(g), safety.margin if on else 0.0),
         )  # fmt: skip
         rg = self.robot_gains
-        self.cohesion_wait = np.array([a.cohesion_wait for a in ab], dtype=float)
+        top = np.array([a.max_speed for a in ab], dtype=float)
+        #: The abstraction's gains and limits per group: the group level, beside eq. 4's
+        #: ``robot_gains``; the compiled loops read these arrays themselves.
+        self.group_gains = GroupGains(
+            kp=np.array([a.kp for a in ab], dtype=float),
+            kd=np.array([a.kd for a in ab], dtype=float),
+            max_accel=np.array([a.max_accel for a in ab], dtype=float),
+            max_group_accel=np.array([a.max_group_accel for a in ab], dtype=float),
+            max_speed=top,
+            max_angular_speed=np.array([a.max_angular_speed for a in ab], dtype=float),
+            max_shape_rate=np.array([a.max_shape_rate for a in ab], dtype=float),
+            position_tol=np.array([a.position_tol for a in ab], dtype=float),
+            angle_tol=np.array([a.angle_tol for a in ab], dtype=float),
+            shape_tol=np.array([a.shape_tol for a in ab], dtype=float),
+            pass_factor=np.array([a.pass_factor for a in ab], dtype=float),
+            speed_tol=top * 0.1,  # an arrival (and a hold) asks the centre to have slowed
+            cohesion_wait=np.array([a.cohesion_wait for a in ab], dtype=float),
+        )
         self.coherence = np.ones(len(g))
-        self.kp = np.array([a.kp for a in ab], dtype=float)
-        self.kd = np.array([a.kd for a in ab], dtype=float)
-        self.max_speed = np.array([a.max_speed for a in ab], dtype=float)
-        self.max_accel = np.array([a.max_accel for a in ab], dtype=float)
-        self.max_group_accel = np.array([a.max_group_accel for a in ab], dtype=float)
-        self.max_angular_speed = np.array([a.max_angular_speed for a in ab], dtype=float)
-        self.max_shape_rate = np.array([a.max_shape_rate for a in ab], dtype=float)
         self.hold = np.array([a.hold for a in ab], dtype=float)
-        self.position_tol = np.array([a.position_tol for a in ab], dtype=float)
-        self.angle_tol = np.array([a.angle_tol for a in ab], dtype=float)
-        self.shape_tol = np.array([a.shape_tol for a in ab], dtype=float)
-        self.pass_factor = np.array([a.pass_factor for a in ab], dtype=float)
-        #: An arrival (and a hold) asks the centre to have slowed below this.
-        self.speed_tol = self.max_speed * 0.1
         # Waypoints padded into one (G, W, 5) array: the bookkeeping is vectorised over groups.
         # Without an abstraction the ellipses stay where they start.
         paths = [[x.ellipse] if uncoordinated else x.path() for x in g]
@@ -176,7 +180,7 @@ class Controller:
                                             0.5 * self.goals[:, 3:])  # fmt: skip
         #: The uncoordinated baseline's attraction: on, with each group's k2 * max_speed.
         self.goal_seeking = uncoordinated
-        self.goal_gain = rg.k2 * self.max_speed
+        self.goal_gain = rg.k2 * self.group_gains.max_speed
         self.congestion_gain = (
             np.array([a.k3 for a in ab], dtype=float) if method == Method.coordinated else None
         )
@@ -304,7 +308,8 @@ class Controller:
         # The terms are summed first, then added (the order the fused engine adds them in).
         terms = []
         if self.goal_seeking:
-            terms.append(goal_seeking(pos, grp, self.seek_goals, self.max_speed, rg.k2))
+            top = self.group_gains.max_speed
+            terms.append(goal_seeking(pos, grp, self.seek_goals, top, rg.k2))
         if extra is not None:
             terms.append(np.asarray(extra, dtype=float))
         if terms:
@@ -377,14 +382,15 @@ class Controller:
         forces (eq. 7's ``k3 sum D`` and the hook's, limited together to ``max_group_accel``)
         are not swamped by a far goal.
         """
-        a = pd_accel(self.params, self.rates, self.current_targets(), self.kp, self.kd)
-        a[:, :2] = clip_norm(a[:, :2], self.max_accel)
+        gg = self.group_gains
+        a = pd_accel(self.params, self.rates, self.current_targets(), gg.kp, gg.kd)
+        a[:, :2] = clip_norm(a[:, :2], gg.max_accel)
         if self._k3 is not None or self.group_hook is not None:
             extra = (np.zeros((self.n_groups, 2)) if self._k3 is None
                      else deviation_forces(self.params, self._k3))  # fmt: skip
             if self.group_hook is not None:
                 extra = extra + self.group_hook(self)
-            a[:, :2] += clip_norm(extra, self.max_group_accel)
+            a[:, :2] += clip_norm(extra, gg.max_group_accel)
         return a
 
     def advance(self, dt: float) -> None:
@@ -403,17 +409,18 @@ class Controller:
 
     def _advance_numpy(self, dt: float) -> None:
         a = self.group_accel()
-        wait = np.array([wait_factor(c, w) for c, w in zip(self.coherence, self.cohesion_wait,
+        gg = self.group_gains
+        wait = np.array([wait_factor(c, w) for c, w in zip(self.coherence, gg.cohesion_wait,
                                                            strict=True)])  # fmt: skip
         self.params, self.rates = integrate_abstraction(
-            self.params, self.rates, a, dt, self.max_speed * wait,
-            self.max_accel + self.max_group_accel, self.max_angular_speed, self.max_shape_rate,
+            self.params, self.rates, a, dt, gg.max_speed * wait,
+            gg.max_accel + gg.max_group_accel, gg.max_angular_speed, gg.max_shape_rate,
         )  # fmt: skip
         last = self.waypoint_index >= self.n_waypoints - 1
         advance_waypoints(
             self.params, self.rates, self.current_targets(), last, self.waypoint_index,
-            self.hold_left, self.arrived, self.hold, self.position_tol, self.angle_tol,
-            self.shape_tol, self.pass_factor, self.speed_tol, dt,
+            self.hold_left, self.arrived, self.hold, gg.position_tol, gg.angle_tol,
+            gg.shape_tol, gg.pass_factor, gg.speed_tol, dt,
         )  # fmt: skip
 
     def advance_compiled(self, dt: float, hook: FloatArray | None = None) -> None:
@@ -436,14 +443,9 @@ class Controller:
             waypoint_index=self.waypoint_index, hold_left=self.hold_left, hold=self.hold,
             arrived=self.arrived, hook=self._no_hook if hook is None else hook,
             has_hook=hook is not None, k3=self._no_k3 if self._k3 is None else self._k3,
-            congestion_on=self._k3 is not None, dev=self._dev, gains=self.gains(),
+            congestion_on=self._k3 is not None, dev=self._dev, gains=self.group_gains,
             coherence=self.coherence,
         )  # fmt: skip
-
-    def gains(self) -> GroupGains:
-        """The groups' gains and limits as the compiled loops read them (the arrays
-        themselves, not copies)."""
-        return GroupGains(*(getattr(self, name) for name in GroupGains._fields))
 
     def step(
         self,

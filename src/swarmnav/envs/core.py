@@ -217,7 +217,8 @@ def group_fractions(
 def controller_gains(ctl: Any) -> FloatArray:
     """A controller's ``(max_speed, max_angular_speed, max_shape_rate, kp, kd)`` per group,
     ``(G, 5)``: what a velocity action is scaled and led by."""
-    return np.stack([ctl.max_speed, ctl.max_angular_speed, ctl.max_shape_rate, ctl.kp, ctl.kd],
+    gg = ctl.group_gains
+    return np.stack([gg.max_speed, gg.max_angular_speed, gg.max_shape_rate, gg.kp, gg.kd],
                     axis=-1)  # fmt: skip
 
 

@@ -369,7 +369,7 @@ class Traffic:
         """How many waypoints a state of ``g`` covers behind its own: its controller passes a
         waypoint from ``pass_factor`` times its position tolerance away."""
         c = self.controller
-        lag = c.position_tol[g] * c.pass_factor[g]
+        lag = c.group_gains.position_tol[g] * c.group_gains.pass_factor[g]
         return 1 + math.ceil(lag / self.scenario.planning.waypoint_spacing - 1e-9)
 
     def make_schedule(self) -> None:

@@ -371,7 +371,8 @@ class Batch:
             "congestion": o.congestion, "samples": np.zeros((max_steps // stride,
                                                              len(SAMPLE_COLUMNS))),
         }  # fmt: skip
-        vectors = {k: k3 if k == "k3" else getattr(ctl, k) for k in GROUP_FLOATS}
+        vectors = {k: k3 if k == "k3" else getattr(ctl, k) for k in _GROUP_VECTORS}
+        vectors.update(ctl.group_gains._asdict())
         out.update({k: np.asarray(vectors[k], dtype=float) for k in GROUP_FLOATS})
         settings = {"dt": limits.dt, "max_speed": limits.max_speed,
                     "max_accel": limits.max_accel, "r_max": limits.r_max, "cut2": limits.cut2,
