@@ -29,6 +29,9 @@ def _untimed(metrics: dict) -> dict:
 #: deviate, a map with a planned group, differential drives, several planned groups on a map);
 #: `make acceptance` makes every other one.
 FAST = ("aggregation", "deviation-2groups", "rooms", "epuck-aggregation", "corridor-swap")
+#: Seeds other than the scenario's own: corridor-swap's seed 3 is scheduled at once (seed 0
+#: finds no order, after its detours' plans, about 20 s).
+SEEDS = {"corridor-swap": 3}
 
 
 @pytest.mark.parametrize(
@@ -36,13 +39,16 @@ FAST = ("aggregation", "deviation-2groups", "rooms", "epuck-aggregation", "corri
     [n if n in FAST else pytest.param(n, marks=pytest.mark.acceptance) for n in bundled_names()],
 )
 def test_the_five_line_world_loop_gives_the_metrics_of_swarmnav_run(name, tmp_path):
-    world = swarmnav.make(name)
+    seed = SEEDS.get(name)
+    world = swarmnav.make(name) if seed is None else swarmnav.make(name, seed=seed)
     while not world.done():
         world.step()
     mine = world.metrics()
     out = tmp_path / name
+    flags = [] if seed is None else ["--seed", str(seed)]
     r = subprocess.run(
-        [sys.executable, "-m", "swarmnav.cli", "run", name, "--out", str(out), "--no-render"],
+        [sys.executable, "-m", "swarmnav.cli", "run", name, "--out", str(out), "--no-render",
+         *flags],
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -65,10 +71,12 @@ def test_compiled_stretches_of_steps_equal_steps_from_python(name, method, steps
     # world.run() makes whole stretches of steps and their observers in compiled code; with
     # compiled off, every step and its observers (NumPy) are made from Python. Same bits.
     over = {"max_steps": steps} if steps else {}
+    over.update({"seed": SEEDS[name]} if name in SEEDS else {})
     scenario, _ = load_scenario(name)
     if name == "crossroads":
-        # No order of its paths exists: looking for one (its detours' plans) is time spent
-        # on what this test does not look at; the corridor swap's holds are its schedule's.
+        # Looking for an order (its detours' plans, about 45 s) is time spent on what this
+        # test does not look at: without one its first steps have the rules' deadlocks and
+        # corrections. The corridor swap's holds are its schedule's.
         scenario = scenario.model_copy(
             update={"traffic": scenario.traffic.model_copy(update={"schedule": False})}
         )
