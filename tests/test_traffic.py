@@ -301,7 +301,7 @@ def test_the_multi_group_scenarios_complete_without_contacts(name, seed):
     assert m["deadlocks_resolved"] == m["deadlocks_detected"]
 
 
-@pytest.mark.slow
+@pytest.mark.acceptance
 def test_four_groups_on_a_map_server_map_run_as_they_are(tmp_path):
     # A user's file: four groups swapping corners of the bundled map_server map (YAML + PGM
     # copied beside it), nothing but the groups and their targets given.
