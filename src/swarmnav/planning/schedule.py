@@ -158,15 +158,16 @@ def prioritised_schedules(discs: Sequence[FloatArray], behind: Sequence[int] | N
                           max_restarts: int | None = None, order: Sequence[int] | None = None,
                           detour: Detour | None = None, max_detours: int | None = None,
                           max_nodes: int | None = None) -> Schedules | None:  # fmt: skip
-    """Schedules for the groups whose paths' footprints are ``discs[g]`` ``(N_g, 3)`` (each
-    state covering ``behind[g]`` waypoints back, default 1: ``state_conflicts``).
+    """Schedules for the groups whose paths' footprints are ``discs[g]``, ``(N_g, 3)`` discs
+    or ``(N_g, 5)`` ellipses (each state covering ``behind[g]`` waypoints back, default 1:
+    ``state_conflicts``).
 
     First in a fixed priority ``order`` (default: as given): a group whose search fails goes
     to the front, at most ``max_restarts`` times (default: twice the number of groups). If
-    no such order works, by a search over the pairs' orders (``priority_search``, at most
-    ``max_nodes`` nodes), and then again with ``detour``: a group with no schedule under the
-    groups ordered before it asks it for other paths (at most ``max_detours`` times in all,
-    default one a group). None if no schedule is found."""
+    no such order works, by the search over who gives way (the module docstring; at most
+    ``max_nodes`` nodes, default 8 G^2 for G groups), and then by it again with ``detour``: a
+    group with no schedule around the groups it gives way to asks it for other paths (at
+    most ``max_detours`` times in all, default one a group). None if no schedule is found."""
     paths = [np.asarray(p, dtype=float) for p in discs]
     g_n = len(paths)
     back = [1] * g_n if behind is None else list(behind)
