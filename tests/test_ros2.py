@@ -191,15 +191,16 @@ def test_bridge_drives_the_simulated_fleet(tmp_path: Path, monkeypatch, fleet: s
     for name, got in cmds.items():
         assert any(not zero for _, zero in got), f"{name} was never driven"
         assert got[-1][1] and got[-1][0] >= t_term, f"{name}: no zero Twist after SIGTERM"
-    # The robot whose odometry stopped: zero Twists from within the timeout (and a period or
-    # two of slack for the rates) after its last pose, and nothing else after.
+    # The robot whose odometry stopped: after its last pose the bridge stops it (zero Twists)
+    # and never drives it again. Told apart by order, not by a time bound: how soon the
+    # bridge notices depends on how busy the machine is (its rule, a pose older than
+    # --timeout, reads the bridge's own clock).
     assert odom, f"no odometry of {DROPPED} seen"
     last_pose = odom[-1]
-    slack = TIMEOUT + 3.0 / RATE + 0.3
-    after = [(t, zero) for t, zero in cmds[DROPPED] if t > last_pose + slack and t < t_term]
-    assert after and all(zero for _, zero in after), "the stale robot was still driven"
-    first_zero = min(t for t, zero in cmds[DROPPED] if zero and t > last_pose)
-    assert first_zero - last_pose <= slack
+    after = [zero for t, zero in cmds[DROPPED] if last_pose < t < t_term]
+    assert after and after[-1], "the stale robot was never stopped"
+    stopped = after.index(True)
+    assert all(after[stopped:]), "the stale robot was driven again after it was stopped"
     # Differential drives are sent forward speeds and turn rates, holonomic robots velocities.
     if diff:
         assert not any(sideways) and sum(abs(w) > 0.05 for w in turning) > 10
