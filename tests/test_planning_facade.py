@@ -73,3 +73,35 @@ def test_the_reach_bound_yields_to_a_group_s_own_thinner_start_or_goal():
     assert shape_limits(s, 8, 0.1, (0.62, 0.62))[0] == 0.2
     # The least circle of a group given by its centre alone keeps the bound.
     assert least_circle(s, 2, 0.1, 0.6) == 0.3
+
+
+def _compiled(kernels) -> set:
+    return {(k.py_func.__name__, sig) for k in kernels for sig in k.signatures}
+
+
+def test_a_plan_compiles_nothing_once_warmed_up_and_nothing_for_read_only_arrays(office):
+    # The planner's clock starts after warm_up: a kernel compiled inside it (seconds on a cold
+    # cache) eats the time limit, and a plan that fits on an idle machine fails on a busy one.
+    from numba.core import types
+
+    from swarmnav.planning import motion, validity
+
+    kernels = [validity._valid_grid, validity._certify, motion._fill_states]
+    grid, start, goal = office
+    s = Planning()
+    circle = least_circle(s, 10, 0.05)
+    lo, hi, area = shape_limits(s, 10, 0.05, (circle,))
+    space = EllipseStateSpace(grid.bounds, (lo, hi), (lo, hi), min_area=area)
+    checker = make_checker(space, grid, margin_for(s, 0.05))
+    problem = PlanningProblem([*start, 0.0, circle, circle], [*goal, 0.0, circle, circle])
+    frozen = np.array([problem.start, problem.start])
+    frozen.setflags(write=False)
+    motion.warm_up(space, checker, frozen[0])
+    checker.is_valid(frozen)
+    motion.check_motions(space, checker, frozen, frozen + 0.01, 0.05)
+    warmed = _compiled(kernels)
+    assert {name for name, _ in warmed} == {"_valid_grid", "_certify", "_fill_states"}
+    # No signature takes a read-only array: one machine code whatever the caller's flags.
+    assert all(t.mutable for _, sig in warmed for t in sig if isinstance(t, types.Array))
+    ref = make_planner("prm", space, checker, world=grid, time_limit=None, seed=4).plan(problem)
+    assert ref.found and _compiled(kernels) == warmed

@@ -168,9 +168,12 @@ def _check_sampled(checker, a, d, n, ok, chunk_states, deadline) -> NDArray[np.b
 def warm_up(space: EllipseStateSpace, checker: ValidityChecker, config: ArrayLike) -> None:
     """Compile (or load) the validity and certificate kernels now, on one configuration, so
     that a planner's clock that starts next measures planning, not compiling."""
-    c = np.asarray(config, dtype=float).reshape(1, 5)
+    # A writable copy: numba compiles a kernel apart for read-only arrays (a scenario's frozen
+    # start, say), which the planner's own arrays never are.
+    c = np.array(config, dtype=float).reshape(1, 5)
     checker.is_valid(c)
     check_motions(space, checker, c, c, 1.0)
+    motion_states(space, c, c, 1.0)
 
 
 def path_is_valid(

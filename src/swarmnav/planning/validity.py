@@ -40,6 +40,13 @@ class ValidityChecker(Protocol):
     def is_valid(self, configs: ArrayLike) -> BoolArray: ...
 
 
+def _writable(a: ArrayLike) -> NDArray[np.float64]:
+    # Contiguous float64, and writable: numba compiles every kernel apart for read-only arrays
+    # (a frozen path, a broadcast), seconds of compiling for the same machine code.
+    out = np.ascontiguousarray(a, dtype=np.float64)
+    return out if out.flags.writeable else out.copy()
+
+
 @nb.njit(cache=True)
 def _valid_polygons(
     c: np.ndarray, p: np.ndarray, verts: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
@@ -147,7 +154,7 @@ class _BaseChecker:
 
     def is_valid(self, configs: ArrayLike) -> BoolArray:
         """Valid mask of configurations ``(M, 5)`` (a single ``(5,)`` row is accepted)."""
-        c = np.ascontiguousarray(configs, dtype=np.float64)
+        c = _writable(configs)
         if c.ndim == 1:
             c = c.reshape(1, -1)
         if c.ndim != 2 or c.shape[1] != 5:
@@ -163,8 +170,8 @@ class _BaseChecker:
         """Which straight motions ``a[e] -> a[e] + d[e]`` keep the margin all along, by
         ``planning.motion``'s certificate: ``n[e]`` stretches, ``rate[e]`` its bound ``L``,
         ``cap[e]`` the most states its halvings may add."""
-        a = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 5)
-        d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1, 5)
+        a = _writable(a).reshape(-1, 5)
+        d = _writable(d).reshape(-1, 5)
         n = np.ascontiguousarray(n, dtype=np.int64)
         rate = np.ascontiguousarray(rate, dtype=np.float64)
         cap = np.ascontiguousarray(cap, dtype=np.int64)
