@@ -7,13 +7,18 @@ OUT ?= results
 
 .PHONY: install demo test acceptance docs lint lint-js format bench bench-view clean
 
+EXTRAS := test,sweep,planning,bench,ros2,docs,rl
+
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # Installs the package with every extra the tests and benchmarks need, pinned by constraints.txt.
+# By uv (pinned there too), which resolves and installs the ~190 wheels in a third of pip's time;
+# by pip if uv cannot be had or cannot reach the index.
 $(STAMP): $(BIN)/python pyproject.toml constraints.txt Makefile
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,sweep,planning,bench,ros2,docs,rl]"
+	( $(BIN)/python -m pip install --quiet -c constraints.txt uv \
+	  && $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -c constraints.txt -e ".[$(EXTRAS)]" ) \
+	|| $(BIN)/python -m pip install --quiet -c constraints.txt -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
 install: $(STAMP)
