@@ -469,7 +469,7 @@ def test_reading_the_state_keeps_the_lists_and_a_far_move_rebuilds_them():
             if i == 2 and k == 8:
                 sim.state.positions[0] += 2.0  # a jump far beyond half the skin
             sim.step()
-            counts[i, k] = sim.rebuilds
+            counts[i, k] = sim.counts.rebuilds
     # Reads change nothing, not even when the lists are rebuilt; the jump forces a rebuild.
     np.testing.assert_array_equal(sims[0].state.positions, sims[1].state.positions)
     np.testing.assert_array_equal(counts[0], counts[1])
@@ -496,7 +496,7 @@ def test_serial_twins_give_the_bits_of_the_threaded_kernels():
         for _ in range(80):
             sim.step()
             frames.append((sim.state.positions.copy(), sim.state.params.copy()))
-        runs.append((frames, sim.contacts, sim.rebuilds))
+        runs.append((frames, sim.contacts, sim.counts.rebuilds))
     (a, ca, ra), (b, cb, rb) = runs
     assert ca == cb and ra == rb > 1
     for (pa, ga), (pb, gb) in zip(a, b, strict=True):
@@ -529,9 +529,9 @@ def test_compiled_stretches_of_steps_equal_single_steps():
     np.testing.assert_array_equal(a.state.positions, b.state.positions)
     np.testing.assert_array_equal(a.state.velocities, b.state.velocities)
     np.testing.assert_array_equal(a.state.params, b.state.params)
-    assert (a.contacts, a.rebuilds, a.min_pair_distance) == (b.contacts, b.rebuilds,
+    assert (a.contacts, a.counts.rebuilds, a.min_pair_distance) == (b.contacts, b.counts.rebuilds,
                                                              b.min_pair_distance)  # fmt: skip
-    assert a.rebuilds > 1
+    assert a.counts.rebuilds > 1
 
 
 def test_the_thread_chooser_keeps_the_faster_way():

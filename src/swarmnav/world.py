@@ -481,7 +481,7 @@ class World:
             "congestion": self.congestion,
             "min_intergroup_gap": None if math.isinf(gap) else gap,
             "robot_obstacle_contacts": self.obstacle_contacts
-            + getattr(self.engine, "obstacle_contacts", 0),
+            + (self.engine.counts.obstacle_contacts if self._walls_in_engine else 0),
             **(
                 {}
                 if self.traffic is None

@@ -103,6 +103,11 @@ def _peak_rss_mb() -> float:
     return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
+def _rebuilds(engine: Any) -> int:
+    # The fused engine's neighbour-list rebuilds so far (the others keep no lists).
+    return engine.counts.rebuilds if engine.fused else 0
+
+
 def bench_once(
     n: int, groups: int, steps: int, engine: str = "numba", group_forces: bool = True
 ) -> dict[str, Any]:
@@ -120,7 +125,7 @@ def bench_once(
         sim.step()
     times = []
     sim.phase_times = {}
-    rebuilds = getattr(sim, "rebuilds", 0)
+    rebuilds = _rebuilds(sim)
     t0 = time.perf_counter()
     for _ in range(steps):
         t = time.perf_counter()
@@ -140,7 +145,7 @@ def bench_once(
         "bytes_per_robot": round(float(mem["bytes_per_robot"]), 1),
         "contacts": sim.contacts,
         "safety_changes": getattr(sim, "safety_changes", 0),
-        "list_rebuilds": getattr(sim, "rebuilds", 0) - rebuilds,
+        "list_rebuilds": _rebuilds(sim) - rebuilds,
         "group_forces": bool(group_forces and g > 1),
     }
     return out

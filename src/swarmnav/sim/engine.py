@@ -18,6 +18,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -192,6 +193,51 @@ class _NeighbourLists:
                 v.partners)  # fmt: skip
 
 
+@dataclass(slots=True)
+class StepCounts:
+    """What the engine counts and measures over a run, summed (or the smallest) over its steps.
+
+    ``counters`` and ``take_counters`` move it to and from the compiled loops' ``fstate`` and
+    ``istate`` (``kernels.run_steps``), with the step count and the neighbour lists' state.
+    """
+
+    #: Overlapping pairs the contact pass found, and the overlaps it left.
+    contacts: int = 0
+    unresolved_overlaps: int = 0
+    #: Steps in which the contact pass had to push robots apart (the last resort).
+    contact_corrections: int = 0
+    #: Robot-steps whose velocity the safety layer changed, and those whose constraints it
+    #: could not all meet.
+    safety_changes: int = 0
+    safety_unmet: int = 0
+    #: Robot-steps a robot's disc had to be moved out of an obstacle.
+    obstacle_contacts: int = 0
+    #: Rebuilds of the cell and Verlet lists.
+    rebuilds: int = 0
+    #: The smallest distance between two robots within delta of each other, and between
+    #: robots of different groups.
+    min_pair_distance: float = math.inf
+    min_intergroup_gap: float = math.inf
+
+    def compiled(self, step: int, far: float, valid: bool, done: int) -> tuple[np.ndarray, ...]:
+        """``kernels.run_steps``' ``fstate`` and ``istate``: these counts, with the step
+        count, the lists' ``far`` and ``valid`` and the completion step ``done`` (or -1)."""
+        fstate = np.array([far, self.min_pair_distance, self.min_intergroup_gap])
+        istate = np.array([step, self.contacts, self.unresolved_overlaps, int(valid), done,
+                           self.contact_corrections, self.safety_changes, self.safety_unmet,
+                           self.obstacle_contacts], dtype=np.int64)  # fmt: skip
+        return fstate, istate
+
+    def take(self, fstate: np.ndarray, istate: np.ndarray) -> tuple[int, float, bool, int]:
+        """Take back the counts of ``compiled``'s arrays after the compiled loops; returns the
+        rest: ``(step count, far, valid, done)``."""
+        step, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
+        (self.contact_corrections, self.safety_changes, self.safety_unmet,
+         self.obstacle_contacts) = (int(x) for x in istate[5:9])  # fmt: skip
+        self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])
+        return step, float(fstate[0]), bool(istate[3]), int(istate[4])
+
+
 class Simulator:
     """Steps a swarm: ``controller``'s hierarchy fused with double-integrator robots.
 
@@ -262,21 +308,9 @@ class Simulator:
         #: The map's obstacles (``control.obstacles.WallTerms``): their repulsion is added to
         #: eq. 4 and their contact pass follows the robots' own, both compiled.
         self.walls = walls
-        #: Robot-steps a robot's disc had to be moved out of an obstacle.
-        self.obstacle_contacts = 0
         self.step_count = 0
-        # Accumulated measurements.
-        self.rebuilds = 0  # of the cell and Verlet lists
-        self.contacts = 0
-        self.unresolved_overlaps = 0
-        #: Steps in which the contact pass had to push robots apart (the last resort).
-        self.contact_corrections = 0
-        #: Robot-steps whose velocity the safety layer changed, and those whose constraints it
-        #: could not all meet.
-        self.safety_changes = 0
-        self.safety_unmet = 0
-        self.min_pair_distance = math.inf
-        self.min_intergroup_gap = math.inf  # between robots of different groups, within delta
+        #: The run's counts and smallest distances so far (``StepCounts``).
+        self.counts = StepCounts()
         #: Set to a dict to accumulate seconds per phase of the step (profiling; off by default).
         self.phase_times: dict[str, float] | None = None
         self._forced_parallel = parallel
@@ -463,7 +497,7 @@ class Simulator:
         nl.grid = (float(x0), float(y0), float(size), int(nx), int(ny))
         nl.far = 0.0
         nl.valid = True
-        self.rebuilds += 1
+        self.counts.rebuilds += 1
 
     def memory_bytes(self) -> dict[str, int | float]:
         """Bytes held, per part: the state handed out, the engine's robot arrays (and the
@@ -578,10 +612,11 @@ class Simulator:
         min_d, gap, moved, nflag, nl.far, changed, unmet = kernels.reduce_chunks(
             self._chunks, row_gap
         )
-        self.safety_changes += changed
-        self.safety_unmet += unmet
-        self.min_pair_distance = min(self.min_pair_distance, min_d)
-        self.min_intergroup_gap = min(self.min_intergroup_gap, gap)
+        counts = self.counts
+        counts.safety_changes += changed
+        counts.safety_unmet += unmet
+        counts.min_pair_distance = min(counts.min_pair_distance, min_d)
+        counts.min_intergroup_gap = min(counts.min_intergroup_gap, gap)
         # The contact pass runs on the rebuild's cell list (robots still in its order). That
         # list holds every overlapping pair as long as 2 (r_max + far) <= cell side (with the
         # defaults 0.5 <= 0.72 while far <= half the skin); the pass checks it every sweep
@@ -594,16 +629,16 @@ class Simulator:
                 self._flag, flagged, self._r_max, nl.far, self.contact_sweeps, nl.cell,
                 self._lst2, self._dpos, self._dvel, self._hit, self.parallel,
             )  # fmt: skip
-            self.contacts += contacts
-            self.unresolved_overlaps += left
-            self.contact_corrections += contacts > 0
+            counts.contacts += contacts
+            counts.unresolved_overlaps += left
+            counts.contact_corrections += contacts > 0
             if rebinned:
                 nl.valid = False
             elif contacts:
                 nl.far = k.max_distance(c.pos, nl.pos_built)
         if self.walls is not None:
             hits = wall_contacts(c.pos, c.vel, c.rad, self.walls.walls)
-            self.obstacle_contacts += hits
+            counts.obstacle_contacts += hits
             if hits and nl.valid:
                 nl.far = k.max_distance(c.pos, nl.pos_built)
         self._lap("contacts", t0)
@@ -723,23 +758,51 @@ class Simulator:
 
     def counters(self, done: int) -> tuple[np.ndarray, np.ndarray]:
         """``kernels.run_steps``' ``fstate`` and ``istate`` now (``done``: the completion
-        step, or -1)."""
-        fstate = np.array([self._lists.far, self.min_pair_distance, self.min_intergroup_gap])
-        istate = np.array([self.step_count, self.contacts, self.unresolved_overlaps,
-                           int(self._lists.valid), done, self.contact_corrections,
-                           self.safety_changes, self.safety_unmet, self.obstacle_contacts],
-                          dtype=np.int64)  # fmt: skip
-        return fstate, istate
+        step, or -1): ``StepCounts.compiled``."""
+        nl = self._lists
+        return self.counts.compiled(self.step_count, nl.far, nl.valid, done)
 
     def take_counters(self, fstate: np.ndarray, istate: np.ndarray) -> int:
         """Take back ``kernels.run_steps``' counters; returns the completion step (or -1)."""
-        self.step_count, self.contacts, self.unresolved_overlaps = (int(x) for x in istate[:3])
-        (self.contact_corrections, self.safety_changes, self.safety_unmet,
-         self.obstacle_contacts) = (int(x) for x in istate[5:9])  # fmt: skip
-        self._lists.valid = bool(istate[3])
-        self._lists.far = float(fstate[0])
-        self.min_pair_distance, self.min_intergroup_gap = float(fstate[1]), float(fstate[2])
-        return int(istate[4])
+        nl = self._lists
+        self.step_count, nl.far, nl.valid, done = self.counts.take(fstate, istate)
+        return done
+
+    # -- what every engine reports (``protocol.Engine``), kept in ``counts`` -------------------
+    @property
+    def contacts(self) -> int:
+        """Overlapping pairs the contact pass found, summed over steps."""
+        return self.counts.contacts
+
+    @property
+    def contact_corrections(self) -> int:
+        """Steps in which the contact pass had to push robots apart."""
+        return self.counts.contact_corrections
+
+    @property
+    def unresolved_overlaps(self) -> int:
+        """Overlaps the contact pass left, summed over steps."""
+        return self.counts.unresolved_overlaps
+
+    @property
+    def safety_changes(self) -> int:
+        """Robot-steps whose velocity the safety layer changed."""
+        return self.counts.safety_changes
+
+    @property
+    def safety_unmet(self) -> int:
+        """Robot-steps whose safety constraints could not all be met."""
+        return self.counts.safety_unmet
+
+    @property
+    def min_pair_distance(self) -> float:
+        """The smallest distance seen between two robots within delta of each other."""
+        return self.counts.min_pair_distance
+
+    @property
+    def min_intergroup_gap(self) -> float:
+        """The smallest distance seen between robots of different groups, within delta."""
+        return self.counts.min_intergroup_gap
 
     # -- measurements ------------------------------------------------------------------------
     @property
