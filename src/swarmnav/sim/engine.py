@@ -57,6 +57,8 @@ from swarmnav.sim.watch import TrafficWatch, no_watch
 
 FloatArray = NDArray[np.float64]
 
+_MOVED = ("positions", "velocities")  # the robot arrays a step changes
+
 #: The Verlet list's skin, as a fraction of the cutoff: the list holds the pairs closer than
 #: (1 + VERLET_SKIN) x cutoff and is rebuilt once a robot has moved half the skin.
 VERLET_SKIN = 0.5
@@ -193,6 +195,90 @@ class _NeighbourLists:
                 v.partners)  # fmt: skip
 
 
+class _UserView:
+    """The swarm in the users' robot order (``Simulator.state``, a ``StateView`` whose owner
+    this is), while the engine keeps its robots in slot order (``_Robots``: robot ``ids[k]``
+    at slot ``k``). An array read after the engine changed its own is scattered into the
+    users' order first; an array read may have been written, so ``take_back`` gathers it back
+    before the next step. ``params`` and ``rates`` are the controller's own."""
+
+    def __init__(self, controller: Controller, kernels: Callable[[], SimpleNamespace]) -> None:
+        self._controller = controller
+        self._kernels = kernels  # the engine's kernels now (on threads or not)
+
+    def adopt(self, state: SwarmState, robots: _Robots) -> None:
+        """Hand out ``state``'s robot arrays (laid out for the kernels) over ``robots``."""
+        self._robots = robots
+        self.view = StateView(self)
+        for name in ROBOT_FIELDS:
+            SLOT[name].__set__(self.view, _layout(name, getattr(state, name)))
+        self._fresh = set(ROBOT_FIELDS)  # user-order arrays up to date
+        self._handed: set[str] = set()  # user-order arrays read since the last step
+
+    @property
+    def n_robots(self) -> int:
+        return len(self._robots.ids)
+
+    def _view_get(self, name: str) -> np.ndarray:
+        if name == "params":
+            return self._controller.params
+        if name == "rates":
+            return self._controller.rates
+        arr = SLOT[name].__get__(self.view)
+        if name not in self._fresh:
+            self._kernels().scatter(self._internal(name), self._robots.ids, arr)
+            self._fresh.add(name)
+        self._handed.add(name)
+        return arr
+
+    def _view_set(self, name: str, value: np.ndarray) -> None:
+        if name in ("params", "rates"):
+            setattr(self._controller, name, np.asarray(value, dtype=float))
+            return
+        SLOT[name].__set__(self.view, value)
+        self._handed.add(name)
+        self._fresh.add(name)
+
+    def _internal(self, name: str) -> np.ndarray:
+        c = self._robots
+        return {"positions": c.pos, "velocities": c.vel, "group": c.grp, "radius": c.rad}[name]
+
+    def take_back(self, lists: _NeighbourLists) -> bool:
+        """Before a step: robot arrays handed out may have been modified; take them back into
+        the engine's. Moved robots update ``lists.far``; returns whether the radii were taken
+        back (the engine's cutoff follows them)."""
+        k = self._kernels()
+        radius = False
+        for name in self._handed:
+            user = SLOT[name].__get__(self.view)
+            mine = self._internal(name)
+            if np.shape(user) != mine.shape:
+                raise ValueError(f"state.{name} changed shape; build a new Simulator")
+            user = np.ascontiguousarray(user, dtype=mine.dtype)
+            if name == "positions":
+                # Reading is not writing: only robots moved away from their rebuild positions
+                # can spend the lists (the usual half-skin rule then decides).
+                if k.gather_changes(user, self._robots.ids, mine) and lists.valid:
+                    lists.far = k.max_distance(mine, lists.pos_built)
+                continue
+            k.gather(user, self._robots.ids, mine)
+            radius = radius or name == "radius"
+        self._handed.clear()
+        return radius
+
+    def moved(self, forget_reads: bool = True) -> None:
+        """The engine moved its robots: the handed-out positions and velocities are out of
+        date, gathered again when read (and, with ``forget_reads``, not taken back)."""
+        self._fresh.difference_update(_MOVED)
+        if forget_reads:
+            self._handed.difference_update(_MOVED)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the robot arrays handed out."""
+        return sum(SLOT[f].__get__(self.view).nbytes for f in ROBOT_FIELDS)
+
+
 @dataclass(slots=True)
 class StepCounts:
     """What the engine counts and measures over a run, summed (or the smallest) over its steps.
@@ -315,6 +401,8 @@ class Simulator:
         self.phase_times: dict[str, float] | None = None
         self._forced_parallel = parallel
         self._extra_goal = np.zeros((0, 2))
+        #: The robots in the users' order (``state``).
+        self._user = _UserView(controller, lambda: self._k)
         controller.params = np.array(state.params, dtype=float)
         controller.rates = np.array(state.rates, dtype=float)
         self._adopt(state)
@@ -349,13 +437,11 @@ class Simulator:
         self._k = _PARALLEL if par else _SERIAL
         #: Chooses threads or not while the run goes (None: fixed).
         self.threads = ThreadChooser() if par and self._forced_parallel is None else None
-        self._view = StateView(self)
-        for name in ROBOT_FIELDS:
-            SLOT[name].__set__(self._view, _layout(name, getattr(state, name)))
         # The robots' arrays, in the order of the cell list of the last rebuild (see the class
         # docstring), and the positions they had then.
         self._cur = _Robots(n)
         c = self._cur
+        self._user.adopt(state, c)
         c.pos[:] = state.positions
         c.vel[:] = state.velocities
         c.grp[:] = state.group
@@ -382,8 +468,6 @@ class Simulator:
         self._loose = np.full(n, np.inf, dtype=np.float32)
         self._inside = np.zeros((n_chunks(n), self.controller.n_groups), dtype=np.int64)
         self._group_size = np.bincount(c.grp, minlength=self.controller.n_groups)
-        self._fresh = set(ROBOT_FIELDS)  # user-order arrays up to date
-        self._handed: set[str] = set()  # user-order arrays read since the last step
 
     def _set_radius(self, radius: FloatArray) -> None:
         self._r_max = float(np.max(radius, initial=0))
@@ -402,7 +486,7 @@ class Simulator:
     @property
     def state(self) -> SwarmState:
         """The swarm, robots in their original order (see the class docstring)."""
-        return self._view
+        return self._user.view
 
     @state.setter
     def state(self, value: SwarmState) -> None:
@@ -412,48 +496,10 @@ class Simulator:
         self.controller.rates = np.array(value.rates, dtype=float)
         self._adopt(value)
 
-    def _view_get(self, name: str) -> np.ndarray:
-        if name == "params":
-            return self.controller.params
-        if name == "rates":
-            return self.controller.rates
-        arr = SLOT[name].__get__(self._view)
-        if name not in self._fresh:
-            self._k.scatter(self._internal(name), self._cur.ids, arr)
-            self._fresh.add(name)
-        self._handed.add(name)
-        return arr
-
-    def _view_set(self, name: str, value: np.ndarray) -> None:
-        if name in ("params", "rates"):
-            setattr(self.controller, name, np.asarray(value, dtype=float))
-            return
-        SLOT[name].__set__(self._view, value)
-        self._handed.add(name)
-        self._fresh.add(name)
-
-    def _internal(self, name: str) -> np.ndarray:
-        c = self._cur
-        return {"positions": c.pos, "velocities": c.vel, "group": c.grp, "radius": c.rad}[name]
-
     def _take_back(self) -> None:
-        """Before a step: robot arrays handed out may have been modified; take them back."""
-        for name in self._handed:
-            user = SLOT[name].__get__(self._view)
-            mine = self._internal(name)
-            if np.shape(user) != mine.shape:
-                raise ValueError(f"state.{name} changed shape; build a new Simulator")
-            user = np.ascontiguousarray(user, dtype=mine.dtype)
-            if name == "positions":
-                # Reading is not writing: only robots moved away from their rebuild positions
-                # can spend the lists (the usual half-skin rule then decides).
-                if self._k.gather_changes(user, self._cur.ids, mine) and self._lists.valid:
-                    self._lists.far = self._k.max_distance(mine, self._lists.pos_built)
-                continue
-            self._k.gather(user, self._cur.ids, mine)
-            if name == "radius":
-                self._set_radius(self._cur.rad)
-        self._handed.clear()
+        """Before a step: take back what was written into ``state``'s robot arrays."""
+        if self._user.take_back(self._lists):
+            self._set_radius(self._cur.rad)
 
     def _rebuild(self) -> None:
         """Sort the robots by cell (in place: the arrays are permuted) and build the Verlet
@@ -506,9 +552,7 @@ class Simulator:
         of robots. Nothing else is allocated per step except O(G) arrays."""
         ctl, nl = self.controller, self._lists
         out: dict[str, int | float] = {
-            "state": sum(SLOT[f].__get__(self._view).nbytes for f in ROBOT_FIELDS)
-            + ctl.params.nbytes
-            + ctl.rates.nbytes,
+            "state": self._user.nbytes + ctl.params.nbytes + ctl.rates.nbytes,
             "engine": sum(a.nbytes for a in self._cur.arrays()) + nl.pos_built.nbytes,
             "cells": sum(a.nbytes for a in (nl.cell, nl.order, nl.start)) + nl.verlet.nbytes,
         }
@@ -605,8 +649,7 @@ class Simulator:
         t0 = self._lap("control", t0)
         # The handed-out positions and velocities are out of date now (a hook may have read
         # them during the step): they are gathered again when read, and not taken back.
-        self._fresh.difference_update(("positions", "velocities"))
-        self._handed.difference_update(("positions", "velocities"))
+        self._user.moved()
         if not self._n:
             return
         min_d, gap, moved, nflag, nl.far, changed, unmet = kernels.reduce_chunks(
@@ -735,8 +778,7 @@ class Simulator:
                    extra, self._cons, self._ncons, self._loose, self._inside,
                    self._group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
-        self._fresh.difference_update(("positions", "velocities"))
-        self._handed.difference_update(("positions", "velocities"))
+        self._user.moved()
         return c.arrays(), scratch, limits, groups, goal_terms
 
     def adopt_slots(
@@ -747,7 +789,7 @@ class Simulator:
         leaves them (``sim.batch``); the lists are spent (the next step rebuilds them)."""
         c = self._cur
         c.pos[:], c.vel[:], c.grp[:], c.rad[:], c.ids[:] = pos, vel, grp, rad, ids
-        self._fresh.difference_update(("positions", "velocities"))
+        self._user.moved(forget_reads=False)
         self._lists.valid = False
 
     @property
