@@ -176,6 +176,14 @@ class _NeighbourLists:
         self.cutoff: float | None = None
         self.skin = 0.0
 
+    def fit(self, cutoff: float) -> None:
+        """Build the lists on ``cutoff`` from now on (the skin its ``VERLET_SKIN``): a new
+        cutoff spends them."""
+        if cutoff != self.cutoff:
+            self.cutoff = cutoff
+            self.skin = VERLET_SKIN * cutoff
+            self.valid = False
+
     def spent(self) -> bool:
         """Whether the next step must rebuild: the lists are marked invalid, or a robot has
         moved half the skin (a pair now within delta was then within delta + skin while no
@@ -193,6 +201,45 @@ class _NeighbourLists:
         v = self.verlet
         return (self.start, self.cell, self.order, nx, ny, size, v.offsets, v.row_end,
                 v.partners)  # fmt: skip
+
+    def rebuild(self, robots: _Robots, scratch: tuple[np.ndarray, ...], k: SimpleNamespace) -> None:
+        """Sort ``robots`` by cell (in place: their arrays, the rebuild positions and
+        ``scratch``, a ``(N, 2)``, an int and a float array, are permuted) and build the
+        Verlet list on their positions, with the kernels ``k`` (on threads or not)."""
+        if k is _PARALLEL:
+            self._rebuild_on_threads(robots, scratch, k)
+            return
+        v = self.verlet
+        lists = (v.offsets, v.partners, v.row_base, v.row_end, v.need, v.room, v.rate)
+        self.start, self.row_gap, grid, lists, scans = kernels.rebuild_lists(
+            robots.arrays(), (self.pos_built, *scratch), self.cell, self.order, self.start,
+            self.row_gap, lists, self.reach,
+        )  # fmt: skip
+        v.partners, v.row_base, v.row_end, v.need, v.room, v.rate = lists[1:]
+        v.scans += scans
+        self._rebuilt(*grid)
+
+    def _rebuild_on_threads(
+        self, robots: _Robots, scratch: tuple[np.ndarray, ...], k: SimpleNamespace
+    ) -> None:
+        # kernels.rebuild_lists' steps, with the parallel kernels.
+        reach = self.reach
+        nx, ny, x0, y0, size = grid_for(*k.bounds(robots.pos, CHUNK), len(robots.pos), reach, 4)
+        if len(self.start) < nx * ny + 1:
+            self.start = np.zeros(max(nx * ny + 1, int(1.25 * len(self.start))), np.int64)
+        start = self.start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
+        k.assign(robots.pos, x0, y0, size, nx, ny, self.cell)
+        counting_sort(self.cell, nx * ny, start, self.order)
+        k.permute(self.order, *robots.arrays(), self.pos_built, *scratch)
+        self.verlet.build(robots.pos, start, nx, ny, reach, parallel=True)
+        if len(self.row_gap) < ny:
+            self.row_gap = np.zeros(max(ny, int(1.25 * len(self.row_gap))))
+        self._rebuilt(x0, y0, size, nx, ny)
+
+    def _rebuilt(self, x0: float, y0: float, size: float, nx: int, ny: int) -> None:
+        self.grid = (float(x0), float(y0), float(size), int(nx), int(ny))
+        self.far = 0.0
+        self.valid = True
 
 
 class _UserView:
@@ -476,12 +523,7 @@ class Simulator:
         # (which the contact pass needs >= 2 r_max + twice the robots' displacement).
         delta = self.controller.robot_gains.delta
         self._cut2 = float(delta.max(initial=0)) ** 2
-        cutoff = max(float(delta.max(initial=0)), 2.0 * self._r_max) or 1.0
-        lists = self._lists
-        if cutoff != lists.cutoff:
-            lists.cutoff = cutoff
-            lists.skin = VERLET_SKIN * cutoff
-            lists.valid = False
+        self._lists.fit(max(float(delta.max(initial=0)), 2.0 * self._r_max) or 1.0)
 
     @property
     def state(self) -> SwarmState:
@@ -502,47 +544,10 @@ class Simulator:
             self._set_radius(self._cur.rad)
 
     def _rebuild(self) -> None:
-        """Sort the robots by cell (in place: the arrays are permuted) and build the Verlet
-        list on their positions (first step, after the positions were changed from outside,
-        or once a robot has moved half the skin since the last rebuild)."""
-        c, nl = self._cur, self._lists
-        if self.parallel:
-            self._rebuild_on_threads()
-            return
-        v = nl.verlet
-        lists = (v.offsets, v.partners, v.row_base, v.row_end, v.need, v.room, v.rate)
+        """Rebuild the neighbour lists (first step, after the positions were changed from
+        outside, or once a robot has moved half the skin since the last rebuild)."""
         # Every robot array permuted by the scratch of its type (acc and best2 are at rest).
-        nl.start, nl.row_gap, grid, lists, scans = kernels.rebuild_lists(
-            c.arrays(), (nl.pos_built, self._dvel, self._lst2, self._best2), nl.cell,
-            nl.order, nl.start, nl.row_gap, lists, nl.reach,
-        )  # fmt: skip
-        v.partners, v.row_base, v.row_end, v.need, v.room, v.rate = lists[1:]
-        v.scans += scans
-        self._rebuilt(*grid)
-
-    def _rebuild_on_threads(self) -> None:
-        # kernels.rebuild_lists' steps, with the parallel kernels.
-        c, nl = self._cur, self._lists
-        k = self._k
-        reach = nl.reach
-        nx, ny, x0, y0, size = grid_for(*k.bounds(c.pos, CHUNK), self._n, reach, 4)
-        if len(nl.start) < nx * ny + 1:
-            nl.start = np.zeros(max(nx * ny + 1, int(1.25 * len(nl.start))), np.int64)
-        start = nl.start[: nx * ny + 1]  # (the kernels bisect it: no stale tail)
-        k.assign(c.pos, x0, y0, size, nx, ny, nl.cell)
-        counting_sort(nl.cell, nx * ny, start, nl.order)
-        k.permute(nl.order, *c.arrays(), nl.pos_built, self._dvel, self._lst2,
-                  self._best2)  # fmt: skip
-        nl.verlet.build(c.pos, start, nx, ny, reach, parallel=True)
-        if len(nl.row_gap) < ny:
-            nl.row_gap = np.zeros(max(ny, int(1.25 * len(nl.row_gap))))
-        self._rebuilt(x0, y0, size, nx, ny)
-
-    def _rebuilt(self, x0: float, y0: float, size: float, nx: int, ny: int) -> None:
-        nl = self._lists
-        nl.grid = (float(x0), float(y0), float(size), int(nx), int(ny))
-        nl.far = 0.0
-        nl.valid = True
+        self._lists.rebuild(self._cur, (self._dvel, self._lst2, self._best2), self._k)
         self.counts.rebuilds += 1
 
     def memory_bytes(self) -> dict[str, int | float]:
