@@ -157,6 +157,38 @@ class _Robots:
         return self.pos, self.vel, self.grp, self.rad, self.ids
 
 
+class _StepArrays:
+    """What a step works in beside the robots' arrays and the lists, kept from step to step
+    (a step allocates nothing per robot): per slot, the pair passes' forces and nearest
+    distances, the contact pass's flags and scratch, the safety layer's constraints; per chunk
+    of slots, the reductions and the robots inside their ellipse per group; the groups' sizes.
+    """
+
+    __slots__ = ("acc", "best2", "chunks", "cons", "dpos", "dvel", "flag", "group_size", "hit",
+                 "inside", "loose", "lst2", "ncons", "no_extra")  # fmt: skip
+
+    def __init__(self, grp: NDArray[np.int64], n_groups: int, safety: bool) -> None:
+        n = len(grp)
+        # F_r summed per slot by the pair passes (reset as they are read); scratch.
+        self.acc = np.zeros((n, 2))
+        self.best2 = np.full(n, np.inf)
+        self.flag = np.zeros(n, dtype=np.uint8)
+        self.hit = np.zeros(n, dtype=np.bool_)
+        self.lst2 = np.zeros(n, dtype=np.int64)
+        self.dpos = np.zeros((n, 2))
+        self.dvel = np.zeros((n, 2))
+        self.no_extra = np.zeros((0, 2))  # eq. 4's extra terms when there are none
+        self.chunks = np.zeros((n_chunks(n), CHUNK_COLUMNS))
+        # The safety layer's constraints per slot (filled by the pair passes, read and reset
+        # by the integration pass), and each chunk's robots inside their ellipse per group.
+        self.cons = np.zeros((n if safety else 1, MAX_CONSTRAINTS, 3), dtype=np.float32)
+        self.ncons = np.zeros(n, dtype=np.uint8)
+        # Each slot's smallest loose slack (control.safety.stored_slack).
+        self.loose = np.full(n, np.inf, dtype=np.float32)
+        self.inside = np.zeros((n_chunks(n), n_groups), dtype=np.int64)
+        self.group_size = np.bincount(grp, minlength=n_groups)
+
+
 class _NeighbourLists:
     """The cell list and the Verlet list of the last rebuild (``Simulator``, step 1): the
     robots' positions then, the grid, and whether the lists still hold every pair they must."""
@@ -496,25 +528,8 @@ class Simulator:
         c.ids[:] = np.arange(n)
         self._lists = _NeighbourLists(n)
         self._set_radius(c.rad)
-        # F_r summed per slot by the pair passes (reset as they are read); scratch.
-        self._acc = np.zeros((n, 2))
-        self._best2 = np.full(n, np.inf)
-        self._flag = np.zeros(n, dtype=np.uint8)
-        self._hit = np.zeros(n, dtype=np.bool_)
-        self._lst2 = np.zeros(n, dtype=np.int64)
-        self._dpos = np.zeros((n, 2))
-        self._dvel = np.zeros((n, 2))
-        self._extra = np.zeros((0, 2))
-        self._chunks = np.zeros((n_chunks(n), CHUNK_COLUMNS))
-        # The safety layer's constraints per slot (filled by the pair passes, read and reset
-        # by the integration pass), and each chunk's robots inside their ellipse per group.
         on = bool(np.any(self.controller.robot_gains.safety_rate > 0))
-        self._cons = np.zeros((n if on else 1, MAX_CONSTRAINTS, 3), dtype=np.float32)
-        self._ncons = np.zeros(n, dtype=np.uint8)
-        # Each slot's smallest loose slack (control.safety.stored_slack).
-        self._loose = np.full(n, np.inf, dtype=np.float32)
-        self._inside = np.zeros((n_chunks(n), self.controller.n_groups), dtype=np.int64)
-        self._group_size = np.bincount(c.grp, minlength=self.controller.n_groups)
+        self._work = _StepArrays(c.grp, self.controller.n_groups, safety=on)
 
     def _set_radius(self, radius: FloatArray) -> None:
         self._r_max = float(np.max(radius, initial=0))
@@ -547,7 +562,8 @@ class Simulator:
         """Rebuild the neighbour lists (first step, after the positions were changed from
         outside, or once a robot has moved half the skin since the last rebuild)."""
         # Every robot array permuted by the scratch of its type (acc and best2 are at rest).
-        self._lists.rebuild(self._cur, (self._dvel, self._lst2, self._best2), self._k)
+        w = self._work
+        self._lists.rebuild(self._cur, (w.dvel, w.lst2, w.best2), self._k)
         self.counts.rebuilds += 1
 
     def memory_bytes(self) -> dict[str, int | float]:
@@ -555,15 +571,15 @@ class Simulator:
         positions of the last rebuild), the cell and Verlet lists, and the scratch of a step
         (group-level arrays, O(G), included); ``bytes_per_robot`` is their sum over the number
         of robots. Nothing else is allocated per step except O(G) arrays."""
-        ctl, nl = self.controller, self._lists
+        ctl, nl, w = self.controller, self._lists, self._work
         out: dict[str, int | float] = {
             "state": self._user.nbytes + ctl.params.nbytes + ctl.rates.nbytes,
             "engine": sum(a.nbytes for a in self._cur.arrays()) + nl.pos_built.nbytes,
             "cells": sum(a.nbytes for a in (nl.cell, nl.order, nl.start)) + nl.verlet.nbytes,
         }
-        scratch = [self._acc, self._best2, self._flag, self._hit, self._lst2, self._dpos,
-                   self._dvel, self._extra, self._extra_goal, self._chunks,
-                   nl.row_gap, self._cons, self._ncons, self._loose, self._inside]  # fmt: skip
+        scratch = [w.acc, w.best2, w.flag, w.hit, w.lst2, w.dpos, w.dvel, w.no_extra,
+                   self._extra_goal, w.chunks, nl.row_gap, w.cons, w.ncons, w.loose,
+                   w.inside]  # fmt: skip
         out["scratch"] = sum(a.nbytes for a in scratch)
         out["groups"] = sum(
             a.nbytes
@@ -612,11 +628,11 @@ class Simulator:
             # Summed from 0, as the terms are summed in the controller's commands.
             extra = (0 + hook) if extra is None else extra + hook
         if extra is None:
-            return self._extra, False
+            return self._work.no_extra, False
         return np.ascontiguousarray(extra, dtype=np.float64), True
 
     def _step_robots(self) -> None:
-        nl = self._lists
+        nl, w = self._lists, self._work
         t0 = time.perf_counter()
         self._take_back()
         extra, has_extra = self._robot_extra()
@@ -636,30 +652,27 @@ class Simulator:
         for parity in (0, 1):
             k.pairs(
                 c.pos, c.grp, c.rad, start, nx, ny, v.offsets, v.row_end, v.partners, table,
-                self._cut2, self._acc, self._best2, row_gap, parity, c.vel, self._cons,
-                self._ncons, self._loose, self.dt, self.max_speed, self.max_accel,
+                self._cut2, w.acc, w.best2, row_gap, parity, c.vel, w.cons, w.ncons, w.loose,
+                self.dt, self.max_speed, self.max_accel,
             )  # fmt: skip
         if self.walls is not None:
             wall_forces(c.pos, c.rad, self.walls.walls, self.walls.delta, self.walls.k_rep,
-                        self._acc)  # fmt: skip
+                        w.acc)  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
         k.control(
-            c.pos, c.vel, c.grp, c.rad, c.ids, self._acc, self._best2, table, extra,
+            c.pos, c.vel, c.grp, c.rad, c.ids, w.acc, w.best2, table, extra,
             has_extra, self.dt, self.max_speed, self.max_accel, self._r_max, d_bound,
-            nl.pos_built, self._flag, self._chunks, CHUNK, self._cons, self._ncons,
-            self._loose, self._inside,
+            nl.pos_built, w.flag, w.chunks, CHUNK, w.cons, w.ncons, w.loose, w.inside,
         )  # fmt: skip
-        kernels.coherence_into(self._inside, self._group_size, self.controller.coherence)
+        kernels.coherence_into(w.inside, w.group_size, self.controller.coherence)
         t0 = self._lap("control", t0)
         # The handed-out positions and velocities are out of date now (a hook may have read
         # them during the step): they are gathered again when read, and not taken back.
         self._user.moved()
         if not self._n:
             return
-        min_d, gap, moved, nflag, nl.far, changed, unmet = kernels.reduce_chunks(
-            self._chunks, row_gap
-        )
+        min_d, gap, moved, nflag, nl.far, changed, unmet = kernels.reduce_chunks(w.chunks, row_gap)
         counts = self.counts
         counts.safety_changes += changed
         counts.safety_unmet += unmet
@@ -674,8 +687,8 @@ class Simulator:
         if stale or not flagged or nflag > 0:
             contacts, left, rebinned = physics.resolve_listed(
                 c.pos, c.vel, c.rad, c.ids, nl.order, True, start, nl.cell, nx, ny, size,
-                self._flag, flagged, self._r_max, nl.far, self.contact_sweeps, nl.cell,
-                self._lst2, self._dpos, self._dvel, self._hit, self.parallel,
+                w.flag, flagged, self._r_max, nl.far, self.contact_sweeps, nl.cell,
+                w.lst2, w.dpos, w.dvel, w.hit, self.parallel,
             )  # fmt: skip
             counts.contacts += contacts
             counts.unresolved_overlaps += left
@@ -761,7 +774,7 @@ class Simulator:
         and 2), which the steps advance in place: the caller hands them back to the
         controller. (``scratch[5]``, the rows' gaps, is replaced when a rebuild grows it.)"""
         self._take_back()
-        ctl = self.controller
+        ctl, w = self.controller, self._work
         params = np.array(ctl.params, dtype=float)
         rates = np.array(ctl.rates, dtype=float)
         groups = kernels.GroupStep(table=ctl.table, arrays=ctl.group_arrays(params, rates, None),
@@ -769,7 +782,7 @@ class Simulator:
                                    rates_out=np.empty_like(rates))  # fmt: skip
         if ctl.goal_seeking and self._extra_goal.shape != (self._n, 2):
             self._extra_goal = np.zeros((self._n, 2))
-        extra = self._extra_goal if ctl.goal_seeking else self._extra
+        extra = self._extra_goal if ctl.goal_seeking else w.no_extra
         goal_terms = GoalTerms(on=ctl.goal_seeking, goals=ctl.seek_goals, gain=ctl.goal_gain)
         c = self._cur
         nl = self._lists
@@ -778,10 +791,9 @@ class Simulator:
             cut2=self._cut2, half_skin=0.5 * nl.skin, sweeps=self.contact_sweeps,
             stride=int(stride), stop=bool(stop), chunk=CHUNK, yes=True, no=False,
         )  # fmt: skip
-        scratch = (nl.pos_built, self._acc, self._best2, self._flag, self._chunks,
-                   nl.row_gap, self._lst2, self._dpos, self._dvel, self._hit,
-                   extra, self._cons, self._ncons, self._loose, self._inside,
-                   self._group_size)  # fmt: skip
+        scratch = (nl.pos_built, w.acc, w.best2, w.flag, w.chunks, nl.row_gap, w.lst2, w.dpos,
+                   w.dvel, w.hit, extra, w.cons, w.ncons, w.loose, w.inside,
+                   w.group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
         self._user.moved()
         return c.arrays(), scratch, limits, groups, goal_terms
