@@ -245,21 +245,22 @@ def test_vectorised_waypoints_match_a_per_group_loop(rng):
             ),
         ))  # fmt: skip
     ctl = Controller(groups)
-    index, hold, arrived = ctl.waypoint_index.copy(), ctl.hold_left.copy(), ctl.arrived.copy()
+    p = ctl.paths
+    index, hold, arrived = p.waypoint_index.copy(), p.hold_left.copy(), p.arrived.copy()
     for _ in range(40):
         # Configurations near the current targets, some within tolerance, some not.
-        t = ctl.current_targets()
+        t = p.current_targets()
         params, rates = t + rng.normal(scale=0.15, size=t.shape), rng.normal(0, 0.05, t.shape)
-        last = ctl.waypoint_index >= ctl.n_waypoints - 1
+        last = p.waypoint_index >= p.n_waypoints - 1
         advance_waypoints(
-            params, rates, t, last, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl.hold,
+            params, rates, t, last, p.waypoint_index, p.hold_left, p.arrived, p.hold,
             *(getattr(ctl.group_gains, f) for f in ("position_tol", "angle_tol", "shape_tol",
                                                   "pass_factor", "speed_tol")), 0.05,
         )  # fmt: skip
         _advance_waypoints_loop(groups, 0.05, params, rates, index, hold, arrived)
-        np.testing.assert_array_equal(ctl.waypoint_index, index)
-        np.testing.assert_array_equal(ctl.hold_left, hold)
-        np.testing.assert_array_equal(ctl.arrived, arrived)
+        np.testing.assert_array_equal(p.waypoint_index, index)
+        np.testing.assert_array_equal(p.hold_left, hold)
+        np.testing.assert_array_equal(p.arrived, arrived)
     assert index.max() > 0 and arrived.any()
 
 
@@ -288,7 +289,7 @@ def test_compiled_group_step_equals_the_numpy_one(forces):
         np.testing.assert_array_equal(a.params, b.params)
         np.testing.assert_array_equal(a.rates, b.rates)
         np.testing.assert_array_equal(a.waypoint_index, b.waypoint_index)
-        np.testing.assert_array_equal(a.hold_left, b.hold_left)
+        np.testing.assert_array_equal(a.paths.hold_left, b.paths.hold_left)
         np.testing.assert_array_equal(a.arrived, b.arrived)
     assert a.waypoint_index.max() > 0 and pushed > 0
 

@@ -181,10 +181,10 @@ def test_a_new_path_grows_the_waypoint_table_and_starts_from_its_first():
     path = np.tile([15.0, 8.0, 0.0, 1.4, 0.85], (7, 1))
     path[:, 0] -= np.arange(7)
     c.set_path(1, path)
-    assert c.waypoints.shape == (2, 7, 5)
+    assert c.paths.waypoints.shape == (2, 7, 5)
     assert np.array_equal(c.current_targets()[1], path[0])
-    assert c.n_waypoints.tolist() == [1, 7] and not c.arrived[1]
-    assert np.array_equal(c.waypoints[0, 0], [15, 3, 0, 1.4, 0.85])
+    assert c.paths.n_waypoints.tolist() == [1, 7] and not c.arrived[1]
+    assert np.array_equal(c.paths.waypoints[0, 0], [15, 3, 0, 1.4, 0.85])
 
 
 def _halfway() -> tuple[Traffic, Controller, np.ndarray]:
@@ -405,7 +405,7 @@ def _arrived_in_the_way() -> tuple[Traffic, Controller]:
     way = np.tile([2.0, 3.0, 0.0, 1.4, 0.85], (29, 1))
     way[:, 0] += np.arange(29) * 0.25
     tr.set_path(0, way)
-    c.waypoint_index[0] = c.n_waypoints[0] - 1
+    c.paths.waypoint_index[0] = c.paths.n_waypoints[0] - 1
     c.params[0] = way[-1]
     c.arrived[0] = True
     path = np.tile([12.5, 3.0, 0.0, 1.4, 0.85], (27, 1))
@@ -421,7 +421,7 @@ def test_an_arrived_group_in_the_way_steps_aside_whatever_its_priority():
     # Group a, first in the file, would not give way to b in a jam; arrived, it does.
     assert tr.mode[0] == TO_REFUGE and tr.yield_to[0] == [1]
     assert tr.mode[1] == GO and tr.stats.yields == 1
-    end = c.waypoints[0, c.n_waypoints[0] - 1]
+    end = c.paths.waypoints[0, c.paths.n_waypoints[0] - 1]
     assert end[0] < 9.0  # back the way it came
     assert tr.off_paths(0, end[None], [1])[0]  # to where it is out of b's way
     # It returns to its goal once b's remaining path no longer meets it.
@@ -439,7 +439,7 @@ def _waiting_in_the_way(waits_for: list[int]) -> tuple[Traffic, Controller]:
     way = np.tile([17.0, 3.0, 0.0, 1.4, 0.85], (33, 1))
     way[:, 0] -= np.arange(33) * 0.25
     tr.set_path(1, way)
-    c.waypoint_index[1] = c.n_waypoints[1] - 1
+    c.paths.waypoint_index[1] = c.paths.n_waypoints[1] - 1
     c.params[1] = way[-1]
     tr.mode[1], tr.yield_to[1] = WAITING, list(waits_for)
     tr.saved[1] = np.array([[5.0, 3.0, 1.7]])  # where it means to go once a has passed
@@ -452,17 +452,17 @@ def test_a_group_waiting_for_the_stuck_one_in_its_way_gives_way_again():
     tr, c = _waiting_in_the_way([0])
     tr.resolve(0)
     assert tr.mode[1] == TO_REFUGE and tr.yield_to[1] == [0]
-    end = c.waypoints[1, c.n_waypoints[1] - 1]
+    end = c.paths.waypoints[1, c.paths.n_waypoints[1] - 1]
     assert end[0] > 9.0 and tr.off_paths(1, end[None], [0])[0]
     assert np.array_equal(tr.saved[1], [[5.0, 3.0, 1.7]])  # it still means to go there
 
 
 def test_a_group_waiting_for_another_is_not_moved_on():
     tr, c = _waiting_in_the_way([])
-    before = c.waypoints[1, : c.n_waypoints[1]].copy()
+    before = c.paths.waypoints[1, : c.paths.n_waypoints[1]].copy()
     tr.resolve(0)
     assert tr.mode[1] == WAITING and tr.stats.yields == 0
-    assert np.array_equal(c.waypoints[1, : c.n_waypoints[1]], before)
+    assert np.array_equal(c.paths.waypoints[1, : c.paths.n_waypoints[1]], before)
 
 
 def test_a_run_no_order_is_found_for_runs_as_with_the_schedule_off():

@@ -133,7 +133,7 @@ def test_the_world_owns_the_map_robots_stay_out_of_the_walls():
 
     world = swarmnav.make("obstacles", max_steps=1500)
     assert world.plans["swarm"]["found"] and world.obstacles is not None
-    assert world.controller.waypoints.shape[1] > 10  # the densified path, not the bare target
+    assert world.controller.paths.waypoints.shape[1] > 10  # the densified path, not the bare target
     geometry = world.obstacles.geometry
     while not world.done():
         world.step(100)

@@ -329,7 +329,7 @@ class World:
         step = eng.step_count
         found = observe_step(
             pos, vel, grp, self._observer, step, self.completion_step is None,
-            self.controller.arrived, self.controller.params, ids,
+            self.controller.paths.arrived, self.controller.params, ids,
         )  # fmt: skip
         if step % self.scenario.simulation.record_stride == 0:
             self._sample_compiled()
@@ -436,7 +436,7 @@ class World:
         c = self.scenario.completion
         if c.kind == CompletionKind.goal_region:
             return bool(at_goal.all())
-        if not self.controller.arrived.all():
+        if not self.controller.paths.arrived.all():
             return False
         mean_speed = float(speed.mean()) if len(speed) else 0.0
         return mean_speed < c.speed and self.engine.cohesion() >= c.cohesion

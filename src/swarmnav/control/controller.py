@@ -62,6 +62,53 @@ SERIAL_COMMANDS_BELOW = 4096
 GroupHook = Callable[["Controller"], ArrayLike]
 
 
+class GroupPaths:
+    """Every group's waypoints and its progress along them: the bookkeeping of the groups'
+    paths that ``Controller.advance`` keeps (the waypoint rule, ``abstraction.advance_waypoints``
+    or its compiled form), all ``(G, ...)`` arrays.
+
+    ``waypoints`` ``(G, W, 5)`` holds each group's path padded to the longest, of which the
+    first ``n_waypoints`` are its own; ``waypoint_index`` is the waypoint each group heads for,
+    ``hold`` the seconds it stays at each waypoint and ``hold_left`` what is left of the current
+    stay; ``arrived`` whether it has arrived at its last waypoint. They are updated in place
+    (the compiled loops write into them), except ``waypoints``, which ``set_path`` replaces
+    when a longer path does not fit.
+    """
+
+    def __init__(self, paths: Sequence[ArrayLike], hold: ArrayLike) -> None:
+        # Padded into one (G, W, 5) array: the bookkeeping is vectorised over groups.
+        self.n_waypoints = np.array([len(p) for p in paths], dtype=np.int64)
+        self.waypoints = np.zeros((len(paths), int(self.n_waypoints.max()), 5))
+        for gi, p in enumerate(paths):
+            self.waypoints[gi, : len(p)] = p
+        self.hold = np.array(hold, dtype=float)
+        self.waypoint_index = np.zeros(len(paths), dtype=np.int64)
+        self.hold_left = self.hold.copy()
+        self.arrived = np.zeros(len(paths), dtype=bool)
+
+    def set_path(self, group: int, waypoints: ArrayLike) -> None:
+        """Give ``group`` new waypoints ``(W, 5)`` to follow from the first (a replanned path),
+        its hold and arrival started again. The padded waypoint table grows if needed."""
+        wps = np.asarray(waypoints, dtype=float).reshape(-1, 5)
+        if not len(wps) or not np.all(np.isfinite(wps)):
+            raise ValueError("a path needs at least one finite waypoint")
+        if len(wps) > self.waypoints.shape[1]:
+            grown = np.zeros((len(self.waypoints), len(wps), 5))
+            grown[:, : self.waypoints.shape[1]] = self.waypoints
+            self.waypoints = grown
+        self.waypoints[group] = 0.0
+        self.waypoints[group, : len(wps)] = wps
+        self.n_waypoints[group] = len(wps)
+        self.waypoint_index[group] = 0
+        self.hold_left[group] = self.hold[group]
+        self.arrived[group] = False
+
+    def current_targets(self) -> FloatArray:
+        """Each group's current waypoint, ``(G, 5)``."""
+        rows = np.arange(len(self.waypoints))
+        return self.waypoints[rows, np.minimum(self.waypoint_index, self.n_waypoints - 1)]
+
+
 class Controller:
     """Eq. 4 for the robots and eqs. 5-7 with the PD laws for the groups' abstractions.
 
@@ -78,7 +125,8 @@ class Controller:
     straightforward NumPy forms, for tests and comparisons).
 
     State, all ``(G, ...)`` arrays: ``params`` (the ellipses ``[x, y, theta, s, t]``),
-    ``rates``, ``waypoint_index``, ``hold_left``, ``arrived``. ``params`` and ``rates`` are new
+    ``rates``, and in ``paths`` (``GroupPaths``) the waypoints and the progress along them
+    (``waypoint_index`` and ``arrived`` are also read here). ``params`` and ``rates`` are new
     arrays after each ``advance`` (one kept from before does not change under its holder).
     ``group_hook(controller) -> (G, 2)`` adds a force of your own to every group's centre (with
     eq. 7's term, before the ``max_group_accel`` limit).
@@ -157,14 +205,10 @@ class Controller:
             cohesion_wait=np.array([a.cohesion_wait for a in ab], dtype=float),
         )
         self.coherence = np.ones(len(g))
-        self.hold = np.array([a.hold for a in ab], dtype=float)
-        # Waypoints padded into one (G, W, 5) array: the bookkeeping is vectorised over groups.
-        # Without an abstraction the ellipses stay where they start.
-        paths = [[x.ellipse] if uncoordinated else x.path() for x in g]
-        self.n_waypoints = np.array([len(p) for p in paths], dtype=np.int64)
-        self.waypoints = np.zeros((len(g), int(self.n_waypoints.max()), 5))
-        for gi, p in enumerate(paths):
-            self.waypoints[gi, : len(p)] = p
+        #: Every group's waypoints and its progress along them (``GroupPaths``). Without an
+        #: abstraction the ellipses stay where they start.
+        self.paths = GroupPaths([[x.ellipse] if uncoordinated else x.path() for x in g],
+                                [a.hold for a in ab])  # fmt: skip
         self.goals = np.array([x.path()[-1] for x in g], dtype=float)
         self.goals[:, 3:] *= goal_scale
         # A differential drive's steered point is its offset ahead of the centre: its
@@ -186,9 +230,6 @@ class Controller:
         )
         self.params = np.array([x.ellipse for x in g], dtype=float)
         self.rates = np.zeros_like(self.params)
-        self.waypoint_index = np.zeros(len(g), dtype=np.int64)
-        self.hold_left = self.hold.copy()
-        self.arrived = np.zeros(len(g), dtype=bool)
         #: Of the last ``commands`` call: the smallest distance between two robots within
         #: ``delta`` of each other, and the smallest gap between robots of different groups.
         self.last_min_pair_distance = math.inf
@@ -240,27 +281,24 @@ class Controller:
         # type is a compilation of its own, and numba's cache is shared between processes).
         self._k3 = np.array(np.broadcast_to(k3, self.n_groups), dtype=np.float64)
 
+    @property
+    def waypoint_index(self) -> NDArray[np.int64]:
+        """The waypoint each group heads for, ``(G,)`` (``paths.waypoint_index``)."""
+        return self.paths.waypoint_index
+
+    @property
+    def arrived(self) -> NDArray[np.bool_]:
+        """Whether each group has arrived at its last waypoint, ``(G,)`` (``paths.arrived``)."""
+        return self.paths.arrived
+
     def set_path(self, group: int, waypoints: ArrayLike) -> None:
         """Give ``group`` new waypoints ``(W, 5)`` to follow from the first (a replanned path);
-        its goal region, rates and gains stay. The padded waypoint table grows if needed."""
-        wps = np.asarray(waypoints, dtype=float).reshape(-1, 5)
-        if not len(wps) or not np.all(np.isfinite(wps)):
-            raise ValueError("a path needs at least one finite waypoint")
-        if len(wps) > self.waypoints.shape[1]:
-            grown = np.zeros((self.n_groups, len(wps), 5))
-            grown[:, : self.waypoints.shape[1]] = self.waypoints
-            self.waypoints = grown
-        self.waypoints[group] = 0.0
-        self.waypoints[group, : len(wps)] = wps
-        self.n_waypoints[group] = len(wps)
-        self.waypoint_index[group] = 0
-        self.hold_left[group] = self.hold[group]
-        self.arrived[group] = False
+        its goal region, rates and gains stay (``GroupPaths.set_path``)."""
+        self.paths.set_path(group, waypoints)
 
     def current_targets(self) -> FloatArray:
         """Each group's current waypoint, ``(G, 5)``."""
-        rows = np.arange(self.n_groups)
-        return self.waypoints[rows, np.minimum(self.waypoint_index, self.n_waypoints - 1)]
+        return self.paths.current_targets()
 
     # -- the robots ----------------------------------------------------------------------------
     def commands(
@@ -383,7 +421,7 @@ class Controller:
         are not swamped by a far goal.
         """
         gg = self.group_gains
-        a = pd_accel(self.params, self.rates, self.current_targets(), gg.kp, gg.kd)
+        a = pd_accel(self.params, self.rates, self.paths.current_targets(), gg.kp, gg.kd)
         a[:, :2] = clip_norm(a[:, :2], gg.max_accel)
         if self._k3 is not None or self.group_hook is not None:
             extra = (np.zeros((self.n_groups, 2)) if self._k3 is None
@@ -416,11 +454,12 @@ class Controller:
             self.params, self.rates, a, dt, gg.max_speed * wait,
             gg.max_accel + gg.max_group_accel, gg.max_angular_speed, gg.max_shape_rate,
         )  # fmt: skip
-        last = self.waypoint_index >= self.n_waypoints - 1
+        p = self.paths
+        last = p.waypoint_index >= p.n_waypoints - 1
         advance_waypoints(
-            self.params, self.rates, self.current_targets(), last, self.waypoint_index,
-            self.hold_left, self.arrived, self.hold, gg.position_tol, gg.angle_tol,
-            gg.shape_tol, gg.pass_factor, gg.speed_tol, dt,
+            self.params, self.rates, p.current_targets(), last, p.waypoint_index, p.hold_left,
+            p.arrived, p.hold, gg.position_tol, gg.angle_tol, gg.shape_tol, gg.pass_factor,
+            gg.speed_tol, dt,
         )  # fmt: skip
 
     def advance_compiled(self, dt: float, hook: FloatArray | None = None) -> None:
@@ -438,10 +477,11 @@ class Controller:
     ) -> GroupArrays:
         """``advance_groups``' record of the groups, with the ellipses ``params`` and their
         ``rates`` given (and the group hook's accelerations, if any)."""
+        p = self.paths
         return GroupArrays(
-            params=params, rates=rates, waypoints=self.waypoints, n_waypoints=self.n_waypoints,
-            waypoint_index=self.waypoint_index, hold_left=self.hold_left, hold=self.hold,
-            arrived=self.arrived, hook=self._no_hook if hook is None else hook,
+            params=params, rates=rates, waypoints=p.waypoints, n_waypoints=p.n_waypoints,
+            waypoint_index=p.waypoint_index, hold_left=p.hold_left, hold=p.hold,
+            arrived=p.arrived, hook=self._no_hook if hook is None else hook,
             has_hook=hook is not None, k3=self._no_k3 if self._k3 is None else self._k3,
             congestion_on=self._k3 is not None, dev=self._dev, gains=self.group_gains,
             coherence=self.coherence,

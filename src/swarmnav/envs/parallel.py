@@ -102,7 +102,7 @@ class SwarmParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         ctl = self.episodes.world.controller
         # Until an agent acts, its group goes on to its scenario's current waypoint.
-        self._actions = self._held_actions(ctl.current_targets())
+        self._actions = self._held_actions(ctl.paths.current_targets())
         return self._observations(), self._infos()
 
     def _held_actions(self, targets: np.ndarray) -> np.ndarray:

@@ -91,12 +91,13 @@ class WorldEpisodes:
     def act(self, actions: FloatArray) -> None:
         """Set the controlled groups' targets from ``actions`` ``(C, 5)`` (checked)."""
         ctl = self.world.controller
+        paths = ctl.paths
         c = self.task.controlled
         targets = self.task.targets(actions[None], ctl.params[None, c], self._gains[:, c])[0]
         for g, target in zip(c, targets, strict=True):
-            if ctl.n_waypoints[g] == 1 and np.array_equal(ctl.waypoints[g, 0], target):
+            if paths.n_waypoints[g] == 1 and np.array_equal(paths.waypoints[g, 0], target):
                 continue
-            ctl.set_path(int(g), target)
+            paths.set_path(int(g), target)
 
     def step(self) -> tuple[FloatArray, bool, bool]:
         """``frame_skip`` steps (fewer if the run ends); returns the controlled groups'

@@ -292,7 +292,8 @@ class Traffic:
         self._step = 0
         g = len(groups)
         c = controller
-        self.goal_configs = c.waypoints[np.arange(g), c.n_waypoints - 1].copy()
+        paths = c.paths
+        self.goal_configs = paths.waypoints[np.arange(g), paths.n_waypoints - 1].copy()
         self.spaces = []  # each group's planning space (group_paths.group_space)
         for k, grp in enumerate(groups):
             semi = (*grp.ellipse[3:], *self.goal_configs[k, 3:])
@@ -311,7 +312,7 @@ class Traffic:
         self.measure(c.params)
         # The schedule (planning.schedule): each group's whole path, and the state index at
         # which each group lets a held one go on.
-        self.full_waypoints = c.n_waypoints.copy()
+        self.full_waypoints = paths.n_waypoints.copy()
         self.wake = np.full(g, NO_WAKE, dtype=np.int64)
         self.schedule: Schedules | None = None
         if tr.schedule and g > 1:
@@ -320,16 +321,17 @@ class Traffic:
     # -- paths ---------------------------------------------------------------------------------
     def _tail(self, g: int) -> FloatArray:
         """Centre path length from each waypoint of ``g`` to its last."""
-        c = self.controller
-        w = c.waypoints[g, : c.n_waypoints[g], :2]
+        paths = self.controller.paths
+        w = paths.waypoints[g, : paths.n_waypoints[g], :2]
         seg = np.hypot(*np.diff(w, axis=0).T) if len(w) > 1 else np.zeros(0)
         return np.concatenate((np.cumsum(seg[::-1])[::-1], [0.0]))
 
     def remaining(self) -> FloatArray:
         """Each group's remaining centre path length, ``(G,)``."""
         c = self.controller
-        idx = np.minimum(c.waypoint_index, c.n_waypoints - 1)
-        target = c.current_targets()[:, :2]
+        paths = c.paths
+        idx = np.minimum(paths.waypoint_index, paths.n_waypoints - 1)
+        target = paths.current_targets()[:, :2]
         d = np.hypot(*(c.params[:, :2] - target).T)
         return d + np.array([t[i] for t, i in zip(self._tails, idx, strict=True)])
 
@@ -337,16 +339,17 @@ class Traffic:
         """``(K, 3)``: centre and bounding radius (plus margin) of ``g``'s ellipse now and at
         every waypoint still ahead of it."""
         c = self.controller
-        i = min(int(c.waypoint_index[g]), int(c.n_waypoints[g]) - 1)
-        w = np.vstack((c.params[g : g + 1], c.waypoints[g, i : c.n_waypoints[g]]))
+        paths = c.paths
+        i = min(int(paths.waypoint_index[g]), int(paths.n_waypoints[g]) - 1)
+        w = np.vstack((c.params[g : g + 1], paths.waypoints[g, i : paths.n_waypoints[g]]))
         return np.column_stack((w[:, :2], np.maximum(w[:, 3], w[:, 4]) + self.margins[g]))
 
     def set_path(self, g: int, configs: FloatArray) -> None:
         """Follow a new path (densified), with the progress measure restarted."""
         self.drop_schedule()  # (its states were those of the old path)
         wps = densify(np.asarray(configs, dtype=float), self.scenario.planning.waypoint_spacing)
-        self.controller.set_path(g, wps)
-        self.full_waypoints[g] = self.controller.n_waypoints[g]
+        self.controller.paths.set_path(g, wps)
+        self.full_waypoints[g] = self.controller.paths.n_waypoints[g]
         self._tails[g] = self._tail(g)
         self.best[g] = self.remaining()[g]
         self.since[g] = self._step
@@ -355,8 +358,8 @@ class Traffic:
     def footprints(self, g: int) -> FloatArray:
         """Group ``g``'s path as ``planning.schedule`` sees it: ``(N, 5)``, each waypoint's
         ellipse grown to hold its robots (they stand out of it by up to their radius)."""
-        c = self.controller
-        return self._footprint(g, c.waypoints[g, : c.n_waypoints[g]])
+        paths = self.controller.paths
+        return self._footprint(g, paths.waypoints[g, : paths.n_waypoints[g]])
 
     def _footprint(self, g: int, waypoints: FloatArray) -> FloatArray:
         # Each ellipse scaled by 1 + r / (its semi-minor axis): it then holds every point
@@ -377,6 +380,7 @@ class Traffic:
         where no order of the paths as they are works; without a schedule every path is as
         it was."""
         c = self.controller
+        paths = c.paths
         g_n = c.n_groups
         self._detours: dict[int, list[list[FloatArray]]] = {g: [] for g in range(g_n)}
         # The detours draw refuges and seed plans from the rules' own streams; those are put
@@ -392,9 +396,9 @@ class Traffic:
         self.stats.plans_ruled_out = ruled_out
         taken = self.schedule.detoured if self.schedule is not None else {}
         for g, (call, k) in taken.items():
-            c.set_path(g, self._detours[g][call][k])
+            paths.set_path(g, self._detours[g][call][k])
             self._tails[g] = self._tail(g)
-            self.full_waypoints[g] = c.n_waypoints[g]
+            self.full_waypoints[g] = paths.n_waypoints[g]
         self.best[:] = self.remaining()
         self.stats.scheduled = self.schedule is not None
         self.stats.detours = len(taken)
@@ -438,11 +442,12 @@ class Traffic:
         # The ellipses along the others' paths (``(K, 5)``, about one per semi-minor axis),
         # but for those that meet g's start or goal: g must be there whatever way it takes.
         c = self.controller
+        paths = c.paths
         ends = np.vstack((c.params[g], self.goal_configs[g]))
         reach = np.max(ends[:, 3:], axis=1) + self.margins[g]
         out = []
         for k in others:
-            w = c.waypoints[k, : c.n_waypoints[k]]
+            w = paths.waypoints[k, : paths.n_waypoints[k]]
             step = max(1, int(np.min(w[:, 3:]) / self.scenario.planning.waypoint_spacing))
             w = w[::step]
             d = np.hypot(w[:, None, 0] - ends[None, :, 0], w[:, None, 1] - ends[None, :, 1])
@@ -462,30 +467,31 @@ class Traffic:
         cut short there; it stops at that waypoint as at a goal), release those that may go
         on, and set ``wake``."""
         sch, c = self.schedule, self.controller
+        paths = c.paths
         if sch is None:
             return
-        allowed = allowed_states(sch.needs, c.waypoint_index)
+        allowed = allowed_states(sch.needs, paths.waypoint_index)
         for g in range(c.n_groups):
             n = int(allowed[g]) + 1
-            if n < self.full_waypoints[g] and c.n_waypoints[g] >= self.full_waypoints[g]:
+            if n < self.full_waypoints[g] and paths.n_waypoints[g] >= self.full_waypoints[g]:
                 self.stats.holds += 1  # (a group held again after a release counts again)
-            released = n > c.n_waypoints[g] and c.arrived[g]  # it was held, and stopped
-            c.n_waypoints[g] = n
+            released = n > paths.n_waypoints[g] and paths.arrived[g]  # it was held, and stopped
+            paths.n_waypoints[g] = n
             if released:
-                c.arrived[g] = False
+                paths.arrived[g] = False
                 # Its wait was no deadlock: progress is measured from now.
                 self.best[g] = self.remaining()[g]
                 self.since[g] = self._step
-        self.wake[:] = wake_states(sch.needs, allowed, c.waypoint_index)
+        self.wake[:] = wake_states(sch.needs, allowed, paths.waypoint_index)
 
     def drop_schedule(self) -> None:
         """Back to the reactive rules alone: every group's whole path, nobody held."""
         if self.schedule is None:
             return
-        c = self.controller
-        held = c.n_waypoints < self.full_waypoints
-        c.arrived[held] = False
-        c.n_waypoints[:] = self.full_waypoints
+        paths = self.controller.paths
+        held = paths.n_waypoints < self.full_waypoints
+        paths.arrived[held] = False
+        paths.n_waypoints[:] = self.full_waypoints
         self.wake[:] = NO_WAKE
         self.schedule = None
         self.stats.schedule_dropped += 1
@@ -498,7 +504,7 @@ class Traffic:
         if np.any(self.mode != GO) or np.any(self.stuck):
             return None
         c = self.controller
-        tails = np.zeros(c.waypoints.shape[:2])
+        tails = np.zeros(c.paths.waypoints.shape[:2])
         for g, t in enumerate(self._tails):
             tails[g, : len(t)] = t
         checks = np.array([ck.params for ck in self.checkers])
@@ -532,7 +538,7 @@ class Traffic:
             self.keep_clear()
         if step % self.scenario.simulation.record_stride == 0:
             self.measure(c.params)
-        if self.schedule is not None and (c.waypoint_index >= self.wake).any():
+        if self.schedule is not None and (c.paths.waypoint_index >= self.wake).any():
             self.follow_schedule()
         self.watch(step)
 
@@ -615,17 +621,17 @@ class Traffic:
         self.best[:] = np.where(gained, rem, self.best)  # (in place: the watch shares it)
         self.since[gained] = step
         going = self.mode == GO
-        done = (self.stuck & going & (gained | c.arrived)).nonzero()[0]
+        done = (self.stuck & going & (gained | c.paths.arrived)).nonzero()[0]
         st.deadlocks_resolved += len(done)
         self.stuck[done] = False
         window = round(tr.deadlock_time / self.dt)
         for g in range(c.n_groups):
-            if self.mode[g] == TO_REFUGE and c.arrived[g]:
+            if self.mode[g] == TO_REFUGE and c.paths.arrived[g]:
                 self.mode[g], self.wait_since[g] = WAITING, step
             if self.mode[g] == WAITING:
                 self._maybe_resume(g, step)
                 continue
-            if c.arrived[g] or step - self.since[g] < window:
+            if c.paths.arrived[g] or step - self.since[g] < window:
                 continue
             self.since[g] = step
             if self.mode[g] == TO_REFUGE:  # backed off as far as it could
@@ -660,9 +666,10 @@ class Traffic:
         A replan goes round the other groups, else round those that stand still (waiting, or
         arrived), else through them all."""
         c = self.controller
+        paths = c.paths
         near = self.neighbours(g)
         for k in near:
-            done = self.mode[k] == GO and c.arrived[k]
+            done = self.mode[k] == GO and paths.arrived[k]
             waits_for_g = self.mode[k] == WAITING and g in self.yield_to[k]
             if (done or waits_for_g) and not self.off_paths(k, c.params[k : k + 1], [g])[0]:
                 if self.back_off(k, [g], retreat=False):
@@ -673,7 +680,7 @@ class Traffic:
             if others and self.back_off(y, others):
                 return
         others = [k for k in range(c.n_groups) if k != g]
-        still = [k for k in others if self.mode[k] != GO or c.arrived[k]]
+        still = [k for k in others if self.mode[k] != GO or paths.arrived[k]]
         self.replan(g, others, still)
 
     def _plan(
@@ -783,7 +790,7 @@ class Traffic:
             saved = self.saved[y]
         else:
             saved = self.path_discs(y)
-            if c.arrived[y]:
+            if c.paths.arrived[y]:
                 saved = saved[-1:]
         rest = [k for k in range(c.n_groups) if k != y and k not in others]
         path = self.retreat(y, others, rest)
@@ -811,8 +818,9 @@ class Traffic:
         ``rest`` of the groups where they are now (None if there is no such way); without,
         back ``RETREAT`` bounding diameters (None if it has not come that far)."""
         c = self.controller
-        i = min(int(c.waypoint_index[y]), int(c.n_waypoints[y]) - 1)
-        back = c.waypoints[y, : i + 1][::-1]
+        paths = c.paths
+        i = min(int(paths.waypoint_index[y]), int(paths.n_waypoints[y]) - 1)
+        back = paths.waypoints[y, : i + 1][::-1]
         if len(back) < 2:
             return None
         e = c.params[y]
@@ -836,7 +844,7 @@ class Traffic:
         mine = self.saved[y]
         clear = True
         for h in self.yield_to[y]:
-            if c.arrived[h] and self.mode[h] == GO:
+            if c.paths.arrived[h] and self.mode[h] == GO:
                 continue
             d = self.path_discs(h)
             gap = np.hypot(d[:, None, 0] - mine[None, :, 0], d[:, None, 1] - mine[None, :, 1])

@@ -358,6 +358,7 @@ class Batch:
     def _pack(sim: Simulator, observer: Observed, stride: int, stop: bool, max_steps: int) -> dict:
         # One run's rows: the engine's robots and its controller's groups as they are now.
         ctl = sim.controller
+        paths = ctl.paths
         robots, _, limits, groups, goal_terms = sim.compiled_args(stride, stop)
         o = observer
         k3 = groups.arrays.k3  # (zeros when the congestion term is off)
@@ -365,13 +366,14 @@ class Batch:
             "pos": robots[0], "vel": robots[1], "grp": robots[2], "rad": robots[3],
             "ids": robots[4], "table": ctl.table, "params": groups.arrays.params,
             "rates": groups.arrays.rates,
-            "goals": o.goals, "seek_goals": goal_terms.goals, "wp": ctl.waypoints,
-            "n_wp": ctl.n_waypoints, "idx": ctl.waypoint_index, "group_done": o.group_done,
-            "arrived": ctl.arrived, "outside": o.outside, "longest": o.longest,
+            "goals": o.goals, "seek_goals": goal_terms.goals, "wp": paths.waypoints,
+            "n_wp": paths.n_waypoints, "idx": paths.waypoint_index, "group_done": o.group_done,
+            "arrived": paths.arrived, "outside": o.outside, "longest": o.longest,
             "congestion": o.congestion, "samples": np.zeros((max_steps // stride,
                                                              len(SAMPLE_COLUMNS))),
         }  # fmt: skip
-        vectors = {k: k3 if k == "k3" else getattr(ctl, k) for k in _GROUP_VECTORS}
+        vectors = {"hold_left": paths.hold_left, "hold": paths.hold, "k3": k3,
+                   "goal_gain": ctl.goal_gain, "coherence": ctl.coherence}  # fmt: skip
         vectors.update(ctl.group_gains._asdict())
         out.update({k: np.asarray(vectors[k], dtype=float) for k in GROUP_FLOATS})
         settings = {"dt": limits.dt, "max_speed": limits.max_speed,
@@ -398,9 +400,11 @@ class Batch:
         sim.adopt_slots(*(cat[f][a:b] for f in ("pos", "vel", "grp", "rad", "ids")))
         ctl = sim.controller
         ctl.params, ctl.rates = cat["params"][g0:g1].copy(), cat["rates"][g0:g1].copy()
-        for name, key in (("waypoint_index", "idx"), ("arrived", "arrived"),
-                          ("hold_left", "hold_left"), ("coherence", "coherence")):  # fmt: skip
-            getattr(ctl, name)[:] = cat[key][g0:g1]
+        paths = ctl.paths
+        for mine, key in ((paths.waypoint_index, "idx"), (paths.arrived, "arrived"),
+                          (paths.hold_left, "hold_left"),
+                          (ctl.coherence, "coherence")):  # fmt: skip
+            mine[:] = cat[key][g0:g1]
         observer.group_done[:] = cat["group_done"][g0:g1]
         observer.outside[:] = cat["outside"][a:b]
         observer.longest[:] = cat["longest"][a:b]

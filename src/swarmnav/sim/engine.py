@@ -581,9 +581,9 @@ class Simulator:
                    self._extra_goal, w.chunks, nl.row_gap, w.cons, w.ncons, w.loose,
                    w.inside]  # fmt: skip
         out["scratch"] = sum(a.nbytes for a in scratch)
+        p = ctl.paths
         out["groups"] = sum(
-            a.nbytes
-            for a in (ctl.waypoints, ctl.waypoint_index, ctl.hold_left, ctl.arrived, ctl.table)
+            a.nbytes for a in (p.waypoints, p.waypoint_index, p.hold_left, p.arrived, ctl.table)
         )
         total = int(sum(out.values()))
         out["total"] = total
@@ -867,7 +867,7 @@ class Simulator:
     @property
     def arrived(self) -> NDArray[np.bool_]:
         """Which groups have arrived at their last waypoint (the controller's)."""
-        return self.controller.arrived
+        return self.controller.paths.arrived
 
     def cohesion(self) -> float:
         """Fraction of robots inside their own group's ellipse now."""

@@ -107,7 +107,7 @@ class ControlLoop:
 
     @property
     def arrived(self) -> NDArray[np.bool_]:
-        return self.controller.arrived
+        return self.controller.paths.arrived
 
     def step(self) -> None:
         """Measure, command, apply for ``dt``, advance the controller."""
