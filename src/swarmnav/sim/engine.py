@@ -362,8 +362,9 @@ class _UserView:
 class StepCounts:
     """What the engine counts and measures over a run, summed (or the smallest) over its steps.
 
-    ``counters`` and ``take_counters`` move it to and from the compiled loops' ``fstate`` and
-    ``istate`` (``kernels.run_steps``), with the step count and the neighbour lists' state.
+    ``compiled`` and ``take`` move it to and from the compiled loops' ``fstate`` and ``istate``
+    (``kernels.run_steps``), with the step count and the neighbour lists' state beside it
+    (``Simulator.counters`` and ``take_counters``).
     """
 
     #: Overlapping pairs the contact pass found, and the overlaps it left.
@@ -384,7 +385,9 @@ class StepCounts:
     min_pair_distance: float = math.inf
     min_intergroup_gap: float = math.inf
 
-    def compiled(self, step: int, far: float, valid: bool, done: int) -> tuple[np.ndarray, ...]:
+    def compiled(
+        self, step: int, far: float, valid: bool, done: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``kernels.run_steps``' ``fstate`` and ``istate``: these counts, with the step
         count, the lists' ``far`` and ``valid`` and the completion step ``done`` (or -1)."""
         fstate = np.array([far, self.min_pair_distance, self.min_intergroup_gap])
