@@ -51,6 +51,9 @@ def _prepare(spec: str, robots: str | None, pattern: str) -> tuple[Any, list[str
         reexec_with_ros_libraries,
     )
 
+    # Tied to the parent first: loading the ROS 2 libraries takes seconds on a busy machine, and
+    # a parent killed meanwhile would leave this process running (the tie survives the exec).
+    die_with_parent()
     if importlib.util.find_spec("rclpy") is None:
         _no_extra(MISSING_EXTRA)
     # The wheels' code generators import the deprecated sre_parse and sre_constants.
@@ -60,7 +63,6 @@ def _prepare(spec: str, robots: str | None, pattern: str) -> tuple[Any, list[str
         load_rclpy()
     except RosUnavailable as exc:
         _no_extra(str(exc))
-    die_with_parent()
     from swarmnav.sim.placement import PlacementError, initial_state
 
     try:
