@@ -138,21 +138,6 @@ def plan(
     ] = None,
 ) -> None:
     """Plan a group's path among obstacles; write path.json and plan.png."""
-    from swarmnav.planning.group_paths import (
-        least_circle,
-        margin_for,
-        scenario_map,
-        shape_limits,
-    )
-    from swarmnav.planning.maps import MapError, load_occupancy_grid
-    from swarmnav.planning.planner import make_planner
-    from swarmnav.planning.prm import PRMPlanner, Roadmap
-    from swarmnav.planning.problem import PlanningProblem
-    from swarmnav.planning.space import EllipseStateSpace
-    from swarmnav.planning.validity import make_checker
-    from swarmnav.scenario import Planning, Robots
-    from swarmnav.viz.plan_plot import plot_plan
-
     out = check_out_dir(out_dir)
     if roadmap is not None and not roadmap.exists():
         check_out_file(roadmap, "--roadmap")
@@ -179,6 +164,21 @@ def plan(
             fail(f"--planner: {exc}")
     if min_area is not None and not 0 <= min_area <= MAX_EXTENT**2:
         fail(f"--min-area: must be in [0, {MAX_EXTENT**2:g}], got {min_area}")
+    # (The planning stack is imported once the options hold: a bad one is said at once.)
+    from swarmnav.planning.group_paths import (
+        least_circle,
+        margin_for,
+        scenario_map,
+        shape_limits,
+    )
+    from swarmnav.planning.maps import MapError, load_occupancy_grid
+    from swarmnav.planning.planner import make_planner
+    from swarmnav.planning.prm import PRMPlanner, Roadmap
+    from swarmnav.planning.problem import PlanningProblem
+    from swarmnav.planning.space import EllipseStateSpace
+    from swarmnav.planning.validity import make_checker
+    from swarmnav.scenario import Planning, Robots
+    from swarmnav.viz.plan_plot import plot_plan
 
     ros = _is_ros_map(scenario_or_map)
     if ros is None and _both_bundled(scenario_or_map):
