@@ -118,9 +118,18 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path):
         (["run", "aggregation", "--method", "telepathy"], "--method"),
     ],
 )  # fmt: skip
-def test_bad_options_and_usage_are_one_line_without_a_usage_box(tmp_path, args, starts):
-    r = swarmnav_process(*args, cwd=tmp_path)
+def test_bad_options_and_usage_are_one_line_without_a_usage_box(tmp_path, monkeypatch, args,
+                                                               starts):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    r = swarmnav(*args)
     one_line_error(r, starts)
+    assert "Usage" not in r.stderr and "╭" not in r.stderr
+
+
+def test_the_installed_command_says_a_bad_option_in_one_line(tmp_path):
+    # The same through the interpreter and the console entry point (the rest run in-process).
+    r = swarmnav_process("run", "aggregation", "--colour", "red", cwd=tmp_path)
+    one_line_error(r, "--colour: no such option")
     assert "Usage" not in r.stderr and "╭" not in r.stderr
 
 

@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from _util import GOOD
+from _util import swarmnav_here as in_process
 
 
 def swarmnav(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -72,7 +73,7 @@ def test_bad_scenarios_give_one_line_and_exit_2(tmp_path, case):
     text, field = BAD[case]
     f = tmp_path / f"{case}.yaml"
     f.write_text(text)
-    r = swarmnav("run", str(f), "--out", str(tmp_path / "o"))
+    r = in_process("run", str(f), "--out", str(tmp_path / "o"))  # (the command's own code)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
@@ -82,11 +83,11 @@ def test_bad_scenarios_give_one_line_and_exit_2(tmp_path, case):
 
 
 def test_bench_rejects_an_unknown_comparison():
-    r = swarmnav("bench", "--robots", "100", "--compare", "gazebo")
+    r = in_process("bench", "--robots", "100", "--compare", "gazebo")
     assert r.returncode == 2 and r.stderr.startswith("error: --compare")
-    r = swarmnav("bench", "--robots", "100", "--groups", "1,many")
+    r = in_process("bench", "--robots", "100", "--groups", "1,many")
     assert r.returncode == 2 and r.stderr.startswith("error: --groups")
-    r = swarmnav("bench", "--robots", "100,0")
+    r = in_process("bench", "--robots", "100,0")
     assert r.returncode == 2 and r.stderr.startswith("error: --robots: give at least one value")
 
 

@@ -16,7 +16,7 @@ import pytest
 import shapely
 from shapely.strtree import STRtree
 
-from _util import ellipse_polygons, one_line_error, swarmnav
+from _util import ellipse_polygons, one_line_error, swarmnav, swarmnav_here
 from swarmnav.planning.map_bench import MapBenchSetup, bench_map
 from swarmnav.planning.mapgen import generate_map
 from swarmnav.planning.maps import OccupancyGrid, load_occupancy_grid
@@ -220,17 +220,18 @@ def test_plan_on_a_map_derives_the_group_defaults(tmp_path: Path):
         (["--planner", "nope"], "--planner"),
     ],
 )
-def test_plan_bad_options_one_line(tmp_path: Path, args, needle):
+def test_plan_bad_options_one_line(tmp_path: Path, monkeypatch, args, needle):
     yaml_path = generate_map("pillars", seed=2).write(tmp_path / "arena.yaml")
     base = ["plan", str(yaml_path), "--start", "2,2", "--goal", "10,10"]
-    one_line_error(swarmnav(*base, *args, cwd=tmp_path), needle)
+    monkeypatch.chdir(tmp_path)
+    one_line_error(swarmnav_here(*base, *args), needle)
 
 
-def test_make_map_bad_options_one_line(tmp_path: Path):
-    one_line_error(swarmnav("make-map", "kitchen", cwd=tmp_path), "KIND")
-    one_line_error(swarmnav("make-map", "office", "--out", "m.txt", cwd=tmp_path), "--out")
-    one_line_error(swarmnav("make-map", "office", "--resolution", "1", cwd=tmp_path),
-                   "--resolution")  # fmt: skip
+def test_make_map_bad_options_one_line(tmp_path: Path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    one_line_error(swarmnav_here("make-map", "kitchen"), "KIND")
+    one_line_error(swarmnav_here("make-map", "office", "--out", "m.txt"), "--out")
+    one_line_error(swarmnav_here("make-map", "office", "--resolution", "1"), "--resolution")
     assert not list(tmp_path.iterdir())
 
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from _util import TINY, one_line_error, swarmnav
+from _util import swarmnav_here as in_process
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.study import StudyError, apply_overrides, check_path, grid, parse_set
 from swarmnav.experiments.summary import study_points
@@ -112,9 +113,10 @@ def test_plot_sweep_against_a_swept_field(small, tmp_path):
         vals = [x["congestion"] for x in rows if x["method"] == p["method"]
                 and cells[x["scenario_hash"]]["controller.max_speed"] == p["x"]]  # fmt: skip
         assert p["n"] == len(vals) == 2 and p["mean"] == pytest.approx(np.mean(vals))
-    one_line_error(swarmnav("plot-sweep", str(db), "--x", "gains.k2", "--out", str(png)), "--x")
-    one_line_error(swarmnav("plot-sweep", str(db), "--y", "nope", "--x", "robots",
-                            "--out", str(png)), "--y")  # fmt: skip
+    one_line_error(in_process("plot-sweep", str(db), "--x", "gains.k2", "--out", str(png)),
+                   "--x")  # fmt: skip
+    one_line_error(in_process("plot-sweep", str(db), "--y", "nope", "--x", "robots",
+                              "--out", str(png)), "--y")  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -124,7 +126,7 @@ def test_plot_sweep_against_a_swept_field(small, tmp_path):
 )  # fmt: skip
 def test_bad_set_is_one_line_before_any_work(small, tmp_path, args):
     db = tmp_path / "never.sqlite"
-    r = swarmnav("sweep", str(small), "--robots", "4", "--seeds", "1", "--db", str(db), *args)
+    r = in_process("sweep", str(small), "--robots", "4", "--seeds", "1", "--db", str(db), *args)
     one_line_error(r, "--set")
     assert not db.exists()
 
@@ -176,7 +178,7 @@ def test_until_sem_adds_seeds_until_the_error_is_small(small, tmp_path, fraction
 @pytest.mark.parametrize("value", ["0", "-1", "1.5", "nan"])
 def test_bad_until_sem_is_one_line(small, tmp_path, value):
     db = tmp_path / "never.sqlite"
-    r = swarmnav("sweep", str(small), "--robots", "4", "--db", str(db), "--until-sem", value)
+    r = in_process("sweep", str(small), "--robots", "4", "--db", str(db), "--until-sem", value)
     one_line_error(r, "--until-sem")
     assert not db.exists()
 
@@ -209,6 +211,6 @@ def test_each_layout_is_a_cell_of_its_own(small, tmp_path):
     hashes = {lay: study_cells(sc, None, lay)[0].hash for lay in LAYOUTS}
     assert hashes["density"] == sweep_hash(sc) and len(set(hashes.values())) == 3
     assert study_cells(sc, None, "spacing")[0].overrides == {"layout": "spacing"}
-    one_line_error(swarmnav("sweep", str(small), "--layout", "wide", "--db",
-                            str(tmp_path / "x.sqlite")), "--layout")  # fmt: skip
+    one_line_error(in_process("sweep", str(small), "--layout", "wide", "--db",
+                              str(tmp_path / "x.sqlite")), "--layout")  # fmt: skip
     assert not (tmp_path / "x.sqlite").exists()

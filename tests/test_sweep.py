@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from _util import TINY
+from _util import TINY, swarmnav_here
 from swarmnav.experiments.store import ResultStore
 from swarmnav.experiments.summary import linear_fit, summarise
 from swarmnav.experiments.sweep import parse_robots, run_sweep, sweep_hash
@@ -470,8 +470,7 @@ def test_plot_sweep_writes_png_and_csv(pool_db, tmp_path):
 def test_sweep_bad_input_is_one_line(tiny, tmp_path, args, expected):
     db = tmp_path / "never.sqlite"
     args = [a.format(tiny=tiny) for a in args]
-    r = subprocess.run([*CLI, "sweep", *args, "--db", str(db)], capture_output=True, text=True,
-                       timeout=120, check=False)  # fmt: skip
+    r = swarmnav_here("sweep", *args, "--db", str(db))
     assert r.returncode == 2
     assert r.stderr.startswith(expected), r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr

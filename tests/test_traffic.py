@@ -8,7 +8,7 @@ import pytest
 import shapely
 
 import swarmnav as sn
-from _util import ellipse_polygons, one_line_error, swarmnav
+from _util import ellipse_polygons, one_line_error, swarmnav, swarmnav_here
 from swarmnav.control.controller import Controller
 from swarmnav.geometry.ellipse import Ellipse
 from swarmnav.planning.group_paths import scenario_map
@@ -280,7 +280,7 @@ def test_bad_traffic_fields_give_one_line(tmp_path, line, field):
     text = sn.scenario.bundled_path("corridor-swap").read_text() + line + "\n"
     f = tmp_path / "bad.yaml"
     f.write_text(text)
-    one_line_error(swarmnav("run", str(f), "--out", str(tmp_path / "o"), "--no-render"),
+    one_line_error(swarmnav_here("run", str(f), "--out", str(tmp_path / "o"), "--no-render"),
                    f"{f}: {field}:")  # fmt: skip
 
 
