@@ -26,8 +26,11 @@ caller runs it again alone (it is deterministic), where Python decides or raises
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.control.abstraction_kernels import GroupArrays, GroupGains, gains_rows
@@ -61,15 +64,89 @@ SAMPLE_COLUMNS = ("inside", "nearest_own", "at_goal", "congested", "mean_speed")
 #: A batch takes swarms below this size (the engine runs larger ones on threads).
 MAX_ROBOTS = 1024
 
-#: The per-group arrays of a batch, in the order of ``Batch``'s group vectors; the groups'
-#: gains and limits go as a ``GroupGains`` of the controller's arrays of its fields' names.
-_GROUP_VECTORS = ("hold_left", "hold", "k3", "goal_gain", "coherence")
-#: Every per-group float array a run is packed with.
-GROUP_FLOATS = (*_GROUP_VECTORS, *GroupGains._fields)
-#: A run's settings (floats, then integers), in the order of ``Batch``'s run vectors.
-_RUN_FLOATS = ("dt", "max_speed", "max_accel", "r_max", "cut2", "half_skin", "slow", "c_speed",
-               "c_cohesion", "reach")  # fmt: skip
-_RUN_INTS = ("sweeps", "stride", "stop", "congestion_on", "seeking", "kind", "max_steps")
+#: Every per-group float array a run is packed with: the groups' vectors, then their gains and
+#: limits (a ``GroupGains`` of the controller's arrays of its fields' names).
+GROUP_FLOATS = ("hold_left", "hold", "k3", "goal_gain", "coherence", *GroupGains._fields)
+
+
+class RunOffsets(NamedTuple):
+    """Where each run's rows are in a batch's packed arrays, ``(R + 1,)`` int64 each: run
+    ``r``'s robots are the rows ``robots[r]:robots[r + 1]``, its groups and samples alike."""
+
+    robots: NDArray[np.int64]
+    groups: NDArray[np.int64]
+    samples: NDArray[np.int64]
+
+
+class BatchRobots(NamedTuple):
+    """Every run's robots, one row each, in slot order (``(sum N, ...)``, run after run)."""
+
+    pos: NDArray[np.float64]  # (N, 2)
+    vel: NDArray[np.float64]  # (N, 2)
+    rad: NDArray[np.float64]  # (N,)
+    grp: NDArray[np.int64]  # (N,): each robot's group, within its run
+    ids: NDArray[np.int64]  # (N,): each slot's robot
+    outside: NDArray[np.int64]  # (N,): the observer's steps outside, without a break
+    longest: NDArray[np.int64]  # (N,): and its longest such spell
+
+
+class BatchGroups(NamedTuple):
+    """Every run's groups, one row each (``(sum G, ...)``, run after run): the controller's
+    state and settings and the observer's, as a run's ``GroupArrays``, ``GoalTerms`` and
+    ``Observed`` take them."""
+
+    table: NDArray[np.float64]  # (G, 13): robot_kernels.group_table
+    params: NDArray[np.float64]  # (G, 5): the ellipses
+    rates: NDArray[np.float64]  # (G, 5): their rates
+    goals: NDArray[np.float64]  # (G, 5): the goal regions (the observer's)
+    seek_goals: NDArray[np.float64]  # (G, 5): where the uncoordinated attraction stops
+    waypoints: NDArray[np.float64]  # (G, W, 5): padded to the batch's widest
+    n_waypoints: NDArray[np.int64]  # (G,)
+    waypoint_index: NDArray[np.int64]  # (G,)
+    group_done: NDArray[np.int64]  # (G,): each group's completion step, -1 until it has one
+    arrived: NDArray[np.bool_]  # (G,)
+    hold_left: NDArray[np.float64]  # (G,)
+    hold: NDArray[np.float64]  # (G,)
+    k3: NDArray[np.float64]  # (G,): eq. 7's gain (zeros when the congestion term is off)
+    goal_gain: NDArray[np.float64]  # (G,): the uncoordinated attraction's gain
+    coherence: NDArray[np.float64]  # (G,)
+    gains: GroupGains
+
+
+class RunSettings(NamedTuple):
+    """Each run's settings by name, ``(R,)`` arrays of a batch (a run's own, from
+    ``Batch._pack``: NumPy scalars of these types, which ``pack_runs`` stacks)."""
+
+    dt: NDArray[np.float64]  # StepLimits' (the engine's)
+    max_speed: NDArray[np.float64]
+    max_accel: NDArray[np.float64]
+    r_max: NDArray[np.float64]
+    cut2: NDArray[np.float64]
+    half_skin: NDArray[np.float64]
+    sweeps: NDArray[np.int64]
+    stride: NDArray[np.int64]  # stop (and sample) after a step that is a multiple of it
+    stop: NDArray[np.bool_]  # stop on completion
+    slow: NDArray[np.float64]  # Observed's: the congestion speed
+    kind: NDArray[np.int64]  # GOAL_REGION or SETTLED
+    settled_speed: NDArray[np.float64]  # a settled completion's mean speed threshold
+    settled_cohesion: NDArray[np.float64]  # and its fraction of robots inside
+    congestion_on: NDArray[np.bool_]  # eqs. 5-7 on
+    seeking: NDArray[np.bool_]  # the uncoordinated attraction on
+    reach: NDArray[np.float64]  # the lists' reach (Simulator.list_reach)
+    max_steps: NDArray[np.int64]  # the run's last step
+
+
+class RunState(NamedTuple):
+    """What each run keeps from step to step and hands back: ``run_steps``' counters (a row
+    per run, ``Simulator.counters``), the congested robot-steps, the samples (rows
+    ``RunOffsets.samples``, of ``SAMPLE_COLUMNS``) and how many were taken, and the status."""
+
+    fstate: NDArray[np.float64]  # (R, 3)
+    istate: NDArray[np.int64]  # (R, 9)
+    congestion: NDArray[np.int64]  # (R,)
+    samples: NDArray[np.float64]  # (S, 5)
+    taken: NDArray[np.int64]  # (R,)
+    status: NDArray[np.int64]  # (R,)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -148,69 +225,63 @@ def _sample(pos, vel, grp, ids, goals, slow, params, speed, out):  # pragma: no 
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _run_one(
-    r, ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken, cancel, off,
-):  # fmt: skip  # pragma: no cover - compiled
+def _run_one(r, offsets, robots, groups, settings, state, cancel, off):  # pragma: no cover
     # Run r of the batch to its completion or max_steps, on views of its rows (see Batch.run);
     # CANCELLED as soon as cancel[0] is set (looked at every stretch of steps).
-    a, b = ro[r], ro[r + 1]
-    g0, g1_ = go[r], go[r + 1]
+    a, b = offsets.robots[r], offsets.robots[r + 1]
+    g0, g1 = offsets.groups[r], offsets.groups[r + 1]
     n = b - a
-    pos, vel = r2[0][a:b], r2[1][a:b]
-    grp, ids = ri[0][a:b], ri[1][a:b]
-    outside, longest = ri[2][a:b], ri[3][a:b]
-    rad_ = rad[a:b]
-    robots = (pos, vel, grp, rad_, ids)
-    table, params, rates, goals = g2[0][g0:g1_], g2[1][g0:g1_], g2[2][g0:g1_], g2[3][g0:g1_]
-    seek_goals = g2[4][g0:g1_]  # where the uncoordinated attraction stops
-    v = [x[g0:g1_] for x in g1]
-    gains = gains_rows(gg, g0, g1_)
-    n_wp, idx, group_done = gi[0][g0:g1_], gi[1][g0:g1_], gi[2][g0:g1_]
-    ng = g1_ - g0
+    pos, vel = robots.pos[a:b], robots.vel[a:b]
+    grp, ids = robots.grp[a:b], robots.ids[a:b]
+    outside, longest = robots.outside[a:b], robots.longest[a:b]
+    robot_rows = (pos, vel, grp, robots.rad[a:b], ids)
+    table, params, goals = groups.table[g0:g1], groups.params[g0:g1], groups.goals[g0:g1]
+    gains = gains_rows(groups.gains, g0, g1)
+    ng = g1 - g0
     hook = np.zeros((ng, 2))
     # Flags made at run time, not written as constants: typed bool, not Literal[bool], so
     # run_steps has the engine's signature. With two signatures, one compiled in a process
     # that had the other's callees from numba's cache, numba cached a library that crashed
     # when loaded (a sweep, then two runs of different scenarios).
-    yes = ro.shape[0] > 0
+    yes = offsets.robots.shape[0] > 0
     no = not yes
+    s = settings
     arrays = GroupArrays(
         params=params,
-        rates=rates,
-        waypoints=wp[g0:g1_],
-        n_waypoints=n_wp,
-        waypoint_index=idx,
-        hold_left=v[0],
-        hold=v[1],
-        arrived=arrived[g0:g1_],
+        rates=groups.rates[g0:g1],
+        waypoints=groups.waypoints[g0:g1],
+        n_waypoints=groups.n_waypoints[g0:g1],
+        waypoint_index=groups.waypoint_index[g0:g1],
+        hold_left=groups.hold_left[g0:g1],
+        hold=groups.hold[g0:g1],
+        arrived=groups.arrived[g0:g1],
         hook=hook,
         has_hook=no,
-        k3=v[2],
-        congestion_on=rn[3, r] != 0,
+        k3=groups.k3[g0:g1],
+        congestion_on=s.congestion_on[r],
         dev=np.zeros((ng, 2)),
         gains=gains,
-        coherence=v[4],
+        coherence=groups.coherence[g0:g1],
     )
-    groups = GroupStep(table=table, arrays=arrays, params_out=np.empty((ng, 5)),
-                       rates_out=np.empty((ng, 5)))  # fmt: skip
-    seeking = rn[4, r] != 0
-    goal_terms = GoalTerms(on=seeking, goals=seek_goals, gain=v[3])
+    steps_groups = GroupStep(table=table, arrays=arrays, params_out=np.empty((ng, 5)),
+                             rates_out=np.empty((ng, 5)))  # fmt: skip
+    seeking = s.seeking[r]
+    goal_terms = GoalTerms(on=seeking, goals=groups.seek_goals[g0:g1],
+                           gain=groups.goal_gain[g0:g1])  # fmt: skip
     observer = Observed(
-        goals=goals, slow=rf[6, r], missing=np.zeros(ng, dtype=np.int64), group_done=group_done,
-        congestion=congestion[r : r + 1], kind=rn[5, r], speed=rf[7, r], cohesion=rf[8, r],
+        goals=goals, slow=s.slow[r], missing=np.zeros(ng, dtype=np.int64),
+        group_done=groups.group_done[g0:g1], congestion=state.congestion[r : r + 1],
+        kind=s.kind[r], speed=s.settled_speed[r], cohesion=s.settled_cohesion[r],
         outside=outside, longest=longest,
     )  # fmt: skip
-    stride = rn[1, r]
-    stop = rn[2, r] != 0
-    # (rf's and rn's rows are _RUN_FLOATS' and _RUN_INTS' names.)
+    stop = s.stop[r]
     limits = StepLimits(
-        dt=rf[0, r], max_speed=rf[1, r], max_accel=rf[2, r], r_max=rf[3, r], cut2=rf[4, r],
-        half_skin=rf[5, r], sweeps=rn[0, r], stride=stride, stop=stop, chunk=np.int64(CHUNK),
-        yes=yes, no=no,
+        dt=s.dt[r], max_speed=s.max_speed[r], max_accel=s.max_accel[r], r_max=s.r_max[r],
+        cut2=s.cut2[r], half_skin=s.half_skin[r], sweeps=s.sweeps[r], stride=s.stride[r],
+        stop=stop, chunk=np.int64(CHUNK), yes=yes, no=no,
     )  # fmt: skip
-    max_steps = rn[6, r]
-    reach = rf[9, r]
+    max_steps = s.max_steps[r]
+    reach = s.reach[r]
     # The engine's scratch as a new engine has it; the lists are made by the first rebuild.
     cell = np.zeros(n, dtype=np.int64)
     order = np.zeros(n, dtype=np.int64)
@@ -236,17 +307,18 @@ def _run_one(
     row_gap = scratch[5]
     size, nx, ny = 1.0, np.int64(1), np.int64(1)
     speed = np.zeros(n)
-    fs, ist = fstate[r], istate[r]
+    fs, ist = state.fstate[r], state.istate[r]
+    s0, s1 = offsets.samples[r], offsets.samples[r + 1]
     while ist[0] < max_steps:
         if cancel[0]:
             return CANCELLED
         lists = (start, cell, order, nx, ny, size, verlet[0], verlet[3], verlet[1])
         scratch = scratch[:5] + (row_gap,) + scratch[6:]  # noqa: RUF005 (numba)
-        _, why = run_steps(max_steps - ist[0], robots, lists, scratch, limits, fs, ist, groups,
-                           goal_terms, observer, off[0], off[1])  # fmt: skip
+        _, why = run_steps(max_steps - ist[0], robot_rows, lists, scratch, limits, fs, ist,
+                           steps_groups, goal_terms, observer, off[0], off[1])  # fmt: skip
         if why == REBUILD:
             start, row_gap, grid, verlet, _ = rebuild_lists(
-                robots, (pos_built, dvel, lst2, best2), cell, order, start, row_gap, verlet,
+                robot_rows, (pos_built, dvel, lst2, best2), cell, order, start, row_gap, verlet,
                 reach,
             )  # fmt: skip
             size, nx, ny = grid[2], grid[3], grid[4]
@@ -256,10 +328,10 @@ def _run_one(
         if why == UNDECIDED_COMPLETION or why == INVALID:
             return why
         if why == STRIDE:
-            q = so[r] + taken[r]
-            if q < so[r + 1]:
-                _sample(pos, vel, grp, ids, goals, rf[6, r], params, speed, samples[q])
-                taken[r] += 1
+            q = s0 + state.taken[r]
+            if q < s1:
+                _sample(pos, vel, grp, ids, goals, s.slow[r], params, speed, state.samples[q])
+                state.taken[r] += 1
         if why == RAN or why == COMPLETED or (stop and ist[4] >= 0):
             break
     return DONE
@@ -268,22 +340,64 @@ def _run_one(
 # nogil: a sweep makes its batches on threads of one process (``experiments.sweep``), each
 # thread in here at once; the loop touches only its own batch's arrays.
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def _run_all(
-    ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate, congestion,
-    samples, taken, status, cancel, off,
-):  # fmt: skip  # pragma: no cover - compiled
+def _run_all(offsets, robots, groups, settings, state, cancel, off):  # pragma: no cover
     # off: (walls, watch) for runs without obstacles or traffic rules (a batch has none).
-    for r in range(ro.shape[0] - 1):
-        status[r] = CANCELLED if cancel[0] else _run_one(
-            r, ro, go, so, r2, rad, ri, g2, wp, g1, gg, gi, arrived, rf, rn, fstate, istate,
-            congestion, samples, taken, cancel, off,
+    for r in range(offsets.robots.shape[0] - 1):
+        state.status[r] = CANCELLED if cancel[0] else _run_one(
+            r, offsets, robots, groups, settings, state, cancel, off
         )  # fmt: skip
 
 
-def group_vectors(cat: dict[str, np.ndarray]) -> tuple[tuple, GroupGains]:
-    """The packed groups' vectors (``_GROUP_VECTORS``) and their ``GroupGains``, as
-    ``_run_all`` takes them."""
-    return tuple(cat[k] for k in _GROUP_VECTORS), GroupGains(*(cat[k] for k in GroupGains._fields))
+class Packed(NamedTuple):
+    """Runs packed for the compiled loop (``pack_runs``): its records, and the same arrays by
+    the names of ``Batch._pack``'s rows (a write to one is a write to the other)."""
+
+    offsets: RunOffsets
+    robots: BatchRobots
+    groups: BatchGroups
+    settings: RunSettings
+    state: RunState
+    arrays: dict[str, np.ndarray]
+    off: tuple  # (walls, watch): none (a batch's runs have no obstacles or traffic rules)
+
+
+def pack_runs(packed: list[dict[str, Any]]) -> Packed:
+    """The runs ``packed`` (each ``Batch._pack``'s rows of a run), one after the other in one
+    set of arrays, as the compiled loop takes them (``run_packed``)."""
+    sizes = np.array([[len(p["pos"]), len(p["table"]), len(p["samples"])] for p in packed])
+    ro, go, so = (np.concatenate(([0], np.cumsum(sizes[:, k]))).astype(np.int64)
+                  for k in range(3))  # fmt: skip
+    c = {k: np.concatenate([p[k] for p in packed]) for k in packed[0]
+         if k not in ("wp", "settings")}  # fmt: skip
+    w = max(p["wp"].shape[1] for p in packed)
+    wp = np.concatenate([np.pad(p["wp"], ((0, 0), (0, w - p["wp"].shape[1]), (0, 0)))
+                         for p in packed])  # fmt: skip
+    nr = len(packed)
+    robots = BatchRobots(pos=c["pos"], vel=c["vel"], rad=c["rad"], grp=c["grp"], ids=c["ids"],
+                         outside=c["outside"], longest=c["longest"])  # fmt: skip
+    groups = BatchGroups(
+        table=c["table"], params=c["params"], rates=c["rates"], goals=c["goals"],
+        seek_goals=c["seek_goals"], waypoints=wp, n_waypoints=c["n_wp"],
+        waypoint_index=c["idx"], group_done=c["group_done"], arrived=c["arrived"],
+        hold_left=c["hold_left"], hold=c["hold"], k3=c["k3"], goal_gain=c["goal_gain"],
+        coherence=c["coherence"], gains=GroupGains(*(c[k] for k in GroupGains._fields)),
+    )  # fmt: skip
+    # Each setting's column, of the type of the runs' NumPy scalars.
+    settings = RunSettings(*map(np.array, zip(*(p["settings"] for p in packed), strict=True)))
+    state = RunState(
+        fstate=np.tile([0.0, np.inf, np.inf], (nr, 1)),
+        istate=np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0, 0], dtype=np.int64), (nr, 1)),
+        congestion=c["congestion"], samples=c["samples"], taken=np.zeros(nr, dtype=np.int64),
+        status=np.zeros(nr, dtype=np.int64),
+    )  # fmt: skip
+    return Packed(RunOffsets(ro, go, so), robots, groups, settings, state, c,
+                  ((False, NO_WALLS), no_watch(1)))  # fmt: skip
+
+
+def run_packed(p: Packed, cancel: NDArray[np.int64]) -> None:
+    """Every run of ``p`` to its end (or ``cancel``), in one compiled call: each run's status
+    in ``p.state.status``, its state in ``p``'s arrays."""
+    _run_all(p.offsets, p.robots, p.groups, p.settings, p.state, cancel, p.off)
 
 
 class Batch:
@@ -327,31 +441,10 @@ class Batch:
             cancel = np.zeros(1, dtype=np.int64)
         if not self._runs:
             return []
-        packed = [self._pack(*run) for run in self._runs]
-        sizes = np.array([[len(p["pos"]), len(p["table"]), len(p["samples"])] for p in packed])
-        ro, go, so = (np.concatenate(([0], np.cumsum(sizes[:, k]))).astype(np.int64)
-                      for k in range(3))  # fmt: skip
-        cat = {k: np.concatenate([p[k] for p in packed]) for k in packed[0] if k != "wp"}
-        w = max(p["wp"].shape[1] for p in packed)
-        wp = np.concatenate([np.pad(p["wp"], ((0, 0), (0, w - p["wp"].shape[1]), (0, 0)))
-                             for p in packed])  # fmt: skip
-        nr = len(packed)
-        fstate = np.tile([0.0, np.inf, np.inf], (nr, 1))
-        istate = np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0, 0], dtype=np.int64), (nr, 1))
-        taken = np.zeros(nr, dtype=np.int64)
-        status = np.zeros(nr, dtype=np.int64)
-        args = (
-            ro, go, so, (cat["pos"], cat["vel"]), cat["rad"],
-            (cat["grp"], cat["ids"], cat["outside"], cat["longest"]),
-            (cat["table"], cat["params"], cat["rates"], cat["goals"], cat["seek_goals"]),
-            wp, *group_vectors(cat), (cat["n_wp"], cat["idx"], cat["group_done"]),
-            cat["arrived"], cat["run_floats"].reshape(nr, -1).T.copy(),
-            cat["run_ints"].reshape(nr, -1).T.copy(), fstate, istate, cat["congestion"],
-            cat["samples"], taken, status, cancel, ((False, NO_WALLS), no_watch(1)),
-        )  # fmt: skip
-        _run_all(*args)
-        self._result = (ro, go, so, cat, fstate, istate, taken)
-        self._status = [int(x) for x in status]
+        packed = pack_runs([self._pack(*run) for run in self._runs])
+        run_packed(packed, cancel)
+        self._result = packed
+        self._status = [int(x) for x in packed.state.status]
         return self._status
 
     @staticmethod
@@ -376,15 +469,15 @@ class Batch:
                    "goal_gain": ctl.goal_gain, "coherence": ctl.coherence}  # fmt: skip
         vectors.update(ctl.group_gains._asdict())
         out.update({k: np.asarray(vectors[k], dtype=float) for k in GROUP_FLOATS})
-        settings = {"dt": limits.dt, "max_speed": limits.max_speed,
-                    "max_accel": limits.max_accel, "r_max": limits.r_max, "cut2": limits.cut2,
-                    "half_skin": limits.half_skin, "slow": o.slow, "c_speed": o.speed,
-                    "c_cohesion": o.cohesion, "reach": sim.list_reach,
-                    "sweeps": limits.sweeps, "stride": stride, "stop": stop,
-                    "congestion_on": groups.arrays.congestion_on, "seeking": goal_terms.on,
-                    "kind": o.kind, "max_steps": max_steps}  # fmt: skip
-        out["run_floats"] = np.array([settings[k] for k in _RUN_FLOATS], dtype=float)
-        out["run_ints"] = np.array([settings[k] for k in _RUN_INTS], dtype=np.int64)
+        f, i, b = np.float64, np.int64, np.bool_  # (the types pack_runs stacks)
+        out["settings"] = RunSettings(
+            dt=f(limits.dt), max_speed=f(limits.max_speed), max_accel=f(limits.max_accel),
+            r_max=f(limits.r_max), cut2=f(limits.cut2), half_skin=f(limits.half_skin),
+            sweeps=i(limits.sweeps), stride=i(stride), stop=b(stop), slow=f(o.slow),
+            kind=i(o.kind), settled_speed=f(o.speed), settled_cohesion=f(o.cohesion),
+            congestion_on=b(groups.arrays.congestion_on), seeking=b(goal_terms.on),
+            reach=f(sim.list_reach), max_steps=i(max_steps),
+        )  # fmt: skip
         if not np.array_equal(robots[4], np.arange(len(robots[4]))):
             raise ValueError("a batched run starts from a new engine")
         return out
@@ -395,8 +488,10 @@ class Batch:
         further step rebuilds them); returns its completion step (None if none) and its
         samples (``SAMPLE_COLUMNS``, one row per sample)."""
         sim, observer = self._runs[k][:2]
-        ro, go, so, cat, fstate, istate, taken = self._result
-        a, b, g0, g1 = ro[k], ro[k + 1], go[k], go[k + 1]
+        packed = self._result
+        cat, offsets, state = packed.arrays, packed.offsets, packed.state
+        a, b = offsets.robots[k], offsets.robots[k + 1]
+        g0, g1 = offsets.groups[k], offsets.groups[k + 1]
         sim.adopt_slots(*(cat[f][a:b] for f in ("pos", "vel", "grp", "rad", "ids")))
         ctl = sim.controller
         ctl.params, ctl.rates = cat["params"][g0:g1].copy(), cat["rates"][g0:g1].copy()
@@ -409,10 +504,11 @@ class Batch:
         observer.outside[:] = cat["outside"][a:b]
         observer.longest[:] = cat["longest"][a:b]
         observer.congestion[0] = cat["congestion"][k]
-        ist = istate[k].copy()
+        ist = state.istate[k].copy()
         ist[3] = 0  # the batch's lists were its own
-        done = sim.take_counters(fstate[k], ist)
-        return (None if done < 0 else done), cat["samples"][so[k] : so[k] + taken[k]]
+        done = sim.take_counters(state.fstate[k], ist)
+        so = offsets.samples[k]
+        return (None if done < 0 else done), state.samples[so : so + state.taken[k]]
 
 
 __all__ = ["BROKEN", "CANCELLED", "DONE", "MAX_ROBOTS", "SAMPLE_COLUMNS", "UNDECIDED_COMPLETION",

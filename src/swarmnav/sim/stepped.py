@@ -23,12 +23,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmnav.control.obstacles import NO_WALLS
 from swarmnav.geometry.ellipse import contains
 from swarmnav.sim import batch
 from swarmnav.sim.engine import Simulator
 from swarmnav.sim.observers import SETTLED
-from swarmnav.sim.watch import no_watch
 
 #: The packed arrays with one row per robot, per group and per world.
 ROBOT_KEYS = ("pos", "vel", "grp", "rad", "ids", "outside", "longest")
@@ -53,38 +51,16 @@ class SteppedBatch:
     def __init__(self, engines: list[tuple[Simulator, tuple, bool, int]]) -> None:
         if not engines:
             raise ValueError("a stepped batch needs at least one world")
-        packed = [self._pack(*e) for e in engines]
-        sizes = np.array([[len(p["pos"]), len(p["table"])] for p in packed])
-        self.robot_offsets, self.group_offsets = (
-            np.concatenate(([0], np.cumsum(sizes[:, k]))).astype(np.int64) for k in range(2)
-        )
-        self._cat = {k: np.concatenate([p[k] for p in packed]) for k in packed[0] if k != "wp"}
-        w = max(p["wp"].shape[1] for p in packed)
-        self.waypoints = np.concatenate(
-            [np.pad(p["wp"], ((0, 0), (0, w - p["wp"].shape[1]), (0, 0))) for p in packed]
-        )
-        n = len(packed)
-        self.n_worlds = n
-        self._rf = self._cat["run_floats"].reshape(n, -1).T.copy()
-        self._rn = self._cat["run_ints"].reshape(n, -1).T.copy()
+        packed = batch.pack_runs([self._pack(*e) for e in engines])
+        self._packed = packed
+        self.robot_offsets, self.group_offsets = packed.offsets.robots, packed.offsets.groups
+        self._cat = packed.arrays
+        self.waypoints = packed.groups.waypoints
+        self.n_worlds = len(engines)
+        self._settings, self._state = packed.settings, packed.state
         #: Each world's max_steps (``advance`` steps no world beyond it).
-        self.max_steps = self._rn[6].copy()
-        self._fstate = np.tile([0.0, np.inf, np.inf], (n, 1))
-        self._istate = np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0, 0], dtype=np.int64), (n, 1))
-        self._so = np.zeros(n + 1, dtype=np.int64)  # no samples: the series are not kept
-        self._taken = np.zeros(n, dtype=np.int64)
-        self._status = np.zeros(n, dtype=np.int64)
+        self.max_steps = self._settings.max_steps.copy()
         self._cancel = np.zeros(1, dtype=np.int64)
-        c = self._cat
-        self._args = (
-            self.robot_offsets, self.group_offsets, self._so, (c["pos"], c["vel"]), c["rad"],
-            (c["grp"], c["ids"], c["outside"], c["longest"]),
-            (c["table"], c["params"], c["rates"], c["goals"], c["seek_goals"]),
-            self.waypoints, *batch.group_vectors(c),
-            (c["n_wp"], c["idx"], c["group_done"]), c["arrived"], self._rf, self._rn,
-            self._fstate, self._istate, c["congestion"], c["samples"], self._taken,
-            self._status, self._cancel, ((False, NO_WALLS), no_watch(1)),
-        )  # fmt: skip
 
     @staticmethod
     def _pack(sim: Simulator, observer: tuple, stop: bool, max_steps: int) -> dict[str, Any]:
@@ -104,12 +80,12 @@ class SteppedBatch:
     @property
     def steps(self) -> NDArray[np.int64]:
         """Steps each world has made, ``(B,)``."""
-        return self._istate[:, 0]
+        return self._state.istate[:, 0]
 
     @property
     def completion_steps(self) -> NDArray[np.int64]:
         """Each world's completion step, -1 while it has none, ``(B,)``."""
-        return self._istate[:, 4]
+        return self._state.istate[:, 4]
 
     @property
     def congestion(self) -> NDArray[np.int64]:
@@ -119,12 +95,12 @@ class SteppedBatch:
     @property
     def contacts(self) -> NDArray[np.int64]:
         """Each world's robot contacts so far, ``(B,)``."""
-        return self._istate[:, 1]
+        return self._state.istate[:, 1]
 
     def world_status(self) -> NDArray[np.int64]:
         """Each world's ``RUNNING``, ``COMPLETED`` (and it stops on completion) or
         ``AT_MAX_STEPS``."""
-        done = (self.completion_steps >= 0) & (self._rn[2] != 0)
+        done = (self.completion_steps >= 0) & self._settings.stop
         out = np.full(self.n_worlds, RUNNING, dtype=np.int64)
         out[self.steps >= self.max_steps] = AT_MAX_STEPS
         out[done] = COMPLETED
@@ -168,11 +144,11 @@ class SteppedBatch:
         self.waypoints[g0:g1] = 0.0
         self.waypoints[g0:g1, : p["wp"].shape[1]] = p["wp"]
         c["congestion"][r] = p["congestion"][0]
-        self._rf[:, r] = p["run_floats"]
-        self._rn[:, r] = p["run_ints"]
-        self.max_steps[r] = p["run_ints"][6]
-        self._fstate[r] = [0.0, np.inf, np.inf]
-        self._istate[r] = [0, 0, 0, 0, -1, 0, 0, 0, 0]
+        for column, value in zip(self._settings, p["settings"], strict=True):
+            column[r] = value
+        self.max_steps[r] = p["settings"].max_steps
+        self._state.fstate[r] = [0.0, np.inf, np.inf]
+        self._state.istate[r] = [0, 0, 0, 0, -1, 0, 0, 0, 0]
 
     # -- stepping ------------------------------------------------------------------------------
     def advance(self, k: int, worlds: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
@@ -184,12 +160,14 @@ class SteppedBatch:
         go = status == RUNNING
         if worlds is not None:
             go &= worlds
-        self._rn[6] = np.where(go, np.minimum(before + int(k), self.max_steps), before)
+        last = self._settings.max_steps  # (each world's, for this call)
+        last[:] = np.where(go, np.minimum(before + int(k), self.max_steps), before)
+        state = self._state
         while True:
-            self._istate[:, 3] = 0  # the compiled loop makes its lists afresh
-            batch._run_all(*self._args)
-            undecided = self._status == batch.UNDECIDED_COMPLETION
-            broken = np.flatnonzero(self._status == batch.BROKEN)
+            state.istate[:, 3] = 0  # the compiled loop makes its lists afresh
+            batch.run_packed(self._packed, self._cancel)
+            undecided = state.status == batch.UNDECIDED_COMPLETION
+            broken = np.flatnonzero(state.status == batch.BROKEN)
             if len(broken):
                 raise ValueError(f"world {int(broken[0])}: ellipse parameters must be finite "
                                  "with positive semi-axes")  # fmt: skip
@@ -197,9 +175,9 @@ class SteppedBatch:
                 break
             for r in np.flatnonzero(undecided):
                 self._decide_completion(int(r))
-            left = (self.world_status() == RUNNING) & (self.steps < self._rn[6])
-            self._rn[6] = np.where(left, self._rn[6], self.steps)
-        self._rn[6] = self.max_steps
+            left = (self.world_status() == RUNNING) & (self.steps < last)
+            last[:] = np.where(left, last, self.steps)
+        last[:] = self.max_steps
         return self.steps - before
 
     def _decide_completion(self, r: int) -> None:
@@ -212,7 +190,8 @@ class SteppedBatch:
         pos, vel, grp = c["pos"][a:b][order], c["vel"][a:b][order], c["grp"][a:b][order]
         goals = c["goals"][g0:g1][grp]
         at_goal = contains(pos, goals[:, 0], goals[:, 1], goals[:, 2], goals[:, 3], goals[:, 4])
-        if self._rn[5, r] != SETTLED:
+        settings = self._settings
+        if settings.kind[r] != SETTLED:
             complete = bool(at_goal.all())
         else:
             e = c["params"][g0:g1][grp]
@@ -220,10 +199,11 @@ class SteppedBatch:
             speed = np.hypot(vel[:, 0], vel[:, 1])
             mean = float(speed.mean()) if len(speed) else 0.0
             cohesion = float(inside.mean()) if len(inside) else 1.0
-            complete = bool(c["arrived"][g0:g1].all() and mean < self._rf[7, r]
-                            and cohesion >= self._rf[8, r])  # fmt: skip
-        if complete and self._istate[r, 4] < 0:
-            self._istate[r, 4] = self._istate[r, 0]
+            complete = bool(c["arrived"][g0:g1].all() and mean < settings.settled_speed[r]
+                            and cohesion >= settings.settled_cohesion[r])  # fmt: skip
+        ist = self._state.istate
+        if complete and ist[r, 4] < 0:
+            ist[r, 4] = ist[r, 0]
 
 
 __all__ = ["AT_MAX_STEPS", "COMPLETED", "GROUP_KEYS", "ROBOT_KEYS", "RUNNING", "SteppedBatch"]
