@@ -30,7 +30,7 @@ demo: install
 test: install
 	$(BIN)/ruff check src tests examples benchmarks
 	$(BIN)/ruff format --check src tests examples benchmarks
-	$(BIN)/python -m pytest -q -n auto --dist worksteal
+	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=15
 
 # The acceptance runs (the issues' long runs, the paper's quick report, the bridge driving
 # the simulated fleet, a sweep compiling in its workers): minutes each, not in `make test`.

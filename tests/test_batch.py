@@ -106,7 +106,8 @@ def test_pairwise_sum_is_numpys():
 
 
 def test_sweep_bench_line(tmp_path):
-    from _util import TINY, one_line_error, swarmnav
+    from _util import TINY, one_line_error
+    from _util import swarmnav_here as swarmnav
     from swarmnav.experiments.bench import sweep_once
 
     path = tmp_path / "tiny.yaml"
