@@ -502,12 +502,39 @@ def limited_velocity(vx, vy, ux, uy, dt, max_speed, max_accel):  # pragma: no co
     return vx, vy
 
 
-def control_step(
-    pos, vel, grp, rad, ids, acc, best2, table, extra, has_extra, dt, max_speed, max_accel,
-    r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, loose, inside,
-):  # fmt: skip  # pragma: no cover - compiled
+class RobotArrays(NamedTuple):
+    """The robots as the compiled step reads and moves them, in slot order: slot ``k`` is robot
+    ``ids[k]`` (the engine's arrays, sorted by cell at each rebuild; a batch's run's rows)."""
+
+    pos: NDArray[np.float64]  # (N, 2)
+    vel: NDArray[np.float64]  # (N, 2)
+    grp: NDArray[np.int64]  # (N,): each robot's group
+    rad: NDArray[np.float64]  # (N,): its radius
+    ids: NDArray[np.int64]  # (N,): each slot's robot
+
+
+class StepScratch(NamedTuple):
+    """What ``control_step`` reads and writes beside the robots, kept from step to step (see
+    ``control_step`` for each field's meaning)."""
+
+    acc: NDArray[np.float64]  # (N, 2): F_r, summed by the pair passes
+    best2: NDArray[np.float64]  # (N,): the squared nearest distance within delta
+    extra: NDArray[np.float64]  # (N, 2) or (0, 2): terms added to eq. 4, in robot order
+    pos_built: NDArray[np.float64]  # (N, 2): the positions at the last rebuild
+    flag: NDArray[np.uint8]  # (N,): the contact flags
+    chunks: NDArray[np.float64]  # (chunks, CHUNK_COLUMNS): per-chunk results
+    cons: NDArray[np.float32]  # (N or 1, MAX_CONSTRAINTS, 3): the safety layer's constraints
+    ncons: NDArray[np.uint8]  # (N,): how many of them
+    loose: NDArray[np.float32]  # (N,): the loose pairs' smallest slack
+    inside: NDArray[np.int64]  # (chunks, G): robots with their group, per chunk
+
+
+def control_step(robots, table, limits, d_bound, work, has_extra):  # pragma: no cover - compiled
     """The simulator's pass after the pair passes: the rest of eq. 4 and the integration, in
-    place, robot by robot (slot ``k`` is robot ``ids[k]``).
+    place, robot by robot. ``robots``: a ``RobotArrays`` (slot ``k`` is robot ``ids[k]``);
+    ``table``: ``group_table``'s; ``limits``: a ``sim.kernels.StepLimits`` (``dt``,
+    ``max_speed``, ``max_accel``, ``r_max`` and ``chunk`` are read); ``work``: a
+    ``StepScratch``, whose fields are named below.
 
     The control is the robot's own terms plus ``acc[k]`` (F_r, summed by the pair passes;
     ``acc`` and ``best2`` are reset for the next step as they are read), plus ``extra[ids[k]]``
@@ -528,6 +555,12 @@ def control_step(
     that meets them, within the velocities it can reach this step and within ``loose[k]`` of its
     velocity.
     """
+    pos, vel, grp, rad, ids = robots.pos, robots.vel, robots.grp, robots.rad, robots.ids
+    dt, max_speed, max_accel = limits.dt, limits.max_speed, limits.max_accel
+    r_max, chunk = limits.r_max, limits.chunk
+    acc, best2, extra, pos_built = work.acc, work.best2, work.extra, work.pos_built
+    flag, chunks, inside = work.flag, work.chunks, work.inside
+    cons, ncons, loose = work.cons, work.ncons, work.loose
     n = pos.shape[0]
     n_groups = inside.shape[1]
     for c in numba.prange(chunks.shape[0]):

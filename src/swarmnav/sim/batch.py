@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from swarmnav import _jit  # noqa: F401  (numba's cache keyed by the kernels' sources)
 from swarmnav.control.abstraction_kernels import GroupArrays, GroupGains, gains_rows
 from swarmnav.control.obstacles import NO_WALLS
-from swarmnav.control.robot_kernels import CHUNK_COLUMNS, GoalTerms
+from swarmnav.control.robot_kernels import CHUNK_COLUMNS, GoalTerms, RobotArrays, StepScratch
 from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import CHUNK
 from swarmnav.sim.engine import Simulator
@@ -234,7 +234,7 @@ def _run_one(r, offsets, robots, groups, settings, state, cancel, off):  # pragm
     pos, vel = robots.pos[a:b], robots.vel[a:b]
     grp, ids = robots.grp[a:b], robots.ids[a:b]
     outside, longest = robots.outside[a:b], robots.longest[a:b]
-    robot_rows = (pos, vel, grp, robots.rad[a:b], ids)
+    robot_rows = RobotArrays(pos=pos, vel=vel, grp=grp, rad=robots.rad[a:b], ids=ids)
     table, params, goals = groups.table[g0:g1], groups.params[g0:g1], groups.goals[g0:g1]
     gains = gains_rows(groups.gains, g0, g1)
     ng = g1 - g0
@@ -294,17 +294,20 @@ def _run_one(r, offsets, robots, groups, settings, state, cancel, off):  # pragm
     group_size = np.zeros(ng, dtype=np.int64)
     for k in range(n):
         group_size[grp[k]] += 1
-    scratch = (pos_built, np.zeros((n, 2)), best2, np.zeros(n, dtype=np.uint8),
-               np.zeros((nc, CHUNK_COLUMNS)), np.zeros(1), lst2, np.zeros((n, 2)), dvel,
-               np.zeros(n, dtype=np.bool_), extra,
-               np.zeros((n, MAX_CONSTRAINTS, 3), dtype=np.float32), np.zeros(n, dtype=np.uint8),
-               np.full(n, np.inf, dtype=np.float32), np.zeros((nc, ng), dtype=np.int64),
+    work = StepScratch(
+        acc=np.zeros((n, 2)), best2=best2, extra=extra, pos_built=pos_built,
+        flag=np.zeros(n, dtype=np.uint8), chunks=np.zeros((nc, CHUNK_COLUMNS)),
+        cons=np.zeros((n, MAX_CONSTRAINTS, 3), dtype=np.float32),
+        ncons=np.zeros(n, dtype=np.uint8), loose=np.full(n, np.inf, dtype=np.float32),
+        inside=np.zeros((nc, ng), dtype=np.int64),
+    )  # fmt: skip
+    scratch = (work, np.zeros(1), lst2, np.zeros((n, 2)), dvel, np.zeros(n, dtype=np.bool_),
                group_size)  # fmt: skip
     verlet = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int32),
               np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
               np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 4.0)  # fmt: skip
     start = np.zeros(2, dtype=np.int64)
-    row_gap = scratch[5]
+    row_gap = scratch[1]
     size, nx, ny = 1.0, np.int64(1), np.int64(1)
     speed = np.zeros(n)
     fs, ist = state.fstate[r], state.istate[r]
@@ -313,7 +316,7 @@ def _run_one(r, offsets, robots, groups, settings, state, cancel, off):  # pragm
         if cancel[0]:
             return CANCELLED
         lists = (start, cell, order, nx, ny, size, verlet[0], verlet[3], verlet[1])
-        scratch = scratch[:5] + (row_gap,) + scratch[6:]  # noqa: RUF005 (numba)
+        scratch = (scratch[0], row_gap) + scratch[2:]  # noqa: RUF005 (numba)
         _, why = run_steps(max_steps - ist[0], robot_rows, lists, scratch, limits, fs, ist,
                            steps_groups, goal_terms, observer, off[0], off[1])  # fmt: skip
         if why == REBUILD:

@@ -30,6 +30,8 @@ from swarmnav.control.obstacles import WallTerms, wall_contacts, wall_forces
 from swarmnav.control.robot_kernels import (
     CHUNK_COLUMNS,
     GoalTerms,
+    RobotArrays,
+    StepScratch,
     control_step,
     control_step_serial,
     ellipse_columns,
@@ -153,8 +155,9 @@ class _Robots:
         self.rad = np.empty(n)
         self.ids = np.empty(n, dtype=np.int64)
 
-    def arrays(self) -> tuple[np.ndarray, ...]:
-        return self.pos, self.vel, self.grp, self.rad, self.ids
+    def arrays(self) -> RobotArrays:
+        """These arrays as the compiled kernels take them."""
+        return RobotArrays(pos=self.pos, vel=self.vel, grp=self.grp, rad=self.rad, ids=self.ids)
 
 
 class _StepArrays:
@@ -187,6 +190,15 @@ class _StepArrays:
         self.loose = np.full(n, np.inf, dtype=np.float32)
         self.inside = np.zeros((n_chunks(n), n_groups), dtype=np.int64)
         self.group_size = np.bincount(grp, minlength=n_groups)
+
+    def step_scratch(self, pos_built: FloatArray, extra: FloatArray) -> StepScratch:
+        """The integration pass's scratch (``robot_kernels.control_step``), over these arrays,
+        the rebuild's positions and eq. 4's extra terms (robot order)."""
+        return StepScratch(
+            acc=self.acc, best2=self.best2, extra=extra, pos_built=pos_built, flag=self.flag,
+            chunks=self.chunks, cons=self.cons, ncons=self.ncons, loose=self.loose,
+            inside=self.inside,
+        )  # fmt: skip
 
 
 class _NeighbourLists:
@@ -663,11 +675,8 @@ class Simulator:
                         w.acc)  # fmt: skip
         # No robot moves more than max_speed * dt: the contact flags assume it.
         d_bound = self.max_speed * self.dt * (1.0 + 1e-9) if self.max_speed > 0 else math.inf
-        k.control(
-            c.pos, c.vel, c.grp, c.rad, c.ids, w.acc, w.best2, table, extra,
-            has_extra, self.dt, self.max_speed, self.max_accel, self._r_max, d_bound,
-            nl.pos_built, w.flag, w.chunks, CHUNK, w.cons, w.ncons, w.loose, w.inside,
-        )  # fmt: skip
+        k.control(c.arrays(), table, self.step_limits(), d_bound,
+                  w.step_scratch(nl.pos_built, extra), has_extra)  # fmt: skip
         kernels.coherence_into(w.inside, w.group_size, self.controller.coherence)
         t0 = self._lap("control", t0)
         # The handed-out positions and velocities are out of date now (a hook may have read
@@ -754,7 +763,7 @@ class Simulator:
         while made < n:
             fstate, istate = self.counters(done)
             got, status = kernels.run_steps(n - made, robots, self._lists.compiled(),
-                                            (*scratch[:5], self._lists.row_gap, *scratch[6:]),
+                                            (scratch[0], self._lists.row_gap, *scratch[2:]),
                                             limits, fstate, istate, groups, goal_terms,
                                             observer, walls, watch)  # fmt: skip
             made += got
@@ -775,7 +784,7 @@ class Simulator:
         scratch, limits, groups, goal_terms)`` (the lists, the counters and the observer are
         the caller's). ``groups`` holds copies of the controller's ellipses and rates (at 1
         and 2), which the steps advance in place: the caller hands them back to the
-        controller. (``scratch[5]``, the rows' gaps, is replaced when a rebuild grows it.)"""
+        controller. (``scratch[1]``, the rows' gaps, is replaced when a rebuild grows it.)"""
         self._take_back()
         ctl, w = self.controller, self._work
         params = np.array(ctl.params, dtype=float)
@@ -789,17 +798,23 @@ class Simulator:
         goal_terms = GoalTerms(on=ctl.goal_seeking, goals=ctl.seek_goals, gain=ctl.goal_gain)
         c = self._cur
         nl = self._lists
-        limits = kernels.StepLimits(
-            dt=self.dt, max_speed=self.max_speed, max_accel=self.max_accel, r_max=self._r_max,
-            cut2=self._cut2, half_skin=0.5 * nl.skin, sweeps=self.contact_sweeps,
-            stride=int(stride), stop=bool(stop), chunk=CHUNK, yes=True, no=False,
-        )  # fmt: skip
-        scratch = (nl.pos_built, w.acc, w.best2, w.flag, w.chunks, nl.row_gap, w.lst2, w.dpos,
-                   w.dvel, w.hit, extra, w.cons, w.ncons, w.loose, w.inside,
-                   w.group_size)  # fmt: skip
+        limits = self.step_limits(stride, stop)
+        scratch = (w.step_scratch(nl.pos_built, extra), nl.row_gap, w.lst2, w.dpos, w.dvel,
+                   w.hit, w.group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
         self._user.moved()
         return c.arrays(), scratch, limits, groups, goal_terms
+
+    def step_limits(self, stride: int = 1, stop: bool = False) -> kernels.StepLimits:
+        """The compiled step's scalars now (``kernels.StepLimits``), for ``run_steps`` (which
+        stops after a step that is a multiple of ``stride``, and on completion if ``stop``) and
+        for the integration pass (``robot_kernels.control_step``), which reads the time step,
+        the robots' limits, the largest radius and ``CHUNK``."""
+        return kernels.StepLimits(
+            dt=self.dt, max_speed=self.max_speed, max_accel=self.max_accel, r_max=self._r_max,
+            cut2=self._cut2, half_skin=0.5 * self._lists.skin, sweeps=self.contact_sweeps,
+            stride=int(stride), stop=bool(stop), chunk=CHUNK, yes=True, no=False,
+        )  # fmt: skip
 
     def adopt_slots(
         self, pos: FloatArray, vel: FloatArray, grp: NDArray[np.int64], rad: FloatArray,

@@ -193,7 +193,8 @@ class GroupStep(NamedTuple):
 
 
 class StepLimits(NamedTuple):
-    """``run_steps``' scalars, by name (``Simulator.compiled_args``, a batch's run)."""
+    """The compiled step's scalars, by name: ``run_steps``' and ``robot_kernels.control_step``'s
+    (built by ``Simulator.step_limits`` and in a batch's run)."""
 
     dt: float  # the time step
     max_speed: float  # the robots' speed and acceleration limits (0: none)
@@ -235,10 +236,12 @@ def run_steps(
     * ``TRAFFIC``: the last step needs the traffic rules in Python (``sim.watch``): its
       observers have not run (the caller runs the rules, then them).
 
-    ``robots``: the engine's robot arrays; ``lists``: the grid and the Verlet list;
-    ``scratch``: the engine's scratch; ``limits``: a ``StepLimits`` (its last three, ``CHUNK``,
-    True and False, come from Python so that the kernels called here are compiled for the
-    argument types their Python callers give, not for literals: one compilation each);
+    ``robots``: the engine's robot arrays (``control.robot_kernels.RobotArrays``); ``lists``:
+    the grid and the Verlet list; ``scratch``: the engine's scratch, ``(work, row_gap, lst2,
+    dpos, dvel, hit, group_size)``, ``work`` the integration pass's
+    (``control.robot_kernels.StepScratch``); ``limits``: a ``StepLimits`` (its last three,
+    ``CHUNK``, True and False, come from Python so that the kernels called here are compiled
+    for the argument types their Python callers give, not for literals: one compilation each);
     ``fstate`` (far, min pair distance, min intergroup gap) and ``istate`` (step, contacts,
     unresolved overlaps, lists valid, completion step or -1, contact corrections, safety
     changes, safety unmet, obstacle contacts) are read and written; ``groups``:
@@ -249,11 +252,13 @@ def run_steps(
     """
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
-    (pos_built, acc, best2, flag, chunks, row_gap_all, lst2, dpos, dvel, hit, extra, cons,
-     ncons, loose, inside, group_size) = scratch  # fmt: skip
+    work, row_gap_all, lst2, dpos, dvel, hit, group_size = scratch
+    pos_built, acc, best2, flag = work.pos_built, work.acc, work.best2, work.flag
+    chunks, extra, inside = work.chunks, work.extra, work.inside
+    cons, ncons, loose = work.cons, work.ncons, work.loose
     dt, max_speed, max_accel, r_max = limits.dt, limits.max_speed, limits.max_accel, limits.r_max
     cut2, half_skin, sweeps = limits.cut2, limits.half_skin, limits.sweeps
-    stride, stop, chunk, yes, no = limits.stride, limits.stop, limits.chunk, limits.yes, limits.no
+    stride, stop, yes, no = limits.stride, limits.stop, limits.yes, limits.no
     table, arrays, p_out, r_out = groups.table, groups.arrays, groups.params_out, groups.rates_out
     params, rates, wp, n_wp = arrays.params, arrays.rates, arrays.waypoints, arrays.n_waypoints
     idx, arrived, coherence = arrays.waypoint_index, arrays.arrived, arrays.coherence
@@ -276,11 +281,7 @@ def run_steps(
             )  # fmt: skip
         if has_walls:
             wall_forces(pos, rad, wall_terms.walls, wall_terms.delta, wall_terms.k_rep, acc)
-        control_step_serial(
-            pos, vel, grp, rad, ids, acc, best2, table, extra, seeking, dt, max_speed,
-            max_accel, r_max, d_bound, pos_built, flag, chunks, chunk, cons, ncons, loose,
-            inside,
-        )  # fmt: skip
+        control_step_serial(robots, table, limits, d_bound, work, seeking)
         coherence_into(inside, group_size, coherence)
         if n:
             min_d, gap, moved, nflag, far, changed, unmet = reduce_chunks(chunks, row_gap)
