@@ -52,6 +52,7 @@ from swarmnav.sim.kernels import (
     run_steps,
 )
 from swarmnav.sim.observers import Observed, nearest_in_own_group, series_counts
+from swarmnav.sim.physics import ContactScratch
 from swarmnav.sim.watch import no_watch
 
 #: A run's status after ``Batch.run``: made to its end, or left for the caller (see module);
@@ -301,8 +302,9 @@ def _run_one(r, offsets, robots, groups, settings, state, cancel, off):  # pragm
         ncons=np.zeros(n, dtype=np.uint8), loose=np.full(n, np.inf, dtype=np.float32),
         inside=np.zeros((nc, ng), dtype=np.int64),
     )  # fmt: skip
-    scratch = (work, np.zeros(1), lst2, np.zeros((n, 2)), dvel, np.zeros(n, dtype=np.bool_),
-               group_size)  # fmt: skip
+    contact = ContactScratch(lst=cell, lst2=lst2, dpos=np.zeros((n, 2)), dvel=dvel,
+                             hit=np.zeros(n, dtype=np.bool_))  # fmt: skip
+    scratch = (work, np.zeros(1), contact, group_size)
     verlet = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int32),
               np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
               np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 4.0)  # fmt: skip

@@ -200,6 +200,12 @@ class _StepArrays:
             inside=self.inside,
         )  # fmt: skip
 
+    def contact_scratch(self, lst: NDArray[np.int64]) -> physics.ContactScratch:
+        """The contact pass's scratch (``physics.resolve_listed``) over these arrays and
+        ``lst`` (the lists' ``cell``, which a list in cell order does not need)."""
+        return physics.ContactScratch(lst=lst, lst2=self.lst2, dpos=self.dpos, dvel=self.dvel,
+                                      hit=self.hit)  # fmt: skip
+
 
 class _NeighbourLists:
     """The cell list and the Verlet list of the last rebuild (``Simulator``, step 1): the
@@ -245,6 +251,14 @@ class _NeighbourLists:
         v = self.verlet
         return (self.start, self.cell, self.order, nx, ny, size, v.offsets, v.row_end,
                 v.partners)  # fmt: skip
+
+    def listed_cells(self) -> physics.ListedCells:
+        """The contact pass's cell list (``physics.resolve_listed``): the rebuild's, the
+        robots' arrays in its order."""
+        _, _, size, nx, ny = self.grid
+        return physics.ListedCells(order=self.order, identity=True,
+                                   start=self.start[: nx * ny + 1], cellof=self.cell, nx=nx,
+                                   ny=ny, size=size)  # fmt: skip
 
     def rebuild(self, robots: _Robots, scratch: tuple[np.ndarray, ...], k: SimpleNamespace) -> None:
         """Sort ``robots`` by cell (in place: their arrays, the rebuild positions and
@@ -697,11 +711,12 @@ class Simulator:
         flagged = moved <= d_bound
         stale = 2.0 * (self._r_max + nl.far) > size * (1.0 - 1e-9)
         if stale or not flagged or nflag > 0:
+            settings = physics.ContactPass(r_max=self._r_max, moved=nl.far,
+                                           sweeps=self.contact_sweeps, flagged=flagged,
+                                           parallel=self.parallel)  # fmt: skip
             contacts, left, rebinned = physics.resolve_listed(
-                c.pos, c.vel, c.rad, c.ids, nl.order, True, start, nl.cell, nx, ny, size,
-                w.flag, flagged, self._r_max, nl.far, self.contact_sweeps, nl.cell,
-                w.lst2, w.dpos, w.dvel, w.hit, self.parallel,
-            )  # fmt: skip
+                c.arrays(), nl.listed_cells(), w.flag, settings, w.contact_scratch(nl.cell)
+            )
             counts.contacts += contacts
             counts.unresolved_overlaps += left
             counts.contact_corrections += contacts > 0
@@ -799,8 +814,8 @@ class Simulator:
         c = self._cur
         nl = self._lists
         limits = self.step_limits(stride, stop)
-        scratch = (w.step_scratch(nl.pos_built, extra), nl.row_gap, w.lst2, w.dpos, w.dvel,
-                   w.hit, w.group_size)  # fmt: skip
+        scratch = (w.step_scratch(nl.pos_built, extra), nl.row_gap, w.contact_scratch(nl.cell),
+                   w.group_size)  # fmt: skip
         # The handed-out positions and velocities will be out of date.
         self._user.moved()
         return c.arrays(), scratch, limits, groups, goal_terms

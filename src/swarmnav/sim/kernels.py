@@ -31,7 +31,7 @@ from swarmnav.geometry.cells import (
     grid_for,
 )
 from swarmnav.sim.observers import COMPLETE, UNDECIDED, observe_step
-from swarmnav.sim.physics import resolve_listed_serial
+from swarmnav.sim.physics import ContactPass, ListedCells, resolve_listed_serial
 from swarmnav.sim.watch import quiet_step
 
 
@@ -237,11 +237,13 @@ def run_steps(
       observers have not run (the caller runs the rules, then them).
 
     ``robots``: the engine's robot arrays (``control.robot_kernels.RobotArrays``); ``lists``:
-    the grid and the Verlet list; ``scratch``: the engine's scratch, ``(work, row_gap, lst2,
-    dpos, dvel, hit, group_size)``, ``work`` the integration pass's
-    (``control.robot_kernels.StepScratch``); ``limits``: a ``StepLimits`` (its last three,
-    ``CHUNK``, True and False, come from Python so that the kernels called here are compiled
-    for the argument types their Python callers give, not for literals: one compilation each);
+    the grid and the Verlet list; ``scratch``: the engine's scratch, ``(work, row_gap,
+    contact, group_size)``: the integration pass's (``control.robot_kernels.StepScratch``), the
+    pair passes' per row of cells, the contact pass's (``physics.ContactScratch``, its ``lst``
+    the lists' ``cell``: the contact pass reads no cell of a list in cell order), the groups'
+    sizes; ``limits``: a ``StepLimits`` (its last three, ``CHUNK``, True and False, come from
+    Python so that the kernels called here are compiled for the argument types their Python
+    callers give, not for literals: one compilation each);
     ``fstate`` (far, min pair distance, min intergroup gap) and ``istate`` (step, contacts,
     unresolved overlaps, lists valid, completion step or -1, contact corrections, safety
     changes, safety unmet, obstacle contacts) are read and written; ``groups``:
@@ -252,7 +254,7 @@ def run_steps(
     """
     pos, vel, grp, rad, ids = robots
     start_all, cell, order, nx, ny, size, offsets, row_end, partners = lists
-    work, row_gap_all, lst2, dpos, dvel, hit, group_size = scratch
+    work, row_gap_all, contact, group_size = scratch
     pos_built, acc, best2, flag = work.pos_built, work.acc, work.best2, work.flag
     chunks, extra, inside = work.chunks, work.extra, work.inside
     cons, ncons, loose = work.cons, work.ncons, work.loose
@@ -266,6 +268,8 @@ def run_steps(
     has_walls, wall_terms = walls
     start = start_all[: nx * ny + 1]
     row_gap = row_gap_all[:ny]
+    cells = ListedCells(order=order, identity=yes, start=start, cellof=cell, nx=nx, ny=ny,
+                        size=size)  # fmt: skip
     d_bound = max_speed * dt * (1.0 + 1e-9) if max_speed > 0 else np.inf
     n = pos.shape[0]
     for made in range(n_steps):
@@ -293,10 +297,10 @@ def run_steps(
             flagged = moved <= d_bound
             stale = 2.0 * (r_max + far) > size * (1.0 - 1e-9)
             if stale or not flagged or nflag > 0:
-                contacts, left, rebinned = resolve_listed_serial(
-                    pos, vel, rad, ids, order, yes, start, cell, nx, ny, size, flag, flagged,
-                    r_max, far, sweeps, cell, lst2, dpos, dvel, hit, no,
-                )  # fmt: skip
+                settings = ContactPass(r_max=r_max, moved=far, sweeps=sweeps, flagged=flagged,
+                                       parallel=no)  # fmt: skip
+                contacts, left, rebinned = resolve_listed_serial(robots, cells, flag, settings,
+                                                                 contact)  # fmt: skip
                 istate[1] += contacts
                 istate[2] += left
                 istate[5] += contacts > 0

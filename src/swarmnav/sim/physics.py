@@ -10,12 +10,14 @@ control law failed to keep the bodies apart and the bodies had to. ``contacts`` 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from swarmnav._jit import kernel, parallel_kernel, serial_kernel
-from swarmnav.control.robot_kernels import limited_velocity
+from swarmnav.control.robot_kernels import RobotArrays, limited_velocity
 from swarmnav.geometry.cells import CellList, cell_index, counting_sort, grid_for, neighbourhood
 
 #: Two discs touch when closer than ``(r_i + r_j) * (1 - CONTACT_RTOL)``: the tolerance absorbs
@@ -143,27 +145,66 @@ _sweep_parallel = parallel_kernel(_sweep_parallel)
 PARALLEL_SWEEP_MIN = 4096
 
 
-def resolve_listed(
-    positions, velocities, radius, ids, order, identity, start, cellof, nx, ny, size, flag,
-    flagged, r_max, moved, max_sweeps, lst, lst2, dpos, dvel, hit, parallel,
-):  # fmt: skip  # pragma: no cover - compiled
+class ListedCells(NamedTuple):
+    """The cell list the contact pass starts from: the robots of cell ``c`` are
+    ``order[start[c]:start[c + 1]]``, or the slots themselves when ``identity`` (the robots'
+    arrays sorted by cell: a robot's cell is then found by bisection of ``start``, and
+    ``cellof`` is not read); else ``cellof[i]`` is robot ``i``'s cell. ``nx`` x ``ny`` cells of
+    side ``size``."""
+
+    order: NDArray[np.int64]  # (N,)
+    identity: bool
+    start: NDArray[np.int64]  # (nx ny + 1,) or longer: a fresh list is built into it
+    cellof: NDArray[np.int64]  # (N,)
+    nx: int
+    ny: int
+    size: float
+
+
+class ContactPass(NamedTuple):
+    """The contact pass's settings (``resolve_listed``)."""
+
+    r_max: float  # the largest robot radius
+    moved: float  # no robot has moved more than this from where the cell list was built
+    sweeps: int  # Jacobi sweeps at most
+    flagged: bool  # visit the flagged robots first (else all)
+    parallel: bool  # a sweep of many robots runs on threads
+
+
+class ContactScratch(NamedTuple):
+    """The contact pass's scratch, per robot."""
+
+    lst: NDArray[np.int64]  # (N,): the robots a sweep visits
+    lst2: NDArray[np.int64]  # (N,): the next sweep's
+    dpos: NDArray[np.float64]  # (N, 2): each visited robot's correction
+    dvel: NDArray[np.float64]  # (N, 2)
+    hit: NDArray[np.bool_]  # (N,): whether it overlaps another
+
+
+def resolve_listed(robots, cells, flag, settings, scratch):  # pragma: no cover - compiled
     """The contact pass: Jacobi sweeps, visiting only the robots that can overlap.
 
     Each sweep pushes every overlapping pair apart by half the overlap (and, on the first,
     cancels its approach speed), exactly as ``resolve_contacts_reference``; but it visits a
-    list of robots: first those flagged (``flag[i] == 1``, if ``flagged``; else all), then
-    those the last sweep moved and their new partners. A robot left out has no overlap, so
-    its correction would have been zero: the result is that of visiting everyone.
+    list of robots: first those flagged (``flag[i] == 1``, if ``settings.flagged``; else all),
+    then those the last sweep moved and their new partners. A robot left out has no overlap,
+    so its correction would have been zero: the result is that of visiting everyone.
 
-    ``order, identity, start, cellof, nx, ny, size``: the cell list (``identity``: its order
-    is the identity, cells found by bisection of ``start``), built on positions from which no
-    robot has moved more than ``moved``. Whenever ``2 (r_max + moved)`` exceeds the cell side
-    it may miss an overlapping pair, and a fresh one is built. ``lst, lst2`` (int, N),
-    ``dpos, dvel`` (N, 2), ``hit`` (N,) are scratch; ``flag`` is left all zero. A sweep of
-    many robots runs on threads if ``parallel``. Returns
-    ``(contacts, unresolved, rebinned)``:
-    ``rebinned`` when a fresh list was built (into ``order``, ``start``: the given list is gone).
+    ``robots``: a ``control.robot_kernels.RobotArrays`` (positions and velocities corrected in
+    place; the groups are not read). ``cells``: a ``ListedCells``, built on positions from
+    which no robot has moved more than ``settings.moved``. Whenever ``2 (r_max + moved)``
+    exceeds the cell side it may miss an overlapping pair, and a fresh one is built.
+    ``settings``: a ``ContactPass``; a sweep of many robots runs on threads if its
+    ``parallel``. ``scratch``: a ``ContactScratch``; ``flag`` is left all zero. Returns
+    ``(contacts, unresolved, rebinned)``: ``rebinned`` when a fresh list was built (into
+    ``cells.order``, ``cells.start``: the given list is gone).
     """
+    positions, velocities, radius, ids = robots.pos, robots.vel, robots.rad, robots.ids
+    order, identity, start, cellof = cells.order, cells.identity, cells.start, cells.cellof
+    nx, ny, size = cells.nx, cells.ny, cells.size
+    r_max, moved, max_sweeps = settings.r_max, settings.moved, settings.sweeps
+    flagged, parallel = settings.flagged, settings.parallel
+    lst, lst2, dpos, dvel, hit = scratch.lst, scratch.lst2, scratch.dpos, scratch.dvel, scratch.hit
     n = positions.shape[0]
     ccount = np.zeros((n + 1023) // 1024 + 1, dtype=np.int64)
     nl = 0
@@ -306,15 +347,20 @@ def resolve_contacts(
     cell, so it stays valid).
     """
     n = len(positions)
-    r_max = float(np.max(radius, initial=0.0))
-    start = np.array(cells.start, dtype=np.int64)  # (a copy: a fresh list would overwrite it)
-    contacts, unresolved, _ = resolve_listed(
-        positions, velocities, radius, np.arange(n, dtype=np.int64),
-        np.array(cells.order, dtype=np.int64), False, start, cells.cell, cells.nx, cells.ny,
-        cells.size, np.zeros(n, dtype=np.uint8), False, r_max, 0.0, max_sweeps,
-        np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 2)),
-        np.empty((n, 2)), np.empty(n, dtype=np.bool_), parallel,
+    robots = RobotArrays(pos=positions, vel=velocities, grp=np.zeros(n, dtype=np.int64),
+                         rad=radius, ids=np.arange(n, dtype=np.int64))  # fmt: skip
+    listed = ListedCells(
+        order=np.array(cells.order, dtype=np.int64), identity=False,
+        start=np.array(cells.start, dtype=np.int64),  # (copies: a fresh list overwrites them)
+        cellof=cells.cell, nx=cells.nx, ny=cells.ny, size=cells.size,
     )  # fmt: skip
+    settings = ContactPass(r_max=float(np.max(radius, initial=0.0)), moved=0.0,
+                           sweeps=max_sweeps, flagged=False, parallel=parallel)  # fmt: skip
+    scratch = ContactScratch(lst=np.empty(n, dtype=np.int64), lst2=np.empty(n, dtype=np.int64),
+                             dpos=np.empty((n, 2)), dvel=np.empty((n, 2)),
+                             hit=np.empty(n, dtype=np.bool_))  # fmt: skip
+    contacts, unresolved, _ = resolve_listed(robots, listed, np.zeros(n, dtype=np.uint8),
+                                             settings, scratch)  # fmt: skip
     return contacts, unresolved
 
 
