@@ -234,8 +234,9 @@ class Controller:
         #: ``delta`` of each other, and the smallest gap between robots of different groups.
         self.last_min_pair_distance = math.inf
         self.last_min_intergroup_gap = math.inf
-        #: The ``(G, 13)`` table of the ellipses and eq. 4's gains the compiled kernels read
-        #: (``robot_kernels.group_table``); an engine refreshes its ellipse columns each step.
+        #: The ``(G, TABLE_COLUMNS)`` table of the ellipses and eq. 4's gains the compiled
+        #: kernels read (``robot_kernels.group_table``); an engine refreshes its ellipse columns
+        #: each step.
         self.table = group_table(self.params, rg.k1, rg.k2, rg.gamma, rg.delta, rg.k_rep,
                                  k_return=rg.k_return, safety_rate=rg.safety_rate,
                                  safety_brake=rg.safety_brake,

@@ -96,7 +96,7 @@ class BatchGroups(NamedTuple):
     state and settings and the observer's, as a run's ``GroupArrays``, ``GoalTerms`` and
     ``Observed`` take them."""
 
-    table: NDArray[np.float64]  # (G, 13): robot_kernels.group_table
+    table: NDArray[np.float64]  # (G, TABLE_COLUMNS): robot_kernels.group_table
     params: NDArray[np.float64]  # (G, 5): the ellipses
     rates: NDArray[np.float64]  # (G, 5): their rates
     goals: NDArray[np.float64]  # (G, 5): the goal regions (the observer's)

@@ -186,7 +186,7 @@ class GroupStep(NamedTuple):
     (``control.abstraction_kernels.GroupArrays``), and where each step's new ellipses and
     rates go before they are copied back."""
 
-    table: np.ndarray  # (G, 13): robot_kernels.group_table
+    table: np.ndarray  # (G, TABLE_COLUMNS): robot_kernels.group_table
     arrays: GroupArrays
     params_out: np.ndarray  # (G, 5)
     rates_out: np.ndarray  # (G, 5)
