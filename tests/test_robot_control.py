@@ -243,3 +243,31 @@ def test_vectorised_exp_is_within_two_ulps_of_libm(rng):
     assert err.max() <= 2.0
     # Below the floor (subnormal results), exp(-708): still < 4e-308.
     assert np.all(run(np.array([-708.5, -745.0, -1e4])) == run(np.array([-708.0]))[0])
+
+
+def test_the_group_table_holds_each_setting_in_its_named_column():
+    # The kernels read the table by the COL_* names: each must be the column group_table
+    # writes that setting to, and together they fill the table.
+    from swarmnav.control import robot_kernels as rk
+
+    ellipses = np.array([[1.0, -2.0, 0.3, 1.5, 0.7], [4.0, 5.0, -1.1, 0.9, 0.8]])
+    gains = {"k1": [2.0, 3.0], "k2": [0.5, 0.6], "gamma": [9.0, 4.0], "delta": [0.8, 0.9],
+             "k_rep": [0.01, 0.02]}  # fmt: skip
+    extra = {"k_return": [0.4, 0.0], "safety_rate": [0.5, 0.0], "safety_brake": [1.5, 2.5],
+             "safety_margin": [0.05, 0.07]}  # fmt: skip
+    t = rk.group_table(ellipses, **{k: np.array(v) for k, v in gains.items()},
+                       **{k: np.array(v) for k, v in extra.items()})  # fmt: skip
+    cols = [getattr(rk, n) for n in dir(rk) if n.startswith("COL_")]
+    assert sorted(cols) == list(range(rk.TABLE_COLUMNS)) == list(range(t.shape[1]))
+    for name, v in {**gains, **extra}.items():
+        assert np.array_equal(t[:, getattr(rk, "COL_" + name.upper())], v), name
+    np.testing.assert_array_equal(t[:, rk.COL_X], ellipses[:, 0])
+    np.testing.assert_array_equal(t[:, rk.COL_Y], ellipses[:, 1])
+    np.testing.assert_allclose(t[:, rk.COL_COS], np.cos(ellipses[:, 2]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(t[:, rk.COL_SIN], np.sin(ellipses[:, 2]), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(t[:, rk.COL_WALL], 1.0 / np.sqrt(gains["gamma"]))
+    np.testing.assert_array_equal(t[:, rk.COL_S], ellipses[:, 3])
+    np.testing.assert_array_equal(t[:, rk.COL_T], ellipses[:, 4])
+    # The squared radii between which grad U matters: around the semi-axes.
+    lo, hi = ellipses[:, 3:].min(axis=1), ellipses[:, 3:].max(axis=1)
+    assert np.all(t[:, rk.COL_INNER2] < lo**2) and np.all(t[:, rk.COL_OUTER2] > hi**2)

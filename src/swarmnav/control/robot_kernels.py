@@ -41,6 +41,13 @@ FloatArray = NDArray[np.float64]
 GRAD_BATCH = 128
 #: Rows of the scratch a batch needs (see _own_terms_batch).
 _GRAD_ROWS = 17
+#: ``group_table``'s columns, by name (the kernels read them so; a column is added here):
+#: the ellipse (centre, cos and sin of its angle, semi-axes), eq. 4's gains, the squared radii
+#: inside and outside which grad U is negligible, the safety layer's rate, brake and margin,
+#: the return gain and the wall's thickness.
+(COL_X, COL_Y, COL_COS, COL_SIN, COL_S, COL_T, COL_GAMMA, COL_K1, COL_K2, COL_DELTA, COL_K_REP,
+ COL_INNER2, COL_OUTER2, COL_SAFETY_RATE, COL_SAFETY_BRAKE, COL_SAFETY_MARGIN, COL_K_RETURN,
+ COL_WALL) = range(18)  # fmt: skip
 #: Columns of ``group_table``'s table.
 TABLE_COLUMNS = 18
 #: Columns of ``control_step``'s per-chunk results.
@@ -165,16 +172,16 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
     m_far = 0
     for k in range(b0, b1):
         g = grp[k]
-        dx = pos[k, 0] - table[g, 0]
-        dy = pos[k, 1] - table[g, 1]
-        c = table[g, 2]
-        sn = table[g, 3]
+        dx = pos[k, 0] - table[g, COL_X]
+        dy = pos[k, 1] - table[g, COL_Y]
+        c = table[g, COL_COS]
+        sn = table[g, COL_SIN]
         lx = c * dx + sn * dy
         ly = -sn * dx + c * dy
         r2 = lx * lx + ly * ly
         # With its group: within the wall's thickness of the ellipse (the ellipse grown by it).
-        s = table[g, 4] + table[g, 17]
-        t = table[g, 5] + table[g, 17]
+        s = table[g, COL_S] + table[g, COL_WALL]
+        t = table[g, COL_T] + table[g, COL_WALL]
         st = s * t
         sc[16, k - b0] = 1.0 if lx * lx * t * t + ly * ly * s * s < st * st else 0.0
         # Gathered without a branch: which robots need grad U, or the return term beyond the
@@ -183,20 +190,20 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         idx[1, m] = g
         sc[0, m] = lx
         sc[1, m] = ly
-        live = table[g, 7] != 0.0
-        need = live & (r2 > 0.0) & (r2 >= table[g, 11]) & (r2 <= table[g, 12])
+        live = table[g, COL_K1] != 0.0
+        need = live & (r2 > 0.0) & (r2 >= table[g, COL_INNER2]) & (r2 <= table[g, COL_OUTER2])
         m += 1 if need else 0
         idx[3, m_far] = k - b0
-        m_far += 1 if live & (table[g, 16] > 0.0) & (r2 > table[g, 12]) else 0
+        m_far += 1 if live & (table[g, COL_K_RETURN] > 0.0) & (r2 > table[g, COL_OUTER2]) else 0
         ox[k - b0] = 0.0
         oy[k - b0] = 0.0
     for q in range(m):
         g = idx[1, q]
-        sc[2, q] = table[g, 4]
-        sc[3, q] = table[g, 5]
-        sc[4, q] = table[g, 6]
-        sc[5, q] = table[g, 2]
-        sc[6, q] = table[g, 3]
+        sc[2, q] = table[g, COL_S]
+        sc[3, q] = table[g, COL_T]
+        sc[4, q] = table[g, COL_GAMMA]
+        sc[5, q] = table[g, COL_COS]
+        sc[6, q] = table[g, COL_SIN]
     _grad_u_batch(m, sc, idx[2])
     for q in range(m):
         i = idx[0, q]
@@ -204,7 +211,7 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         oy[i] = sc[8, q]
         sc[14, q] = 0.0
         sc[15, q] = 0.0
-        k_ret = table[idx[1, q], 16]
+        k_ret = table[idx[1, q], COL_K_RETURN]
         if sc[10, q] > 0.0 and k_ret > 0.0:
             # Outside its own ellipse a robot is drawn back (the return term, instead of eq.
             # 3's): the wall's peak force k1 sqrt(2 gamma / e) times U along grad U (inwards
@@ -218,7 +225,7 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
             ry = w * (sc[6, q] * lx + sc[5, q] * ly)
             norm = math.sqrt(ox[i] * ox[i] + oy[i] * oy[i])
             if norm > 0.0:
-                f = table[g, 7] * math.sqrt(2.0 * table[g, 6] / math.e) * u / norm
+                f = table[g, COL_K1] * math.sqrt(2.0 * table[g, COL_GAMMA] / math.e) * u / norm
                 rx += f * ox[i]
                 ry += f * oy[i]
             ox[i] = 0.0
@@ -227,8 +234,8 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
             sc[15, q] = ry
     for k in range(b0, b1):
         g = grp[k]
-        k1 = table[g, 7]
-        k2 = table[g, 8]
+        k1 = table[g, COL_K1]
+        k2 = table[g, COL_K2]
         ox[k - b0] = -k1 * ox[k - b0] - k2 * vel[k, 0]
         oy[k - b0] = -k1 * oy[k - b0] - k2 * vel[k, 1]
     for q in range(m):
@@ -240,11 +247,11 @@ def _own_terms_batch(b0, b1, pos, vel, grp, table, idx, sc, ox, oy):  # pragma: 
         i = idx[3, q]
         k = b0 + i
         g = grp[k]
-        dx = pos[k, 0] - table[g, 0]
-        dy = pos[k, 1] - table[g, 1]
-        lx = table[g, 2] * dx + table[g, 3] * dy
-        ly = -table[g, 3] * dx + table[g, 2] * dy
-        w = -table[g, 16] / math.sqrt(lx * lx + ly * ly)
+        dx = pos[k, 0] - table[g, COL_X]
+        dy = pos[k, 1] - table[g, COL_Y]
+        lx = table[g, COL_COS] * dx + table[g, COL_SIN] * dy
+        ly = -table[g, COL_SIN] * dx + table[g, COL_COS] * dy
+        w = -table[g, COL_K_RETURN] / math.sqrt(lx * lx + ly * ly)
         ox[i] += w * dx
         oy[i] += w * dy
 
@@ -292,16 +299,16 @@ def pair_forces(
     """
     order = cells.order
     pos = np.ascontiguousarray(positions[order], dtype=np.float64)
-    reach = float(table[:, 9].max(initial=0.0))
+    reach = float(table[:, COL_DELTA].max(initial=0.0))
     verlet = VerletList(len(pos))
     verlet.build(pos, cells.start, cells.nx, cells.ny, reach, parallel=not serial)
     row_gap = np.full(cells.ny, np.inf)
     pairs = listed_pair_forces_serial if serial else listed_pair_forces
     # No safety layer here (it filters velocities, and this gives forces): its columns off.
     table = np.ascontiguousarray(table)
-    if np.any(table[:, 13] != 0.0):
+    if np.any(table[:, COL_SAFETY_RATE] != 0.0):
         table = table.copy()
-        table[:, 13] = 0.0
+        table[:, COL_SAFETY_RATE] = 0.0
     no_vel = np.zeros((1, 2))
     no_cons = np.zeros((1, MAX_CONSTRAINTS, 3), dtype=np.float32)
     no_count = np.zeros(1, dtype=np.uint8)
@@ -331,8 +338,8 @@ def listed_pair_forces(
     order: every slot's sum is built in the same order whatever the number of threads.
     ``row_gap[row]`` gets the row's smallest gap between robots of different groups.
 
-    With the safety layer on for both robots' groups (``table`` column 13), each pair within
-    delta also gives each robot its half of the pair's constraint (``control.safety``, (S2),
+    With the safety layer on for both robots' groups (``table``'s ``COL_SAFETY_RATE``), each pair
+    within delta also gives each robot its half of the pair's constraint (``control.safety``, (S2),
     from the velocities ``vel`` at the start of the step), added to ``cons[k, :ncons[k]]``
     if it is tight; a loose one only lowers ``loose[k]`` to its slack, and one that no
     velocity within ``max_accel dt`` of ``vel[k]`` (or of at most ``max_speed``) can violate
@@ -377,7 +384,7 @@ def listed_pair_forces(
             rj = rad[kk]
             d = math.sqrt(d2)
             gap = d - ri - rj
-            rate = min(table[gi, 13], table[gj, 13])
+            rate = min(table[gi, COL_SAFETY_RATE], table[gj, COL_SAFETY_RATE])
             if rate > 0.0 and d > 0.0:
                 # control.safety.pair_bound for both robots (the same arithmetic; the pair's
                 # two bounds share their terms: b_j = -b_i - w), written here because an
@@ -385,8 +392,10 @@ def listed_pair_forces(
                 inv = 1.0 / d
                 ux = dx * inv
                 uy = dy * inv
-                gap_s = d - (ri + rj + table[gi, 15] + table[gj, 15])
-                w = allowed_closing_speed(gap_s, rate, min(table[gi, 14], table[gj, 14]), dt)
+                gap_s = d - (ri + rj + table[gi, COL_SAFETY_MARGIN] + table[gj, COL_SAFETY_MARGIN])
+                w = allowed_closing_speed(
+                    gap_s, rate, min(table[gi, COL_SAFETY_BRAKE], table[gj, COL_SAFETY_BRAKE]), dt
+                )
                 # The pair's slack n . v_i - b_i (the same for j): a pair that no reachable
                 # velocity can bring to its bound is left out, a loose one is summed up by
                 # its slack (control.safety: LOOSE_FRACTION), a tight one stored.
@@ -423,12 +432,14 @@ def listed_pair_forces(
             if gj == gi and rj == ri:
                 # The common case: the same gains and radii, so the same force both ways
                 # (Newton's third law: each pair once).
-                delta = table[gi, 9]
+                delta = table[gi, COL_DELTA]
                 if d2 < delta * delta:
                     best2[k] = min(best2[k], d2)
                     best2[kk] = min(best2[kk], d2)
                     if d > 0.0:
-                        w = _repulsion_weight(d, gap, delta, ri, rj, table[gi, 10], GAP_FLOOR * ri)
+                        w = _repulsion_weight(
+                            d, gap, delta, ri, rj, table[gi, COL_K_REP], GAP_FLOOR * ri
+                        )
                         fx = dx * w
                         fy = dy * w
                         acc[k, 0] += fx
@@ -437,13 +448,17 @@ def listed_pair_forces(
                         acc[kk, 1] -= fy
             else:
                 # Each robot feels the other within its own delta, with its own gains.
-                in_i, wi = _one_side_weight(d2, d, gap, ri, rj, table[gi, 9], table[gi, 10], 1.0)
+                in_i, wi = _one_side_weight(
+                    d2, d, gap, ri, rj, table[gi, COL_DELTA], table[gi, COL_K_REP], 1.0
+                )
                 if in_i:
                     best2[k] = min(best2[k], d2)
                     if d > 0.0:
                         acc[k, 0] += dx * wi
                         acc[k, 1] += dy * wi
-                in_j, wj = _one_side_weight(d2, d, gap, rj, ri, table[gj, 9], table[gj, 10], -1.0)
+                in_j, wj = _one_side_weight(
+                    d2, d, gap, rj, ri, table[gj, COL_DELTA], table[gj, COL_K_REP], -1.0
+                )
                 if in_j:
                     best2[kk] = min(best2[kk], d2)
                     if d > 0.0:
@@ -634,7 +649,7 @@ def control_step(robots, table, limits, d_bound, work, has_extra):  # pragma: no
                 # The nearest neighbour within delta stands for the nearest candidate as long as
                 # reach <= delta; otherwise the robot is flagged anyway.
                 # (Without a branch: which robots are flagged is unpredictable.)
-                f = (reach > table[grp[k], 9]) | (b2 < reach * reach)
+                f = (reach > table[grp[k], COL_DELTA]) | (b2 < reach * reach)
                 flag[k] = f
                 nflag += f
         chunks[c, 0] = math.sqrt(best)  # sqrt is monotone and correctly rounded: min commutes
@@ -655,18 +670,18 @@ def ellipse_columns(params, table):  # pragma: no cover - compiled
     for g in range(params.shape[0]):
         s = params[g, 3]
         t = params[g, 4]
-        table[g, 0] = params[g, 0]
-        table[g, 1] = params[g, 1]
-        table[g, 2] = math.cos(params[g, 2])
-        table[g, 3] = math.sin(params[g, 2])
-        table[g, 4] = s
-        table[g, 5] = t
-        gamma = table[g, 6]
+        table[g, COL_X] = params[g, 0]
+        table[g, COL_Y] = params[g, 1]
+        table[g, COL_COS] = math.cos(params[g, 2])
+        table[g, COL_SIN] = math.sin(params[g, 2])
+        table[g, COL_S] = s
+        table[g, COL_T] = t
+        gamma = table[g, COL_GAMMA]
         m = math.sqrt(NEGLIGIBLE_ARG / gamma) if gamma > 0 else np.inf
         inner = min(s, t) - m
-        table[g, 11] = inner * inner if inner > 0 else -1.0
+        table[g, COL_INNER2] = inner * inner if inner > 0 else -1.0
         outer = max(s, t) + m
-        table[g, 12] = outer * outer
+        table[g, COL_OUTER2] = outer * outer
 
 
 def group_table(
@@ -686,27 +701,29 @@ def group_table(
     """Pack per-group parameters into the ``(G, TABLE_COLUMNS)`` table the compiled kernels
     read.
 
-    Columns: 0-5 x, y, cos theta, sin theta, s, t; 6-10 gamma, k1, k2, delta, k_rep; 11-12
-    the squared radii inside / outside which grad U is negligible (see ``NEGLIGIBLE_ARG``);
-    13-15 the safety layer's rate (0: off), brake and margin (``control.safety``); 16 the
-    return gain ``k_return`` (0: off; see ``control.robot.return_term``); 17 the wall's
-    thickness ``1 / sqrt(gamma)``: a robot within it of its ellipse counts as with its group
-    for the group's wait. With ``out`` (a table made earlier with the same gains) only the
+    Columns (the ``COL_*`` names): ``COL_X`` to ``COL_T`` x, y, cos theta, sin theta, s, t;
+    ``COL_GAMMA`` to ``COL_K_REP`` gamma, k1, k2, delta, k_rep; ``COL_INNER2`` and
+    ``COL_OUTER2`` the squared radii inside / outside which grad U is negligible (see
+    ``NEGLIGIBLE_ARG``); ``COL_SAFETY_RATE``, ``_BRAKE`` and ``_MARGIN`` the safety layer's
+    rate (0: off), brake and margin (``control.safety``); ``COL_K_RETURN`` the return gain
+    ``k_return`` (0: off; see ``control.robot.return_term``); ``COL_WALL`` the wall's thickness
+    ``1 / sqrt(gamma)``: a robot within it of its ellipse counts as with its group for the
+    group's wait. With ``out`` (a table made earlier with the same gains) only the
     ellipse's columns are rewritten, in place.
     """
     e = np.asarray(ellipses, dtype=float)
     if out is None:
         out = np.empty((len(e), TABLE_COLUMNS))
-        out[:, 6] = gamma
-        out[:, 7] = k1
-        out[:, 8] = k2
-        out[:, 9] = delta
-        out[:, 10] = k_rep
-        out[:, 13] = safety_rate
-        out[:, 14] = safety_brake
-        out[:, 15] = safety_margin
-        out[:, 16] = k_return
-        out[:, 17] = 1.0 / np.sqrt(np.asarray(gamma, dtype=float))
+        out[:, COL_GAMMA] = gamma
+        out[:, COL_K1] = k1
+        out[:, COL_K2] = k2
+        out[:, COL_DELTA] = delta
+        out[:, COL_K_REP] = k_rep
+        out[:, COL_SAFETY_RATE] = safety_rate
+        out[:, COL_SAFETY_BRAKE] = safety_brake
+        out[:, COL_SAFETY_MARGIN] = safety_margin
+        out[:, COL_K_RETURN] = k_return
+        out[:, COL_WALL] = 1.0 / np.sqrt(np.asarray(gamma, dtype=float))
     ellipse_columns(np.ascontiguousarray(e.reshape(-1, 5)), out)
     return out
 
