@@ -22,23 +22,32 @@ def office():
     return grid, start, goal
 
 
-def test_one_call_equals_the_steps_it_stands_for(office):
+def _steps(office):
+    # The space, checker and problem plan() builds for 10 robots of 0.05 m, one by one.
     grid, start, goal = office
-    got = plan(grid, start, goal, robots=10, radius=0.05, time_limit=None, seed=4)
-    assert isinstance(got, GroupPlan) and got.found
-    # The same, step by step (as examples/plan_on_a_map.py did).
     s = Planning()
     circle = least_circle(s, 10, 0.05)
     lo, hi, area = shape_limits(s, 10, 0.05, (circle,))
     space = EllipseStateSpace(grid.bounds, (lo, hi), (lo, hi), min_area=area)
     checker = make_checker(space, grid, margin_for(s, 0.05))
     problem = PlanningProblem([*start, 0.0, circle, circle], [*goal, 0.0, circle, circle])
+    return space, checker, problem
+
+
+def test_one_call_equals_the_steps_it_stands_for(office):
+    grid, start, goal = office
+    got = plan(grid, start, goal, robots=10, radius=0.05, time_limit=None, seed=4)
+    assert isinstance(got, GroupPlan) and got.found
+    # The same, step by step (as examples/plan_on_a_map.py did).
+    space, checker, problem = _steps(office)
+    lo, hi = space.s_bounds
+    area = space.min_area
     ref = make_planner("prm", space, checker, world=grid, time_limit=None, seed=4).plan(problem)
     np.testing.assert_array_equal(got.path, ref.configurations)
     assert got.length == ref.length
     assert got.centre_length == ref.extra["centre_length_after"] <= got.roadmap_centre_length
     assert got.semi_axes == (lo, hi) and got.min_area == area
-    assert got.margin == margin_for(s, 0.05)
+    assert got.margin == margin_for(Planning(), 0.05)
     assert path_is_valid(space, checker, got.path, 0.05)
     assert np.allclose(got.path[0, :2], start) and np.allclose(got.path[-1, :2], goal)
 
@@ -87,13 +96,8 @@ def test_a_plan_compiles_nothing_once_warmed_up_and_nothing_for_read_only_arrays
     from swarmnav.planning import motion, validity
 
     kernels = [validity._valid_grid, validity._certify, motion._fill_states]
-    grid, start, goal = office
-    s = Planning()
-    circle = least_circle(s, 10, 0.05)
-    lo, hi, area = shape_limits(s, 10, 0.05, (circle,))
-    space = EllipseStateSpace(grid.bounds, (lo, hi), (lo, hi), min_area=area)
-    checker = make_checker(space, grid, margin_for(s, 0.05))
-    problem = PlanningProblem([*start, 0.0, circle, circle], [*goal, 0.0, circle, circle])
+    grid = office[0]
+    space, checker, problem = _steps(office)
     frozen = np.array([problem.start, problem.start])
     frozen.setflags(write=False)
     motion.warm_up(space, checker, frozen[0])
