@@ -227,6 +227,27 @@ def _alive(pid: int) -> bool:
         return False
 
 
+#: Seconds after which a wait for a process's state is a hang (never reached when it works).
+HANG_GUARD = 120.0
+
+
+def _until(done, guard: float) -> bool:
+    # Polls ``done()`` until it holds (True) or ``guard`` seconds have passed (False).
+    end = time.monotonic() + guard
+    while not done():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _has_loaded(pid: int, library: str) -> bool:
+    try:
+        return library in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
 @pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
 def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, command) -> None:
     rclpy_or_skip()
@@ -248,14 +269,14 @@ def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, comm
     child = None
     try:
         child = int(parent.stdout.readline())
-        time.sleep(6.0)  # up and spinning (rclpy loaded, the parent-death signal armed)
+        # Killed once the child has loaded rclpy, which it does after arming the signal: told
+        # by its own state, not by a wait guessed for how busy the machine is. (The guards
+        # below only keep a hang from lasting.)
+        assert _until(lambda: _has_loaded(child, "_rclpy_pybind11"), HANG_GUARD), "never up"
         assert _alive(child)
         parent.kill()
-        parent.wait(5)
-        end = time.monotonic() + 15
-        while time.monotonic() < end and _alive(child):
-            time.sleep(0.1)
-        assert not _alive(child), f"{command} outlived its parent"
+        parent.wait(HANG_GUARD)
+        assert _until(lambda: not _alive(child), HANG_GUARD), f"{command} outlived its parent"
     finally:
         _stop(parent)
         if child is not None and _alive(child):
