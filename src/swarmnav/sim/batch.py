@@ -38,7 +38,7 @@ from swarmnav.control.obstacles import NO_WALLS
 from swarmnav.control.robot_kernels import CHUNK_COLUMNS, GoalTerms, RobotArrays, StepScratch
 from swarmnav.control.safety import MAX_CONSTRAINTS
 from swarmnav.geometry.cells import CHUNK
-from swarmnav.sim.engine import Simulator
+from swarmnav.sim.engine import Simulator, StepCounts
 from swarmnav.sim.kernels import (
     COMPLETED,
     INVALID,
@@ -366,6 +366,12 @@ class Packed(NamedTuple):
     off: tuple  # (walls, watch): none (a batch's runs have no obstacles or traffic rules)
 
 
+def fresh_counters() -> tuple[np.ndarray, np.ndarray]:
+    """``run_steps``' ``fstate`` and ``istate`` of a run not yet begun: a new engine's
+    ``StepCounts``, at step 0, its lists not yet built, no completion."""
+    return StepCounts().compiled(step=0, far=0.0, valid=False, done=-1)
+
+
 def pack_runs(packed: list[dict[str, Any]]) -> Packed:
     """The runs ``packed`` (each ``Batch._pack``'s rows of a run), one after the other in one
     set of arrays, as the compiled loop takes them (``run_packed``)."""
@@ -389,9 +395,9 @@ def pack_runs(packed: list[dict[str, Any]]) -> Packed:
     )  # fmt: skip
     # Each setting's column, of the type of the runs' NumPy scalars.
     settings = RunSettings(*map(np.array, zip(*(p["settings"] for p in packed), strict=True)))
+    f0, i0 = fresh_counters()
     state = RunState(
-        fstate=np.tile([0.0, np.inf, np.inf], (nr, 1)),
-        istate=np.tile(np.array([0, 0, 0, 0, -1, 0, 0, 0, 0], dtype=np.int64), (nr, 1)),
+        fstate=np.tile(f0, (nr, 1)), istate=np.tile(i0, (nr, 1)),
         congestion=c["congestion"], samples=c["samples"], taken=np.zeros(nr, dtype=np.int64),
         status=np.zeros(nr, dtype=np.int64),
     )  # fmt: skip

@@ -146,7 +146,7 @@ class ThreadChooser:
 class _Robots:
     """The compiled engine's robot arrays, in slot order (sorted by cell at each rebuild)."""
 
-    __slots__ = ("grp", "ids", "pos", "rad", "vel")
+    __slots__ = ("_record", "grp", "ids", "pos", "rad", "vel")
 
     def __init__(self, n: int) -> None:
         self.pos = np.empty((n, 2))
@@ -154,10 +154,14 @@ class _Robots:
         self.grp = np.empty(n, dtype=np.int64)
         self.rad = np.empty(n)
         self.ids = np.empty(n, dtype=np.int64)
+        # The arrays are written and permuted in place, never replaced: one record serves
+        # every step (made per call, it was half a microsecond of the step's Python).
+        self._record = RobotArrays(pos=self.pos, vel=self.vel, grp=self.grp, rad=self.rad,
+                                   ids=self.ids)  # fmt: skip
 
     def arrays(self) -> RobotArrays:
         """These arrays as the compiled kernels take them."""
-        return RobotArrays(pos=self.pos, vel=self.vel, grp=self.grp, rad=self.rad, ids=self.ids)
+        return self._record
 
 
 class _StepArrays:
@@ -371,12 +375,11 @@ class _UserView:
         self._handed.clear()
         return radius
 
-    def moved(self, forget_reads: bool = True) -> None:
+    def moved(self) -> None:
         """The engine moved its robots: the handed-out positions and velocities are out of
-        date, gathered again when read (and, with ``forget_reads``, not taken back)."""
+        date, gathered again when read, and not taken back (what they held is superseded)."""
         self._fresh.difference_update(_MOVED)
-        if forget_reads:
-            self._handed.difference_update(_MOVED)
+        self._handed.difference_update(_MOVED)
 
     @property
     def nbytes(self) -> int:
@@ -839,7 +842,7 @@ class Simulator:
         leaves them (``sim.batch``); the lists are spent (the next step rebuilds them)."""
         c = self._cur
         c.pos[:], c.vel[:], c.grp[:], c.rad[:], c.ids[:] = pos, vel, grp, rad, ids
-        self._user.moved(forget_reads=False)
+        self._user.moved()
         self._lists.valid = False
 
     @property

@@ -147,8 +147,7 @@ class SteppedBatch:
         for column, value in zip(self._settings, p["settings"], strict=True):
             column[r] = value
         self.max_steps[r] = p["settings"].max_steps
-        self._state.fstate[r] = [0.0, np.inf, np.inf]
-        self._state.istate[r] = [0, 0, 0, 0, -1, 0, 0, 0, 0]
+        self._state.fstate[r], self._state.istate[r] = batch.fresh_counters()
 
     # -- stepping ------------------------------------------------------------------------------
     def advance(self, k: int, worlds: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
