@@ -41,15 +41,16 @@ FloatArray = NDArray[np.float64]
 GRAD_BATCH = 128
 #: Rows of the scratch a batch needs (see _own_terms_batch).
 _GRAD_ROWS = 17
-#: ``group_table``'s columns, by name (the kernels read them so; a column is added here):
-#: the ellipse (centre, cos and sin of its angle, semi-axes), eq. 4's gains, the squared radii
-#: inside and outside which grad U is negligible, the safety layer's rate, brake and margin,
-#: the return gain and the wall's thickness.
-(COL_X, COL_Y, COL_COS, COL_SIN, COL_S, COL_T, COL_GAMMA, COL_K1, COL_K2, COL_DELTA, COL_K_REP,
- COL_INNER2, COL_OUTER2, COL_SAFETY_RATE, COL_SAFETY_BRAKE, COL_SAFETY_MARGIN, COL_K_RETURN,
- COL_WALL) = range(18)  # fmt: skip
 #: Columns of ``group_table``'s table.
 TABLE_COLUMNS = 18
+#: ``group_table``'s columns, by name (the kernels read them so; a column is added here, and
+#: the unpacking fails until ``TABLE_COLUMNS`` counts it): the ellipse (centre, cos and sin of
+#: its angle, semi-axes), eq. 4's gains, the squared radii inside and outside which grad U is
+#: negligible, the safety layer's rate, brake and margin, the return gain and the wall's
+#: thickness.
+(COL_X, COL_Y, COL_COS, COL_SIN, COL_S, COL_T, COL_GAMMA, COL_K1, COL_K2, COL_DELTA, COL_K_REP,
+ COL_INNER2, COL_OUTER2, COL_SAFETY_RATE, COL_SAFETY_BRAKE, COL_SAFETY_MARGIN, COL_K_RETURN,
+ COL_WALL) = range(TABLE_COLUMNS)  # fmt: skip
 #: Columns of ``control_step``'s per-chunk results.
 CHUNK_COLUMNS = 6
 
