@@ -41,6 +41,16 @@ TINY = textwrap.dedent(
 )
 
 
+def has_loaded(pid: int, library: str) -> bool:
+    """Whether process ``pid`` has mapped a shared library whose path holds ``library``: a
+    sign of how far its start has gone that does not depend on how busy the machine is."""
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            return library in f.read()
+    except OSError:
+        return False
+
+
 def random_ellipses(rng: np.random.Generator, n: int) -> np.ndarray:
     """n random ellipses [x, y, theta, s, t] with moderate aspect ratios."""
     return np.column_stack(

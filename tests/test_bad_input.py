@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from _util import GOOD, one_line_error
+from _util import GOOD, has_loaded, one_line_error
 from _util import swarmnav as swarmnav_process
 from _util import swarmnav_here as swarmnav
 
@@ -168,17 +168,23 @@ def test_no_render_into_an_old_folder_leaves_no_file_of_the_old_run(tmp_path):
 
 def test_ctrl_c_during_a_run_says_so_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
-    # Without the hierarchy's forces the groups never arrive: 10^8 steps, far longer than the
-    # wait below, whatever the machine.
+    # An ellipse that moves a nanometre a second never arrives: the run is still going when
+    # it is interrupted, however fast the machine.
+    f = tmp_path / "never.yaml"
+    f.write_text(GOOD.replace("1.2]", "1.2]\n    controller: {max_speed: 1.0e-9}"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "swarmnav.cli", "run", "deviation-2groups", "--method",
-         "abstraction-only", "--steps", "100000000", "--out", str(out)],
+        [sys.executable, "-m", "swarmnav.cli", "run", str(f), "--steps", "100000000",
+         "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         # A shell without job control starts background jobs with SIGINT ignored, and a child
         # inherits that (Python then never turns it into KeyboardInterrupt): restore it.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    time.sleep(4)  # loading, then stepping
+    # Interrupted once the command has begun its work: the compiler's library is loaded by
+    # the run itself (the command line's own imports do not load it).
+    while not has_loaded(proc.pid, "llvmlite"):
+        assert proc.poll() is None, proc.communicate()[1]
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _util import one_line_error, rclpy_or_skip, swarmnav
+from _util import has_loaded, one_line_error, rclpy_or_skip, swarmnav
 from swarmnav.ros2.bridge import (
     point_ahead_velocity,
     unicycle_command,
@@ -227,25 +228,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
-#: Seconds after which a wait for a process's state is a hang (never reached when it works).
+#: Seconds after which a process that should have exited is taken to hang: a bound on how
+#: long a failing run lasts, not a figure of the machine (a working run never comes near it).
 HANG_GUARD = 120.0
 
 
-def _until(done, guard: float) -> bool:
-    # Polls ``done()`` until it holds (True) or ``guard`` seconds have passed (False).
-    end = time.monotonic() + guard
-    while not done():
-        if time.monotonic() > end:
-            return False
-        time.sleep(0.05)
-    return True
-
-
-def _has_loaded(pid: int, library: str) -> bool:
-    try:
-        return library in Path(f"/proc/{pid}/maps").read_text()
-    except OSError:
-        return False
+def _exited(pidfd: int, wait: float = 0.0) -> bool:
+    # Whether the process behind ``pidfd`` has exited, waiting at most ``wait`` seconds for it.
+    return bool(select.select([pidfd], [], [], wait)[0])
 
 
 @pytest.mark.parametrize("command", ["ros2", "ros2-sim"])
@@ -266,19 +256,23 @@ def test_no_bridge_process_outlives_its_parent(tmp_path: Path, monkeypatch, comm
     )
     parent = subprocess.Popen([sys.executable, "-c", parent_code], stdout=subprocess.PIPE,
                               text=True)  # fmt: skip
-    child = None
+    child = pidfd = None
     try:
         child = int(parent.stdout.readline())
+        pidfd = os.pidfd_open(child)
         # Killed once the child has loaded rclpy, which it does after arming the signal: told
-        # by its own state, not by a wait guessed for how busy the machine is. (The guards
-        # below only keep a hang from lasting.)
-        assert _until(lambda: _has_loaded(child, "_rclpy_pybind11"), HANG_GUARD), "never up"
-        assert _alive(child)
+        # by the child's own state, however busy the machine is.
+        while not has_loaded(child, "_rclpy_pybind11"):
+            assert not _exited(pidfd, 0.05), f"{command} exited before it was up"
         parent.kill()
-        parent.wait(HANG_GUARD)
-        assert _until(lambda: not _alive(child), HANG_GUARD), f"{command} outlived its parent"
+        parent.wait()
+        # The parent-death signal ends the child: its exit is the event waited for.
+        if not _exited(pidfd, HANG_GUARD):
+            pytest.fail(f"{command} outlived its parent")
     finally:
         _stop(parent)
+        if pidfd is not None:
+            os.close(pidfd)
         if child is not None and _alive(child):
             os.kill(child, signal.SIGKILL)
 
