@@ -167,10 +167,21 @@ def _compile_one(locked: bool, start, results) -> None:
     from numba.core.dispatcher import Dispatcher
 
     if not locked:
+        # The reference: numba alone, and no process saves its kernel before every one has
+        # compiled it, so that none can load another's, however the processes are scheduled.
+        from numba.core import caching
+
         Dispatcher.compile = _jit._unlocked_compile
+        save = caching.IndexDataCacheFile.save
+
+        def save_after_all(self, key, data):
+            start.wait(300)
+            save(self, key, data)
+
+        caching.IndexDataCacheFile.save = save_after_all
     from swarmnav.sim.batch import pairwise_sum
 
-    start.wait(60)
+    start.wait(300)  # (every process imported, so all of them call the kernel at once)
     pairwise_sum(np.ones(16), 0, 16)
     results.put(sum(pairwise_sum.stats.cache_misses.values()))
 
@@ -182,7 +193,9 @@ def _compiles_at_once(cache_dir, locked: bool, processes: int = 2) -> int:
     import os
 
     ctx = mp.get_context("spawn")
-    start, results = ctx.Event(), ctx.Queue()
+    # A barrier of the children, not an event set by this process: they take seconds to
+    # import, each its own, and with an event one of them could find the other's kernel saved.
+    start, results = ctx.Barrier(processes), ctx.Queue()
     old = os.environ.get("NUMBA_CACHE_DIR")
     os.environ["NUMBA_CACHE_DIR"] = str(cache_dir)  # (the children's, from their start)
     try:
@@ -195,7 +208,6 @@ def _compiles_at_once(cache_dir, locked: bool, processes: int = 2) -> int:
             del os.environ["NUMBA_CACHE_DIR"]
         else:
             os.environ["NUMBA_CACHE_DIR"] = old
-    start.set()
     misses = sum(results.get(timeout=300) for _ in procs)
     for p in procs:
         p.join(60)
