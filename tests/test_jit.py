@@ -81,7 +81,7 @@ def _saver(cache_dir: str, writer: int, saves: int, locked: bool, start) -> None
 
     cache = IndexDataCacheFile(cache_dir, "kernel-1.py311", "stamp")
     save = _jit.locked_save if locked else _jit._unlocked_save
-    start.wait(30)
+    start.wait(300)  # (every writer imported: they all save at once)
     for i in range(saves):
         save(cache, ("signature", writer, i), ("machine code", writer, i))
 
@@ -93,12 +93,13 @@ def _concurrent_saves(cache_dir, locked: bool, writers: int = 4, saves: int = 10
     from numba.core.caching import IndexDataCacheFile
 
     ctx = mp.get_context("spawn")
-    start = ctx.Event()
+    # A barrier of the writers, not an event set here: each takes seconds to import, and with
+    # an event one of them could make all its saves before another had begun.
+    start = ctx.Barrier(writers)
     procs = [ctx.Process(target=_saver, args=(str(cache_dir), w, saves, locked, start))
              for w in range(writers)]  # fmt: skip
     for p in procs:
         p.start()
-    start.set()
     for p in procs:
         p.join(120)
         assert p.exitcode == 0
