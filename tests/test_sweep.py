@@ -183,7 +183,7 @@ N_KEYS = 60
 
 def _writer(db: str, worker: int, start, results) -> None:
     try:
-        start.wait(30)
+        start.wait(300)  # (every writer imported: they open the store at once)
         store = ResultStore(db)  # opened by every writer at once: schema and WAL races too
         keys = list(range(N_KEYS))
         random.Random(worker).shuffle(keys)
@@ -200,11 +200,12 @@ def _writer(db: str, worker: int, start, results) -> None:
 def test_store_under_concurrent_writers(tmp_path):
     db = tmp_path / "shared.sqlite"
     ctx = mp.get_context("spawn")
-    start, results = ctx.Event(), ctx.Queue()
+    # A barrier of the writers, not an event set here: each takes seconds to import, and with
+    # an event one could be done before another had opened the store.
+    start, results = ctx.Barrier(4), ctx.Queue()
     procs = [ctx.Process(target=_writer, args=(str(db), w, start, results)) for w in range(4)]
     for p in procs:
         p.start()
-    start.set()
     got = [results.get(timeout=120) for _ in procs]
     for p in procs:
         p.join(30)
