@@ -59,6 +59,7 @@ ODOM_RATE = 25.0  # Hz
 PHYSICS_RATE = 100.0  # Hz, the timer; each tick integrates in substeps of at most MAX_SUBSTEP
 MAX_SUBSTEP = 0.005  # s
 CMD_TIMEOUT = 0.5  # s: an older command stops the robot
+AT_REST = 1e-6  # m/s: a wheel this slow covers at most WHEEL_LAG * AT_REST (0.1 um) more
 SEED = 7  # the headings
 
 #: How close the last outline must be to the group's goal (Hausdorff distance, m).
@@ -349,9 +350,15 @@ def _run(case: Case, spec: str, tmp_path: Path, monkeypatch, extra: tuple = ()) 
                 code = bridge.wait(10)
             except subprocess.TimeoutExpired:
                 code = None
-            time.sleep(1.0)  # the zero Twists received, the wheels at rest
+            # Until the wheels are at rest (the zero Twists received, or the last commands
+            # gone stale): told by the fleet's own state, not by a wait guessed for the machine.
+            while True:
+                with fleet.lock:
+                    fleet.robots.advance(time.monotonic())
+                    if np.abs(fleet.robots.wheels).max() < AT_REST:
+                        break
+                time.sleep(0.05)
             with fleet.lock:
-                fleet.robots.advance(time.monotonic())
                 robots = fleet.robots
                 t0 = fleet.first_drive
                 figures = {
